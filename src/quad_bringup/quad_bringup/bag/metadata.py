@@ -1,0 +1,129 @@
+"""rosbag2 ``metadata.yaml`` (version 9) and QoS profile YAML, ROS-free."""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+METADATA_FILE = 'metadata.yaml'
+METADATA_VERSION = 9
+STORAGE_IDENTIFIER = 'mcap'
+SERIALIZATION_FORMAT = 'cdr'
+ROS_DISTRO = 'jazzy'
+
+#: rclpy's "infinite" duration as rosbag2 writes it for unset deadline/lifespan/lease.
+INFINITE_DURATION = {'sec': 9223372036, 'nsec': 854775807}
+
+
+def qos_profile_dict(history: str = 'keep_last', depth: int = 10, reliability: str = 'reliable',
+                     durability: str = 'volatile', liveliness: str = 'automatic',
+                     deadline: dict | None = None, lifespan: dict | None = None,
+                     liveliness_lease_duration: dict | None = None,
+                     avoid_ros_namespace_conventions: bool = False) -> dict[str, Any]:
+    """One offered QoS profile in rosbag2's v9 form (policy names as lower-case strings)."""
+    return {
+        'history': history,
+        'depth': int(depth),
+        'reliability': reliability,
+        'durability': durability,
+        'deadline': dict(deadline or INFINITE_DURATION),
+        'lifespan': dict(lifespan or INFINITE_DURATION),
+        'liveliness': liveliness,
+        'liveliness_lease_duration': dict(liveliness_lease_duration or INFINITE_DURATION),
+        'avoid_ros_namespace_conventions': bool(avoid_ros_namespace_conventions),
+    }
+
+
+def dump_qos_profiles(profiles: list[dict[str, Any]]) -> str:
+    """The YAML text stored in an MCAP channel's ``offered_qos_profiles`` metadata."""
+    if not profiles:
+        return ''
+    return yaml.safe_dump(profiles, default_flow_style=False, sort_keys=False).rstrip('\n')
+
+
+def load_qos_profiles(value: str | list | None) -> list[dict[str, Any]]:
+    """Parse offered QoS profiles from a channel's YAML string or a metadata.yaml list."""
+    if value is None or value == '':
+        return []
+    data = yaml.safe_load(value) if isinstance(value, str) else value
+    if not isinstance(data, list):
+        raise ValueError(f'offered_qos_profiles is not a list: {value!r}')
+    return [dict(p) for p in data]
+
+
+@dataclass
+class TopicRecord:
+    """What metadata.yaml says of one topic."""
+
+    name: str
+    type: str
+    offered_qos_profiles: list[dict[str, Any]] = field(default_factory=list)
+    type_description_hash: str = ''
+    message_count: int = 0
+
+
+def build_metadata(file_name: str, topics: list[TopicRecord], start_ns: int,
+                   end_ns: int) -> dict[str, Any]:
+    """The ``rosbag2_bagfile_information`` mapping of a single-file bag."""
+    count = sum(t.message_count for t in topics)
+    duration = max(0, end_ns - start_ns) if count else 0
+    start = start_ns if count else 0
+    return {
+        'version': METADATA_VERSION,
+        'storage_identifier': STORAGE_IDENTIFIER,
+        'duration': {'nanoseconds': duration},
+        'starting_time': {'nanoseconds_since_epoch': start},
+        'message_count': count,
+        'topics_with_message_count': [
+            {
+                'topic_metadata': {
+                    'name': t.name,
+                    'type': t.type,
+                    'serialization_format': SERIALIZATION_FORMAT,
+                    'offered_qos_profiles': t.offered_qos_profiles,
+                    'type_description_hash': t.type_description_hash,
+                },
+                'message_count': t.message_count,
+            }
+            for t in topics
+        ],
+        'compression_format': '',
+        'compression_mode': '',
+        'relative_file_paths': [file_name],
+        'files': [{
+            'path': file_name,
+            'starting_time': {'nanoseconds_since_epoch': start},
+            'duration': {'nanoseconds': duration},
+            'message_count': count,
+        }],
+        'custom_data': None,
+        'ros_distro': ROS_DISTRO,
+    }
+
+
+def dump_metadata(info: dict[str, Any]) -> str:
+    """The YAML body of ``rosbag2_bagfile_information`` (as embedded in the MCAP too)."""
+    return yaml.safe_dump(info, default_flow_style=False, sort_keys=False)
+
+
+def write_metadata_file(bag_dir: Path, info: dict[str, Any]) -> None:
+    """Write ``metadata.yaml`` atomically, so a crash never leaves half a file."""
+    path = bag_dir / METADATA_FILE
+    tmp = path.with_suffix('.yaml.tmp')
+    tmp.write_text(yaml.safe_dump({'rosbag2_bagfile_information': info},
+                                  default_flow_style=False, sort_keys=False), encoding='utf-8')
+    os.replace(tmp, path)
+
+
+def read_metadata_file(bag_dir: Path) -> dict[str, Any] | None:
+    """Return the ``rosbag2_bagfile_information`` mapping, or None if there is no file."""
+    path = bag_dir / METADATA_FILE
+    if not path.is_file():
+        return None
+    data = yaml.safe_load(path.read_text(encoding='utf-8'))
+    if not isinstance(data, dict) or 'rosbag2_bagfile_information' not in data:
+        raise ValueError(f'{path} is not a rosbag2 metadata file')
+    return data['rosbag2_bagfile_information']

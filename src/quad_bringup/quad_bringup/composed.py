@@ -1,0 +1,69 @@
+"""Run every node of a graph in one process with one executor (``quad launch --composed``).
+
+Each node module exposes its Node class as ``NODE_CLASS``; every node gets exactly the ROS
+arguments it would get in its own process (name, namespace, parameter files, remappings).
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import tempfile
+from pathlib import Path
+
+from quad_bringup.graph import GraphError, load_graph, ros_arguments
+
+EXIT_BAD_INPUT = 2
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: ``python -m quad_bringup.composed GRAPH.yaml``."""
+    parser = argparse.ArgumentParser(prog='quad_composed', description=__doc__.splitlines()[0])
+    parser.add_argument('graph', help='graph file')
+    args, _ = parser.parse_known_args(argv)
+    try:
+        graph = load_graph(args.graph)
+    except GraphError as exc:
+        print(f'quad_composed: error: {exc}', file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    rclpy.init()
+    executor = SingleThreadedExecutor()
+    nodes = []
+    code = 0
+    with tempfile.TemporaryDirectory(prefix='quad_composed_') as scratch:
+        try:
+            for spec in graph.nodes:
+                try:
+                    node_class = getattr(importlib.import_module(spec.module_path), 'NODE_CLASS')
+                except AttributeError:
+                    raise GraphError(f"node '{spec.name}': module {spec.module_path} has no "
+                                     'NODE_CLASS to compose') from None
+                try:
+                    node = node_class(cli_args=ros_arguments(spec, Path(scratch)),
+                                      use_global_arguments=False)
+                except (ValueError, OSError) as exc:
+                    raise GraphError(f"node '{spec.name}' ({spec.module_path}) failed to start: "
+                                     f'{exc}') from exc
+                nodes.append(node)
+                executor.add_node(node)
+            executor.spin()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except GraphError as exc:
+            print(f'quad_composed: error: {exc}', file=sys.stderr)
+            code = EXIT_BAD_INPUT
+        finally:
+            for node in reversed(nodes):
+                executor.remove_node(node)
+                node.destroy_node()
+            executor.shutdown()
+            rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,246 @@
+"""Start the nodes of a graph, each in its own process, and stop them all cleanly (ROS-free).
+
+- The recorder (when asked) starts first, and the others only once it has created its bag.
+- Each line a node prints is echoed as ``[name] line``.
+- On SIGINT or SIGTERM (or when ``duration_s`` has passed) every node gets SIGINT, then SIGTERM
+  after ``stop_timeout_s``, then SIGKILL; the recorder is stopped last so it records everything.
+- Children are in their own session (a terminal's Ctrl-C reaches the launcher only, which stops
+  them in order) and get SIGTERM from the kernel if the launcher itself dies (PR_SET_PDEATHSIG),
+  so no child outlives it.
+- A required node that exits ends the launch: the others are stopped and the result names it.
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, TextIO
+
+import yaml
+
+from quad_bringup.bag.metadata import METADATA_FILE
+from quad_bringup.graph import Graph, NodeSpec, ros_arguments
+
+_PR_SET_PDEATHSIG = 1  # from <sys/prctl.h>
+POLL_PERIOD_S = 0.05
+RECORDER_READY_TIMEOUT_S = 20.0
+KILL_WAIT_S = 3.0
+
+
+def _die_with_parent() -> None:
+    """preexec_fn: SIGTERM this child when the launcher's thread that forked it dies."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):
+        pass
+
+
+@dataclass
+class Child:
+    """A running node process."""
+
+    name: str
+    command: list[str]
+    required: bool
+    process: subprocess.Popen
+    reader: threading.Thread
+
+    @property
+    def pid(self) -> int:
+        """Process id."""
+        return self.process.pid
+
+
+@dataclass
+class LaunchResult:
+    """How a launch ended: ``failed_node`` names the required node that exited, if any."""
+
+    exit_code: int
+    failed_node: str = ''
+    failed_returncode: int | None = None
+    reason: str = ''
+
+
+def child_environment() -> dict[str, str]:
+    """Environment for node processes: unbuffered output, LOCALHOST discovery by default."""
+    env = dict(os.environ)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env['PYTHONUNBUFFERED'] = '1'
+    env.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '0')
+    if not sys.stdout.isatty():
+        env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
+    return env
+
+
+class Launcher:
+    """Runs a graph; see the module docstring. ``run()`` blocks until the launch ends."""
+
+    def __init__(self, graph: Graph, record_dir: str | None = None, composed: bool = False,
+                 duration_s: float | None = None, stop_timeout_s: float = 10.0,
+                 out: TextIO | None = None, log: Callable[[str], None] | None = None) -> None:
+        self.graph = graph
+        self.record_dir = record_dir
+        self.composed = composed
+        self.duration_s = duration_s
+        self.stop_timeout_s = stop_timeout_s
+        self.out = out or sys.stdout
+        self._log = log or (lambda text: print(f'[launch] {text}', file=sys.stderr, flush=True))
+        self.children: list[Child] = []
+        self._recorder: Child | None = None
+        self._stop_requested = threading.Event()
+        self._out_lock = threading.Lock()
+        self._scratch = Path(tempfile.mkdtemp(prefix='quad_launch_'))
+
+    # -- signals ------------------------------------------------------------------------------
+    def request_stop(self, *_: object) -> None:
+        """Ask the launch to stop (signal handler, or from another thread)."""
+        self._stop_requested.set()
+
+    def _install_signal_handlers(self) -> dict[int, object]:
+        previous = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                previous[sig] = signal.signal(sig, self.request_stop)
+        return previous
+
+    # -- processes ----------------------------------------------------------------------------
+    def _pump(self, name: str, stream: IO[str]) -> None:
+        for line in stream:
+            with self._out_lock:
+                self.out.write(f'[{name}] {line.rstrip()}\n')
+                self.out.flush()
+        stream.close()
+
+    def _spawn(self, name: str, command: list[str], required: bool) -> Child:
+        process = subprocess.Popen(
+            command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+            text=True, bufsize=1, env=child_environment(), start_new_session=True,
+            preexec_fn=_die_with_parent, errors='replace')
+        reader = threading.Thread(target=self._pump, args=(name, process.stdout), daemon=True)
+        reader.start()
+        child = Child(name, command, required, process, reader)
+        self._log(f'started {name} (pid {process.pid})')
+        return child
+
+    def node_command(self, spec: NodeSpec) -> list[str]:
+        """``python -m package.module --ros-args ...`` for one node."""
+        return [sys.executable, '-m', spec.module_path, *ros_arguments(spec, self._scratch)]
+
+    def recorder_command(self) -> list[str]:
+        """The recorder, recording every topic into ``record_dir``."""
+        params = self._scratch / 'recorder.yaml'
+        params.write_text(yaml.safe_dump({'/recorder': {'ros__parameters': {
+            'output': str(self.record_dir), 'all_topics': True}}}), encoding='utf-8')
+        return [sys.executable, '-m', 'quad_bringup.recorder_node', '--ros-args',
+                '-r', '__node:=recorder', '--params-file', str(params)]
+
+    def composed_command(self) -> list[str]:
+        """One process running every node of the graph with one executor."""
+        return [sys.executable, '-m', 'quad_bringup.composed', str(self.graph.path)]
+
+    def _wait_for_recorder(self) -> LaunchResult | None:
+        assert self._recorder is not None and self.record_dir is not None
+        ready = Path(self.record_dir) / METADATA_FILE
+        deadline = time.monotonic() + RECORDER_READY_TIMEOUT_S
+        while not ready.exists():
+            code = self._recorder.process.poll()
+            if code is not None:
+                return LaunchResult(1, 'recorder', code,
+                                    f'the recorder exited with code {code} before recording')
+            if self._stop_requested.is_set():
+                return LaunchResult(0, reason='stopped before the graph started')
+            if time.monotonic() > deadline:
+                return LaunchResult(1, 'recorder', None,
+                                    f'the recorder did not create {ready} within '
+                                    f'{RECORDER_READY_TIMEOUT_S:.0f} s')
+            time.sleep(POLL_PERIOD_S)
+        return None
+
+    def _start(self) -> LaunchResult | None:
+        if self.record_dir is not None:
+            self._recorder = self._spawn('recorder', self.recorder_command(), required=True)
+            failure = self._wait_for_recorder()
+            if failure is not None:
+                return failure
+        if self.composed:
+            self.children.append(self._spawn('composed', self.composed_command(), True))
+        else:
+            for spec in self.graph.nodes:
+                self.children.append(self._spawn(spec.name, self.node_command(spec),
+                                                 spec.required))
+        return None
+
+    def _supervise(self) -> LaunchResult:
+        deadline = None if self.duration_s is None else time.monotonic() + self.duration_s
+        watched = self.children + ([self._recorder] if self._recorder else [])
+        exited: set[str] = set()
+        while not self._stop_requested.is_set():
+            if deadline is not None and time.monotonic() >= deadline:
+                self._log(f'duration of {self.duration_s:g} s reached')
+                return LaunchResult(0, reason='duration reached')
+            for child in watched:
+                code = child.process.poll()
+                if code is None or child.name in exited:
+                    continue
+                exited.add(child.name)
+                if child.required:
+                    self._log(f'required node {child.name} exited with code {code}')
+                    return LaunchResult(1, child.name, code,
+                                        f"required node '{child.name}' exited with code {code}")
+                self._log(f'node {child.name} exited with code {code}')
+            if all(c.process.poll() is not None for c in self.children):
+                return LaunchResult(0, reason='every node exited')
+            time.sleep(POLL_PERIOD_S)
+        return LaunchResult(0, reason='stop requested')
+
+    def _stop_group(self, children: list[Child]) -> None:
+        running = [c for c in children if c.process.poll() is None]
+        for sig, wait_s in ((signal.SIGINT, self.stop_timeout_s),
+                            (signal.SIGTERM, self.stop_timeout_s), (signal.SIGKILL, KILL_WAIT_S)):
+            if not running:
+                break
+            for child in running:
+                if sig != signal.SIGINT:
+                    self._log(f'{child.name} still running: sending {sig.name}')
+                try:
+                    child.process.send_signal(sig)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + wait_s
+            while running and time.monotonic() < deadline:
+                running = [c for c in running if c.process.poll() is None]
+                time.sleep(POLL_PERIOD_S)
+        for child in children:
+            child.process.wait()
+            child.reader.join(timeout=2.0)
+
+    def stop(self) -> None:
+        """Stop every node (in reverse start order), then the recorder."""
+        self._stop_group(list(reversed(self.children)))
+        if self._recorder is not None:
+            self._stop_group([self._recorder])
+
+    def run(self) -> LaunchResult:
+        """Start the graph, supervise it until it ends, stop everything, return the result."""
+        previous = self._install_signal_handlers()
+        try:
+            result = self._start() or self._supervise()
+        finally:
+            self.stop()
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)  # type: ignore[arg-type]
+            for file in self._scratch.glob('*'):
+                file.unlink()
+            self._scratch.rmdir()
+        for child in self.children + ([self._recorder] if self._recorder else []):
+            if child.process.returncode not in (0, None) and child.name != result.failed_node:
+                self._log(f'{child.name} ended with code {child.process.returncode}')
+        return result

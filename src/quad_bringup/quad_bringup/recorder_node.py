@@ -1,0 +1,127 @@
+"""Recorder node: writes topics to a rosbag2-compatible MCAP bag.
+
+Topics are discovered from the graph every ``discovery_period_s`` (all of them with
+``all_topics``, or the listed ones once they appear), subscribed raw with a QoS adapted to their
+publishers, and written as received. Every ``flush_period_s`` the current chunk goes to disk, so
+a SIGKILL loses at most that much; SIGINT/SIGTERM finalize the file.
+"""
+from __future__ import annotations
+
+import time
+from datetime import datetime
+from typing import Any
+
+import rclpy.logging
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from quad_bringup.bag.writer import COMPRESSION, BagWriter
+from quad_bringup.ros_qos import adapted_qos, qos_to_dict
+from quad_common.ros.msg_types import get_message_class
+from quad_common.ros.node_main import run_node
+
+
+def default_bag_name() -> str:
+    """rosbag2's default output name, ``rosbag2_YYYY_MM_DD-HH_MM_SS``."""
+    return datetime.now().strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
+
+
+class RecorderNode(Node):
+    """Subscribes to topics and writes what arrives; see the module docstring."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        kwargs.setdefault('node_name', 'recorder')
+        super().__init__(**kwargs)
+        self.output = self.declare_parameter(
+            'output', '', ParameterDescriptor(
+                description='bag directory to create; empty: rosbag2_<date>-<time>')).value
+        # A string array cannot default to [] in rclpy (it infers BYTE_ARRAY): declared by
+        # type, unset means "no topics listed".
+        self.topics = list(self.declare_parameter(
+            'topics', Parameter.Type.STRING_ARRAY, ParameterDescriptor(
+                description='topics to record (absolute or relative names); default none'),
+        ).value or [])
+        self.all_topics = self.declare_parameter(
+            'all_topics', False, ParameterDescriptor(
+                description='record every topic that appears (hidden topics excluded)')).value
+        discovery_period_s = self.declare_parameter(
+            'discovery_period_s', 0.1, ParameterDescriptor(
+                description='how often the graph is searched for new topics [s]')).value
+        flush_period_s = self.declare_parameter(
+            'flush_period_s', 0.5, ParameterDescriptor(
+                description='how often written data is forced to disk [s]')).value
+        self.queue_depth = self.declare_parameter(
+            'queue_depth', 1000, ParameterDescriptor(
+                description='subscription history depth per topic [messages]')).value
+        compression = self.declare_parameter(
+            'compression', 'none', ParameterDescriptor(
+                description='MCAP chunk compression: ' + ', '.join(COMPRESSION))).value
+
+        self.topics = [self.resolve_topic_name(t) for t in self.topics if t]
+        if not self.topics and not self.all_topics:
+            raise ValueError('recorder: give topics to record or set all_topics')
+        if discovery_period_s <= 0 or flush_period_s <= 0 or self.queue_depth < 1:
+            raise ValueError('recorder: discovery_period_s, flush_period_s and queue_depth '
+                             'must be positive')
+        self.writer = BagWriter(self.output or default_bag_name(), compression=compression)
+        self._recorded: dict[str, Any] = {}
+        self._use_sim_time = self.get_parameter('use_sim_time').value
+        self.create_timer(discovery_period_s, self._discover)
+        self.create_timer(flush_period_s, self.writer.flush)
+        self._discover()
+        self.get_logger().info(f'Recording to {self.writer.bag_dir}')
+
+    def _wanted(self, topic: str) -> bool:
+        if self.all_topics:
+            return not any(part.startswith('_') for part in topic.split('/'))
+        return topic in self.topics
+
+    def _discover(self) -> None:
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._recorded or not types or not self._wanted(topic):
+                continue
+            self._subscribe(topic, types[0])
+
+    def _subscribe(self, topic: str, type_name: str) -> None:
+        publishers = [p for p in self.get_publishers_info_by_topic(topic)
+                      if p.topic_type == type_name]
+        if not publishers:
+            return  # only subscribers so far: wait for a publisher to learn its QoS
+        offered = [qos_to_dict(p.qos_profile) for p in publishers]
+        try:
+            msg_class = get_message_class(type_name)
+            self.writer.add_topic(topic, type_name, offered)
+        except (ValueError, LookupError) as exc:
+            self.get_logger().error(f'cannot record {topic} ({type_name}): {exc}')
+            self._recorded[topic] = None
+            return
+        self._recorded[topic] = self.create_subscription(
+            msg_class, topic, lambda data, info, t=topic: self._on_message(t, data, info),
+            adapted_qos(offered, self.queue_depth), raw=True)
+        self.get_logger().info(f'Subscribed to {topic} ({type_name})')
+
+    def _on_message(self, topic: str, data: bytes, info: dict[str, Any]) -> None:
+        received = (self.get_clock().now().nanoseconds if self._use_sim_time
+                    else info.get('received_timestamp') or time.time_ns())
+        self.writer.write(topic, data, received, info.get('source_timestamp') or received)
+
+    def destroy_node(self) -> None:
+        """Finalize the bag, then destroy the node."""
+        self.writer.close()
+        # The context may already be shut down by a signal: log without /rosout.
+        rclpy.logging.get_logger(self.get_name()).info(
+            f'Recorded {self.writer.message_count} messages to {self.writer.bag_dir}')
+        super().destroy_node()
+
+
+NODE_CLASS = RecorderNode
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``quad_recorder``."""
+    return run_node(RecorderNode, __doc__.splitlines()[0], argv, prog='quad_recorder')
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

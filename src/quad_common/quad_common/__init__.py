@@ -1,0 +1,1 @@
+"""ROS-free shared code and the rclpy helpers every node uses."""

@@ -1,0 +1,1 @@
+"""Cascaded flight controller and mission state machine."""

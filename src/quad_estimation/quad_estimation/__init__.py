@@ -1,0 +1,1 @@
+"""EKF state estimation."""

@@ -1,0 +1,1 @@
+"""Grid planners, path pruning and roadmaps."""

@@ -1,0 +1,1 @@
+"""Simulated quadcopter dynamics, sensors and lidar."""
