@@ -30,7 +30,7 @@ setup(
     zip_safe=True,
     maintainer='quad stack team',
     maintainer_email='quad-stack@example.com',
-    description='Graph files, launcher, rosbag2-compatible bag tools, reports and the quad command',
+    description='Graph files, launcher, rosbag2-compatible bag tools, reports, the quad command',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -100,7 +100,8 @@ def _cmd_bag_info(args: argparse.Namespace) -> int:
         f'Start:             {info.start_ns / 1e9:.9f} s',
         f'End:               {info.end_ns / 1e9:.9f} s',
         f'Messages:          {info.message_count}',
-        f'Status:            {"TRUNCATED: " + info.truncation_detail if info.truncated else "complete"}',
+        'Status:            ' + (f'TRUNCATED: {info.truncation_detail}' if info.truncated
+                                 else 'complete'),
         'Topic information:',
     ]
     width = max((len(t.name) for t in info.topics), default=0)

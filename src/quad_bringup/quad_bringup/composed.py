@@ -2,6 +2,7 @@
 
 Each node module exposes its Node class as ``NODE_CLASS``; every node gets exactly the ROS
 arguments it would get in its own process (name, namespace, parameter files, remappings).
+A required node whose ``finished`` future completes ends the process, as its own process would.
 """
 from __future__ import annotations
 
@@ -14,6 +15,8 @@ from pathlib import Path
 from quad_bringup.graph import GraphError, load_graph, ros_arguments
 
 EXIT_BAD_INPUT = 2
+#: Longest a spin step waits before the finished jobs are checked again [s].
+SPIN_PERIOD_S = 0.1
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -33,12 +36,13 @@ def main(argv: list[str] | None = None) -> int:
     rclpy.init()
     executor = SingleThreadedExecutor()
     nodes = []
+    jobs = []
     code = 0
     with tempfile.TemporaryDirectory(prefix='quad_composed_') as scratch:
         try:
             for spec in graph.nodes:
                 try:
-                    node_class = getattr(importlib.import_module(spec.module_path), 'NODE_CLASS')
+                    node_class = importlib.import_module(spec.module_path).NODE_CLASS
                 except AttributeError:
                     raise GraphError(f"node '{spec.name}': module {spec.module_path} has no "
                                      'NODE_CLASS to compose') from None
@@ -50,7 +54,11 @@ def main(argv: list[str] | None = None) -> int:
                                      f'{exc}') from exc
                 nodes.append(node)
                 executor.add_node(node)
-            executor.spin()
+                if spec.required and getattr(node, 'finished', None) is not None:
+                    jobs.append(node.finished)
+            # as in separate processes, a required node that finishes its job ends the graph
+            while not any(job.done() for job in jobs):
+                executor.spin_once(timeout_sec=SPIN_PERIOD_S)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except GraphError as exc:

@@ -7,7 +7,8 @@
 - Children are in their own session (a terminal's Ctrl-C reaches the launcher only, which stops
   them in order) and get SIGTERM from the kernel if the launcher itself dies (PR_SET_PDEATHSIG),
   so no child outlives it.
-- A required node that exits ends the launch: the others are stopped and the result names it.
+- A required node that exits ends the launch: the others are stopped and the result names it
+  (exit code 1, or 0 if that node finished cleanly with code 0).
 """
 from __future__ import annotations
 
@@ -191,6 +192,9 @@ class Launcher:
                 if code is None or child.name in exited:
                     continue
                 exited.add(child.name)
+                if child.required and code == 0:
+                    self._log(f'required node {child.name} finished')
+                    return LaunchResult(0, reason=f"required node '{child.name}' finished")
                 if child.required:
                     self._log(f'required node {child.name} exited with code {code}')
                     return LaunchResult(1, child.name, code,

@@ -61,16 +61,16 @@ class PlayerNode(Node):
         info = bag_info(bag)
         if info.truncated:
             self.get_logger().warn(f'{bag} is truncated: {info.truncation_detail}')
-        self._publishers = {}
+        self._playback = {}
         for topic in info.topics:
             if topics is not None and topic.name not in topics:
                 continue
-            self._publishers[topic.name] = self.create_publisher(
+            self._playback[topic.name] = self.create_publisher(
                 get_message_class(topic.type), topic.name,
                 playback_qos(topic.offered_qos_profiles, depth))
         self._clock_pub = (self.create_publisher(Clock, '/clock', QoSProfile(depth=10))
                            if self.publish_clock else None)
-        self._messages = read_raw(bag, list(self._publishers))
+        self._messages = read_raw(bag, list(self._playback))
         self._next = next(self._messages, None)
         self._first_ns = self._next.log_time_ns if self._next else 0
         self._start_wall: float | None = None
@@ -86,7 +86,7 @@ class PlayerNode(Node):
             self.get_logger().warn('not every topic has its subscribers; playing anyway')
             return True
         return all(p.get_subscription_count() >= self.wait_for_subscribers
-                   for p in self._publishers.values())
+                   for p in self._playback.values())
 
     def _tick(self) -> None:
         if self.finished.done():
@@ -106,13 +106,13 @@ class PlayerNode(Node):
             if self._clock_pub is not None:
                 self._clock_pub.publish(Clock(clock=Time(
                     nanoseconds=self._next.log_time_ns).to_msg()))
-            self._publishers[self._next.topic].publish(self._next.data)
+            self._playback[self._next.topic].publish(self._next.data)
             self.published += 1
             burst += 1
             self._next = next(self._messages, None)
         if self._next is None:
             # one bounded wait at the end, so a process that exits next loses nothing in flight
-            for publisher in self._publishers.values():
+            for publisher in self._playback.values():
                 publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
             self.get_logger().info(f'played {self.published} messages')
             self.finished.set_result(self.published)

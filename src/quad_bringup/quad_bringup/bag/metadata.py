@@ -123,7 +123,10 @@ def read_metadata_file(bag_dir: Path) -> dict[str, Any] | None:
     path = bag_dir / METADATA_FILE
     if not path.is_file():
         return None
-    data = yaml.safe_load(path.read_text(encoding='utf-8'))
+    try:
+        data = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except yaml.YAMLError as exc:
+        raise ValueError(f'{path} is not valid YAML: {exc}') from exc
     if not isinstance(data, dict) or 'rosbag2_bagfile_information' not in data:
         raise ValueError(f'{path} is not a rosbag2 metadata file')
     return data['rosbag2_bagfile_information']

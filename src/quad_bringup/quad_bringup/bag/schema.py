@@ -12,7 +12,7 @@ import json
 import os
 import re
 import sys
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 DELIMITER = '=' * 80 + '\n'
@@ -45,7 +45,7 @@ def _split(type_name: str) -> tuple[str, str, str]:
     return package, namespace or 'msg', name
 
 
-@lru_cache(maxsize=None)
+@cache
 def _definition_file(type_name: str, suffix: str) -> Path:
     package, namespace, name = _split(type_name)
     for prefix in _prefixes():
@@ -67,7 +67,7 @@ def _dependencies(text: str, package: str) -> list[str]:
     return sorted(deps)
 
 
-@lru_cache(maxsize=None)
+@cache
 def message_definition(type_name: str) -> str:
     """Return the complete ``ros2msg`` definition of ``type_name`` (``pkg/msg/Type``)."""
     seen: set[str] = set()
@@ -86,7 +86,7 @@ def message_definition(type_name: str) -> str:
     return append(type_name, _MAX_DEPTH)
 
 
-@lru_cache(maxsize=None)
+@cache
 def type_hash(type_name: str) -> str:
     """Return the ``RIHS01_...`` type description hash of ``type_name``, or '' if unknown."""
     try:

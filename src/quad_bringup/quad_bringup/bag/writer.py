@@ -35,7 +35,8 @@ class BagWriter:
         self.bag_dir.mkdir(parents=True, exist_ok=True)
         self.file_name = f'{self.bag_dir.resolve().name}_0.mcap'
         self._file = open(self.bag_dir / self.file_name, 'wb')
-        self._mcap = Writer(self._file, chunk_size=chunk_size, compression=COMPRESSION[compression])
+        self._mcap = Writer(self._file, chunk_size=chunk_size,
+                            compression=COMPRESSION[compression])
         self._mcap.start(profile=PROFILE, library=LIBRARY)
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}

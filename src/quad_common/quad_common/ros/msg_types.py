@@ -26,4 +26,5 @@ def get_message_class(type_name: str) -> Any:
     try:
         return getattr(module, name)
     except AttributeError:
-        raise ValueError(f'message type {type_name!r} not found in {package}.{namespace}') from None
+        raise ValueError(
+            f'message type {type_name!r} not found in {package}.{namespace}') from None

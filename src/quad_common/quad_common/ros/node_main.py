@@ -20,7 +20,8 @@ def run_node(node_factory: Callable[[], Any], description: str,
     """Parse non-ROS arguments (only ``--help``), then create the node and spin it.
 
     A node with a ``finished`` attribute (an rclpy Future) is spun until that future is done,
-    so a node with a bounded job ends its process by itself. Returns the process exit code: 0 after a clean shutdown, EXIT_STARTUP_FAILURE when the node
+    so a node with a bounded job ends its process by itself. Returns the process exit code:
+    0 after a clean shutdown, EXIT_STARTUP_FAILURE when the node
     could not be created (its error is printed on stderr, naming what was wrong).
     """
     import rclpy

@@ -1,0 +1,171 @@
+"""Helpers for tests: rclpy contexts, background processes, waiting on conditions."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+#: The project's own interpreter (never another venv's: ROS_NOTES pitfall 3).
+PYTHON = sys.executable
+
+
+def wait_until(predicate: Callable[[], Any], timeout_s: float, interval_s: float = 0.02,
+               what: str = 'condition') -> Any:
+    """Poll ``predicate`` until it returns something truthy; fail the test after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f'timed out after {timeout_s:g} s waiting for {what}')
+        time.sleep(interval_s)
+
+
+class RosHarness:
+    """One rclpy context and executor; nodes created with ``node()`` are destroyed at close."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.nodes: list[Any] = []
+
+    def node(self, name: str, node_class: Any = None, **kwargs: Any) -> Any:
+        """Create a node (an rclpy Node, or ``node_class``) in this context and executor."""
+        from rclpy.node import Node
+
+        node = (node_class or Node)(node_name=name, context=self.context, **kwargs)
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def spin_until(self, predicate: Callable[[], Any], timeout_s: float,
+                   what: str = 'condition') -> Any:
+        """Spin the executor until ``predicate`` holds; fail the test after ``timeout_s``."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            value = predicate()
+            if value:
+                return value
+            if time.monotonic() > deadline:
+                raise AssertionError(f'timed out after {timeout_s:g} s waiting for {what}')
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def close(self) -> None:
+        """Destroy every node, then the executor and the context (ROS_NOTES pitfall 7)."""
+        import rclpy
+
+        for node in reversed(self.nodes):
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.nodes.clear()
+        self.executor.shutdown()
+        rclpy.try_shutdown(context=self.context)
+
+
+class Proc:
+    """A background process whose output (stdout and stderr merged) is collected."""
+
+    def __init__(self, args: Sequence[str], cwd: str | os.PathLike[str] | None = None,
+                 env: dict[str, str] | None = None) -> None:
+        self.args = list(args)
+        self.process = subprocess.Popen(
+            self.args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, text=True, bufsize=1, cwd=cwd,
+            env={**os.environ, 'PYTHONUNBUFFERED': '1', **(env or {})}, errors='replace')
+        self.lines: list[str] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.process.stdout is not None
+        for line in self.process.stdout:
+            self.lines.append(line.rstrip('\n'))
+
+    @property
+    def pid(self) -> int:
+        """Process id."""
+        return self.process.pid
+
+    @property
+    def output(self) -> str:
+        """Everything printed so far."""
+        return '\n'.join(self.lines)
+
+    def wait(self, timeout_s: float) -> int:
+        """Wait for the process to end; fail the test (showing its output) after ``timeout_s``."""
+        try:
+            code = self.process.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f'{self.args} still running after {timeout_s:g} s; '
+                                 f'output:\n{self.output}') from None
+        self._reader.join(timeout=5)
+        return code
+
+    def signal(self, sig: int) -> None:
+        """Send a signal if the process still runs."""
+        if self.process.poll() is None:
+            self.process.send_signal(sig)
+
+    def stop(self) -> None:
+        """SIGINT, then SIGKILL after 10 s."""
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+            try:
+                self.process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        self._reader.join(timeout=5)
+
+
+class ProcessGroup:
+    """Processes started by one test."""
+
+    def __init__(self) -> None:
+        self.procs: list[Proc] = []
+
+    def start(self, args: Sequence[str], **kwargs: Any) -> Proc:
+        """Start a process (see Proc)."""
+        proc = Proc(args, **kwargs)
+        self.procs.append(proc)
+        return proc
+
+    def python(self, *args: str, **kwargs: Any) -> Proc:
+        """Start ``python ARGS...`` with the project's interpreter."""
+        return self.start([PYTHON, *args], **kwargs)
+
+    def quad(self, *args: str, **kwargs: Any) -> Proc:
+        """Start the ``quad`` command."""
+        return self.python('-m', 'quad_bringup.cli', *args, **kwargs)
+
+    def close(self) -> None:
+        """Stop every process still running."""
+        for proc in reversed(self.procs):
+            proc.stop()
+
+
+def run_quad(*args: str, timeout_s: float = 60.0, cwd: str | os.PathLike[str] | None = None,
+             ) -> subprocess.CompletedProcess:
+    """Run ``quad ARGS`` to completion and return its result (text stdout and stderr)."""
+    return subprocess.run([PYTHON, '-m', 'quad_bringup.cli', *args], capture_output=True,
+                          text=True, timeout=timeout_s, cwd=cwd, stdin=subprocess.DEVNULL)
+
+
+def process_alive(pid: int) -> bool:
+    """True if ``pid`` is a live (not zombie) process."""
+    try:
+        state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError, IndexError):
+        return False
+    return state != 'Z'
