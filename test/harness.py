@@ -15,9 +15,9 @@ from typing import Any
 PYTHON = sys.executable
 
 
-def wait_until(predicate: Callable[[], Any], timeout_s: float, interval_s: float = 0.02,
-               what: str = 'condition') -> Any:
-    """Poll ``predicate`` until it returns something truthy; fail the test after ``timeout_s``."""
+def poll(predicate: Callable[[], Any], timeout_s: float, step: Callable[[], None],
+         what: str) -> Any:
+    """Call ``step`` until ``predicate`` returns something truthy; fail after ``timeout_s``."""
     deadline = time.monotonic() + timeout_s
     while True:
         value = predicate()
@@ -25,7 +25,13 @@ def wait_until(predicate: Callable[[], Any], timeout_s: float, interval_s: float
             return value
         if time.monotonic() > deadline:
             raise AssertionError(f'timed out after {timeout_s:g} s waiting for {what}')
-        time.sleep(interval_s)
+        step()
+
+
+def wait_until(predicate: Callable[[], Any], timeout_s: float, interval_s: float = 0.02,
+               what: str = 'condition') -> Any:
+    """Poll ``predicate`` until it returns something truthy; fail the test after ``timeout_s``."""
+    return poll(predicate, timeout_s, lambda: time.sleep(interval_s), what)
 
 
 class RosHarness:
@@ -52,14 +58,7 @@ class RosHarness:
     def spin_until(self, predicate: Callable[[], Any], timeout_s: float,
                    what: str = 'condition') -> Any:
         """Spin the executor until ``predicate`` holds; fail the test after ``timeout_s``."""
-        deadline = time.monotonic() + timeout_s
-        while True:
-            value = predicate()
-            if value:
-                return value
-            if time.monotonic() > deadline:
-                raise AssertionError(f'timed out after {timeout_s:g} s waiting for {what}')
-            self.executor.spin_once(timeout_sec=0.01)
+        return poll(predicate, timeout_s, lambda: self.executor.spin_once(timeout_sec=0.01), what)
 
     def close(self) -> None:
         """Destroy every node, then the executor and the context (ROS_NOTES pitfall 7)."""

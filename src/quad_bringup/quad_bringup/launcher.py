@@ -114,10 +114,14 @@ class Launcher:
 
     # -- processes ----------------------------------------------------------------------------
     def _pump(self, name: str, stream: IO[str]) -> None:
+        # keep draining even when our own output is gone (a closed pipe), or the child blocks
         for line in stream:
             with self._out_lock:
-                self.out.write(f'[{name}] {line.rstrip()}\n')
-                self.out.flush()
+                try:
+                    self.out.write(f'[{name}] {line.rstrip()}\n')
+                    self.out.flush()
+                except (BrokenPipeError, ValueError, OSError):
+                    pass
         stream.close()
 
     def _spawn(self, name: str, command: list[str], required: bool) -> Child:

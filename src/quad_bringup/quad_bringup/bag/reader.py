@@ -139,7 +139,9 @@ class _Scan:
                 elif isinstance(record, Channel):
                     self.channels[record.id] = record
                 elif isinstance(record, Message):
-                    channel = self.channels[record.channel_id]
+                    channel = self.channels.get(record.channel_id)
+                    if channel is None:
+                        continue  # a message before its channel: not valid MCAP, skipped
                     schema = self.schemas.get(channel.schema_id)
                     yield RawMessage(channel.topic, schema.name if schema else '', record.data,
                                      record.log_time, record.publish_time, record.sequence)
