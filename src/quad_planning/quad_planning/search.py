@@ -70,6 +70,20 @@ class SearchResult:
         return self.cost / COST_SCALE if self.found else math.inf
 
 
+class _MoveSets(dict):
+    """``sets[bits]``: the (flat offset, cost) pairs of the moves in a mask, made on first use
+    (a search then loops over allowed moves only)."""
+
+    def __init__(self, moves: tuple[tuple[int, int, int], ...]) -> None:
+        super().__init__()
+        self.moves = moves
+
+    def __missing__(self, bits: int) -> tuple[tuple[int, int], ...]:
+        value = tuple((d, c) for bit, d, c in self.moves if bits & bit)
+        self[bits] = value
+        return value
+
+
 class GridGraph:
     """Moves, costs, heuristics and per-state move masks of a grid, in padded flat indices.
 
@@ -101,6 +115,8 @@ class GridGraph:
         """(mask bit, flat offset, cost) of each move."""
         self.vectors = tuple(vectors)
         """The moves as cell steps, e.g. (1, -1)."""
+        self.move_sets = _MoveSets(self.moves)
+        """Allowed (offset, cost) pairs per mask value."""
         self.isotropic = bool(np.all(grid.cell_size == grid.cell_size[0]))
         self._axis_cost = {sum(1 for x in d if x): c
                            for d, (_, _, c) in zip(vectors, moves, strict=True)}
@@ -235,14 +251,11 @@ class GridGraph:
 
     def best_successor(self, s: int, g: array) -> tuple[int, int]:
         """(min over allowed moves of cost + g, that successor) of state ``s``; INF if none."""
-        m = self.mask[s]
         best, arg = INF, -1
-        if m:
-            for bit, d, c in self.moves:
-                if m & bit:
-                    value = c + g[s + d]
-                    if value < best:
-                        best, arg = value, s + d
+        for d, c in self.move_sets[self.mask[s]]:
+            value = c + g[s + d]
+            if value < best:
+                best, arg = value, s + d
         return best, arg
 
     def path_cells(self, flat_path: list[int]) -> np.ndarray:
@@ -322,20 +335,21 @@ class AStar(GridPlanner):
 
     def _search(self, start: int, goal: int, stats: SearchStats) -> tuple[bool, list[int], int]:
         graph = self.graph
-        mask, moves, size = graph.mask, graph.moves, graph.size
+        mask, move_sets, size = graph.mask, graph.move_sets, graph.size
         if self._table_goal != goal:  # the goal stays while the start moves: build it once
             self._table, self._table_goal = graph.heuristic_table(goal), goal
         h = self._table.__getitem__
         g = array('q', [INF]) * size
         closed = bytearray(size)
-        span = 1 << size.bit_length()
+        shift = size.bit_length()
+        low = (1 << shift) - 1
         g[start] = 0
-        heap = [(h(start) * _SPAN + _SPAN - 1) * span + start]
+        heap = [((h(start) * _SPAN + _SPAN - 1) << shift) | start]
         push, pop = heapq.heappush, heapq.heappop
         expansions, allocations, pushes = 0, 1, 1
         found = False
         while heap:
-            u = pop(heap) % span
+            u = pop(heap) & low
             if closed[u]:
                 continue
             if u == goal:
@@ -344,10 +358,7 @@ class AStar(GridPlanner):
             closed[u] = 1
             expansions += 1
             gu = g[u]
-            m = mask[u]
-            for bit, d, c in moves:
-                if not m & bit:
-                    continue
+            for d, c in move_sets[mask[u]]:
                 v = u + d
                 nv = gu + c
                 gv = g[v]
@@ -355,7 +366,7 @@ class AStar(GridPlanner):
                     if gv == INF:
                         allocations += 1
                     g[v] = nv
-                    push(heap, ((nv + h(v)) * _SPAN + _SPAN - 1 - nv) * span + v)
+                    push(heap, (((nv + h(v)) * _SPAN + _SPAN - 1 - nv) << shift) | v)
                     pushes += 1
         stats.expansions, stats.allocations, stats.pushes = expansions, allocations, pushes
         if not found:
@@ -364,9 +375,9 @@ class AStar(GridPlanner):
         # symmetric, so the mask of u tells which of its neighbours reach it)
         path, u = [goal], goal
         while u != start:
-            gu, m = g[u], mask[u]
-            for bit, d, c in moves:
-                if m & bit and g[u + d] + c == gu and closed[u + d]:
+            gu = g[u]
+            for d, c in move_sets[mask[u]]:
+                if g[u + d] + c == gu and closed[u + d]:
                     u += d
                     break
             path.append(u)
@@ -388,7 +399,7 @@ class DStarLite(GridPlanner):
         self.key_km = array('q', [-1]) * size  # km when that key was computed
         self.seen = bytearray(size)
         self.heap: list[int] = []
-        self.span = 1 << size.bit_length()
+        self.shift = size.bit_length()  # heap entries: key << shift | state
         self.km = 0
         self.last = -1
         self._h = None
@@ -407,16 +418,16 @@ class DStarLite(GridPlanner):
             k = self._calc(u)
             self.key[u] = k
             self.key_km[u] = self.km
-            heapq.heappush(self.heap, k * self.span + u)
+            heapq.heappush(self.heap, (k << self.shift) | u)
             self._stats.pushes += 1
         else:
             self.key[u] = -1
 
     def _compute_shortest_path(self) -> None:
         """Koenig and Likhachev's ComputeShortestPath (optimized), locals for speed."""
-        g, rhs, key, key_km, heap, span = (self.g, self.rhs, self.key, self.key_km, self.heap,
-                                           self.span)
-        mask, moves, goal = self.graph.mask, self.graph.moves, self.goal
+        g, rhs, key, key_km, heap = self.g, self.rhs, self.key, self.key_km, self.heap
+        shift, low = self.shift, (1 << self.shift) - 1
+        mask, move_sets, goal = self.graph.mask, self.graph.move_sets, self.goal
         best_successor, update_vertex = self.graph.best_successor, self._update_vertex
         start, km, h, seen = self.start, self.km, self._h, self.seen
         pop, push = heapq.heappop, heapq.heappush
@@ -430,63 +441,61 @@ class DStarLite(GridPlanner):
         # The start's key, refreshed when its rhs falls; checked again before stopping.
         k_start = start_key()
         while heap:
-            k_old, u = divmod(heap[0], span)
+            top = pop(heap)
+            u = top & low
+            k_old = top >> shift
             if key[u] != k_old:
-                pop(heap)  # stale entry
-                continue
+                continue  # stale entry
             if k_old >= k_start and rhs[start] <= g[start]:
                 k_start = start_key()
                 if k_old >= k_start:
+                    push(heap, top)  # still inconsistent: it stays queued
                     break
-            pop(heap)
             gu, ru = g[u], rhs[u]
-            if key_km[u] != km:  # keyed before the start last moved: the key may be low
+            if km and key_km[u] != km:  # keyed before the start last moved: may be low
                 mu = gu if gu < ru else ru
                 k_new = (mu + h(u) + km) * _SPAN + mu
                 if k_old < k_new:
                     key[u], key_km[u] = k_new, km
-                    push(heap, k_new * span + u)
+                    push(heap, (k_new << shift) | u)
                     pushes += 1
                     continue
             expansions += 1
             if gu > ru:  # overconsistent: settle u, relax its predecessors
                 g[u] = ru
                 key[u] = -1
-                bits = mask[u]
-                for bit, d, c in moves:
-                    if bits & bit:
-                        s = u + d
-                        value = c + ru
-                        rs = rhs[s]
-                        if value < rs:  # never the goal: its rhs is 0
-                            if rs == INF and not seen[s]:
-                                seen[s] = 1
-                                allocations += 1
-                            rhs[s] = value
-                            if s == start:
-                                k_start = start_key()
-                            gs = g[s]
-                            if gs != value:
-                                m = gs if gs < value else value
-                                ks = (m + h(s) + km) * _SPAN + m
-                                key[s] = ks
-                                key_km[s] = km
-                                push(heap, ks * span + s)
-                                pushes += 1
-                            else:
-                                key[s] = -1
+                for d, c in move_sets[mask[u]]:
+                    s = u + d
+                    value = c + ru
+                    rs = rhs[s]
+                    if value < rs:  # never the goal: its rhs is 0
+                        if rs == INF and not seen[s]:
+                            seen[s] = 1
+                            allocations += 1
+                        rhs[s] = value
+                        if s == start:
+                            k_start = start_key()
+                        gs = g[s]
+                        if gs != value:
+                            m = gs if gs < value else value
+                            ks = (m + h(s) + km) * _SPAN + m
+                            key[s] = ks
+                            key_km[s] = km
+                            push(heap, (ks << shift) | s)
+                            pushes += 1
+                        else:
+                            key[s] = -1
             else:  # underconsistent: raise u, recompute what depended on it
                 g[u] = INF
                 update_vertex(u)
-                bits = mask[u]  # none for an occupied u: repaired when it changed
-                for bit, d, c in moves:
-                    if bits & bit:
-                        s = u + d
-                        if s != goal and rhs[s] == c + gu:
-                            rhs[s] = best_successor(s, g)[0]
-                            update_vertex(s)
-                            if s == start:
-                                k_start = start_key()
+                # no moves from an occupied u: it was repaired when it changed
+                for d, c in move_sets[mask[u]]:
+                    s = u + d
+                    if s != goal and rhs[s] == c + gu:
+                        rhs[s] = best_successor(s, g)[0]
+                        update_vertex(s)
+                        if s == start:
+                            k_start = start_key()
         stats = self._stats
         stats.expansions += expansions
         stats.allocations += allocations
