@@ -12,17 +12,10 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-EXIT_OK = 0
-EXIT_ERROR = 1
-EXIT_BAD_INPUT = 2
-EXIT_FAILED = 3
+from quad_bringup.errors import EXIT_BAD_INPUT, EXIT_OK, UsageError
 
 # A value such as "-420,590,5" or "-3.5": argparse alone takes it for an option.
 _NEGATIVE_VALUE = re.compile(r'^-\d[\d.,eE+-]*$')
-
-
-class UsageError(Exception):
-    """Bad input from the user: printed as ``quad: error: ...`` with exit code 2."""
 
 
 def join_negative_values(argv: Sequence[str]) -> list[str]:
@@ -224,6 +217,11 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument('--wait-for-subscribers', type=int, default=0, metavar='N',
                       help='start once every topic has N subscribers (at most 10 s)')
     play.set_defaults(ros_handler=_cmd_bag_play)
+
+    from quad_bringup import bench_command, plan_command, world_command
+    plan_command.register(sub)
+    bench_command.register(sub)
+    world_command.register(sub)
     return parser
 
 

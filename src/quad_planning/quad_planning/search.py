@@ -21,6 +21,7 @@ import math
 import time
 from array import array
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -257,6 +258,21 @@ class GridGraph:
             if value < best:
                 best, arg = value, s + d
         return best, arg
+
+    def to_csgraph(self) -> Any:
+        """The allowed moves as a scipy CSR matrix over flat states (for comparisons with
+        scipy.sparse.csgraph on exactly the same graph)."""
+        from scipy.sparse import csr_matrix
+
+        mask = self._mask_np.reshape(-1)
+        rows, cols, data = [], [], []
+        for bit, d, c in self.moves:
+            src = np.flatnonzero(mask & bit)
+            rows.append(src)
+            cols.append(src + d)
+            data.append(np.full(len(src), c, dtype=np.int64))
+        return csr_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
+                          shape=(self.size, self.size))
 
     def path_cells(self, flat_path: list[int]) -> np.ndarray:
         """(K, ndim) cells of a list of flat indices."""

@@ -1,0 +1,210 @@
+"""``quad bench``: the planning benchmarks (``replan``: the thesis' Fig. VIII.12 and IV.4;
+``planners``: the speed and memory targets), as JSON and PNG plots."""
+from __future__ import annotations
+
+import argparse
+import resource
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quad_bringup.arguments import (
+    dumps_json,
+    load_map,
+    parse_ids,
+    parse_numbers,
+    parse_point,
+    split_world,
+    usage_error,
+)
+from quad_bringup.plan_command import add_planner_options, planner_config
+
+#: The default route across the built-in city: street crossings about 1.3 km of path apart.
+DEFAULT_START = '-400,-240,5'
+DEFAULT_GOAL = '400,560,5'
+
+
+class Progress:
+    """Progress lines on stderr when it is a terminal and --json was not asked for."""
+
+    def __init__(self, quiet: bool) -> None:
+        self.enabled = not quiet and sys.stderr.isatty()
+        self.t0 = time.perf_counter()
+
+    def __call__(self, text: str) -> None:
+        """Print one progress line."""
+        if self.enabled:
+            print(f'[{time.perf_counter() - self.t0:7.1f} s] {text}', file=sys.stderr,
+                  flush=True)
+
+
+def _crop(world: Any, lo: np.ndarray, hi: np.ndarray) -> Any:
+    """The boxes entirely inside the horizontal square [lo, hi] (ids kept)."""
+    inside = ((world.lower[:, :2] >= lo) & (world.upper[:, :2] <= hi)).all(axis=1)
+    return world.select(inside)
+
+
+def cmd_replan(args: argparse.Namespace) -> int:
+    """``quad bench replan``: A* against D* Lite when hidden buildings appear in flight."""
+    from quad_bringup.errors import EXIT_FAILED, EXIT_OK
+    from quad_bringup.plots import plot_grid_sizes, plot_replan_events
+    from quad_planning.experiments import event_table, replan_walk
+    from quad_planning.planner import PlanningError
+
+    progress = Progress(args.json)
+    if args.mode not in ('grid2d', 'grid3d'):
+        raise usage_error('quad bench replan compares grid searches: --mode grid2d or grid3d')
+    if not args.scan_radius > 0:
+        raise usage_error(f'--scan-radius must be > 0, got {args.scan_radius}')
+    start, goal = parse_point('--start', args.start), parse_point('--goal', args.goal)
+    path, world = load_map(args.map)
+    fraction = args.hide_fraction
+    ids = parse_ids('--hide-ids', args.hide_ids)
+    if not ids and fraction is None:
+        fraction = 0.1
+    _, hidden = split_world(world, ids, fraction, args.seed)
+    config = planner_config(args, 'dstar_lite')
+    progress(f'{path}: {len(world)} boxes, {len(hidden)} hidden, {config.mode}')
+    try:
+        walk = replan_walk(world, hidden, start, goal, config, args.scan_radius,
+                           progress=progress)
+    except PlanningError as exc:
+        raise usage_error(str(exc)) from exc
+    report: dict[str, Any] = {'map': str(path), 'walk': walk}
+    table = event_table(walk)
+    report['summary'] = _replan_summary(walk, table)
+    sizes = parse_numbers('--grid-sizes', args.grid_sizes,
+                          len(args.grid_sizes.split(','))) if args.grid_sizes else ()
+    sweep = []
+    for size in sizes or ():
+        lo = start[:2] - args.scan_radius
+        hi = lo + size
+        cropped = _crop(world, lo, hi)
+        corner_goal = np.array([hi[0] - args.scan_radius, hi[1] - args.scan_radius, goal[2]])
+        keep = np.isin(hidden, cropped.ids)
+        progress(f'grid size {size:g} m: {len(cropped)} boxes')
+        try:
+            sub = replan_walk(cropped, hidden[keep], start, corner_goal, config,
+                              args.scan_radius)
+        except PlanningError as exc:
+            sweep.append({'size_m': size, 'error': str(exc)})
+            continue
+        sub_table = event_table(sub)
+        sweep.append({
+            'size_m': size, 'cells': int(np.prod(sub['grid_shape'])), 'events': len(sub['events']),
+            'mean': {a: {k: float(np.mean(v[k])) if v[k] else 0.0
+                         for k in ('expansions', 'allocations', 'time_s')}
+                     for a, v in sub_table.items()}})
+    if sweep:
+        report['grid_sizes'] = sweep
+    if args.plots:
+        out = Path(args.plots)
+        out.mkdir(parents=True, exist_ok=True)
+        files = [plot_replan_events(table, out / 'replan_events.png',
+                                    f'Replanning on {path.name}: {len(walk["events"])} events')]
+        valid = [s for s in sweep if 'mean' in s]
+        if valid:
+            files.append(plot_grid_sizes(valid, out / 'replan_grid_sizes.png',
+                                         'Replanning against grid size'))
+        report['plots'] = [str(f) for f in files]
+    if args.json:
+        print(dumps_json(report))
+    else:
+        _print_replan(report)
+    return EXIT_OK if walk['reached_goal'] else EXIT_FAILED
+
+
+def _replan_summary(walk: dict[str, Any], table: dict[str, Any]) -> dict[str, Any]:
+    summary: dict[str, Any] = {'events': len(walk['events']),
+                               'reached_goal': walk['reached_goal'],
+                               'costs_equal_every_event': all(e['costs_equal']
+                                                              for e in walk['events'])}
+    for algorithm, rows in table.items():
+        times = rows['time_s']
+        summary[algorithm] = {
+            'median_time_ms': round(statistics.median(times) * 1e3, 3) if times else None,
+            'p95_time_ms': round(float(np.percentile(times, 95)) * 1e3, 3) if times else None,
+            'max_time_ms': round(max(times) * 1e3, 3) if times else None,
+            'median_expansions': statistics.median(rows['expansions']) if times else None,
+            'total_expansions': int(sum(rows['expansions'])),
+            'total_allocations': int(sum(rows['allocations'])),
+        }
+    if len(table) == 2 and walk['events']:
+        a, b = walk['algorithms']
+        ratios = [ea / max(eb, 1) for ea, eb in zip(table[a]['expansions'],
+                                                     table[b]['expansions'], strict=True)]
+        summary[f'median_expansion_ratio_{a}_to_{b}'] = round(statistics.median(ratios), 4)
+    return summary
+
+
+def _print_replan(report: dict[str, Any]) -> None:
+    summary = report['summary']
+    print(f'{summary["events"]} replanning events; reached goal: {summary["reached_goal"]}; '
+          f'equal costs at every event: {summary["costs_equal_every_event"]}')
+    for algorithm in report['walk']['algorithms']:
+        s = summary[algorithm]
+        print(f'  {algorithm:<10} median {s["median_time_ms"]} ms, p95 {s["p95_time_ms"]} ms, '
+              f'median expansions {s["median_expansions"]}, total allocations '
+              f'{s["total_allocations"]}')
+    for key, value in summary.items():
+        if key.startswith('median_expansion_ratio'):
+            print(f'  {key}: {value}')
+    for plot in report.get('plots', []):
+        print(f'  plot: {plot}')
+
+
+def cmd_planners(args: argparse.Namespace) -> int:
+    """``quad bench planners``: the planning core's speed and memory targets, one JSON."""
+    from quad_bringup.errors import EXIT_OK
+    from quad_planning.benchmarks import planner_benchmarks
+
+    progress = Progress(args.json)
+    path, world = load_map(args.map)
+    start, goal = parse_point('--start', args.start), parse_point('--goal', args.goal)
+    report = planner_benchmarks(world, start, goal, progress=progress)
+    report['map'] = str(path)
+    report['peak_rss_mb'] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
+    if args.json:
+        print(dumps_json(report))
+    else:
+        print(dumps_json(report, indent=2))
+    return EXIT_OK
+
+
+def register(subparsers: Any) -> None:
+    """Add ``quad bench`` to the parser."""
+    bench = subparsers.add_parser('bench', help='planning benchmarks (JSON and plots)',
+                                  description='Benchmarks that print JSON with --json.')
+    verbs = bench.add_subparsers(dest='bench_command', metavar='VERB', required=True)
+
+    replan = verbs.add_parser(
+        'replan', help='A* against D* Lite as hidden buildings are discovered',
+        description='The vehicle walks its path; hidden buildings within the scan radius are '
+                    'revealed; D* Lite repairs and A* plans from scratch at every event. '
+                    'Exit 3 if the walk does not reach the goal.')
+    replan.add_argument('--start', default=DEFAULT_START, metavar='E,N,U')
+    replan.add_argument('--goal', default=DEFAULT_GOAL, metavar='E,N,U')
+    add_planner_options(replan)
+    replan.add_argument('--hide-fraction', type=float, metavar='F',
+                        help='hide this fraction of the buildings, chosen with --seed '
+                             '(default 0.1 when no --hide-ids)')
+    replan.add_argument('--scan-radius', type=float, default=30.0, metavar='M',
+                        help='buildings this close are revealed [m] (default 30)')
+    replan.add_argument('--grid-sizes', metavar='M,M,...',
+                        help='also sweep square crops of these sides [m] (Fig. IV.4)')
+    replan.add_argument('--plots', metavar='DIR', help='write PNG plots into DIR')
+    replan.add_argument('--json', action='store_true', help='print one JSON document')
+    replan.set_defaults(handler=cmd_replan)
+
+    planners = verbs.add_parser(
+        'planners', help='speed and memory of the planners on a city (the targets)',
+        description='Initial plans (D* Lite, A*, scipy Dijkstra), repairs, 3D, roadmap.')
+    planners.add_argument('--map', metavar='CSV', default=None)
+    planners.add_argument('--start', default=DEFAULT_START, metavar='E,N,U')
+    planners.add_argument('--goal', default=DEFAULT_GOAL, metavar='E,N,U')
+    planners.add_argument('--json', action='store_true', help='print one JSON document')
+    planners.set_defaults(handler=cmd_planners)
