@@ -89,8 +89,8 @@ def test_generate_to_stdout_with_options(capsys):
 
 
 @pytest.mark.parametrize('argv, fragment', [
-    (['--size-m', '400'], '--size-m must be two numbers'),
-    (['--size-m', '400,x'], '--size-m must be two numbers'),
+    (['--size-m', '400'], '--size-m must be 2 numbers "E,N"'),
+    (['--size-m', '400,x'], '--size-m must be 2 numbers "E,N"'),
     (['--size-m', '400.5,300'], 'CityConfig.size_m must be whole metres'),
     (['--sw-corner-m=10,10'], 'leaves the origin outside the city'),
     (['--street-width-m', '0'], 'CityConfig.street_width_m must be > 0'),

@@ -108,6 +108,12 @@ class World:
             inside[start:start + 256] = ((p >= lo) & (p <= hi)).all(axis=2).any(axis=1)
         return inside
 
+    def boxes_containing(self, point: np.ndarray, margin: float = 0.0) -> np.ndarray:
+        """Rows of the boxes that, grown by ``margin``, contain ``point`` [m; map ENU]."""
+        p = np.asarray(point, dtype=float).reshape(3)
+        return np.flatnonzero(((p >= self.lower - margin) & (p <= self.upper + margin))
+                              .all(axis=1))
+
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """Distance from each point [m; map ENU] to the nearest box (0 inside one) [m]."""
         points = np.asarray(points, dtype=float).reshape(-1, 3)

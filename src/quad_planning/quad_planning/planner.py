@@ -154,7 +154,7 @@ class CityPlanner:
             obstacles = self.world.select(self.world.upper[:, 2] + margin > grid.altitude_m)
         for m, phrase in ((0.0, 'inside building'), (margin, 'within the safety margin of '
                                                             f'{margin:g} m of building')):
-            hit = np.flatnonzero(obstacles.contains(p, m)) if len(obstacles) else []
+            hit = obstacles.boxes_containing(p, m)
             if len(hit):
                 raise PlanningError(f'{where} is {phrase} {int(obstacles.ids[hit[0]])}')
         if self.grid is not None and self.grid.is_occupied(self.grid.world_to_cell(p)):
