@@ -52,8 +52,8 @@ def cmd_replan(args: argparse.Namespace) -> int:
     """``quad bench replan``: A* against D* Lite when hidden buildings appear in flight."""
     from quad_bringup.errors import EXIT_FAILED, EXIT_OK
     from quad_bringup.plots import plot_grid_sizes, plot_replan_events
-    from quad_planning.experiments import event_table, replan_walk
-    from quad_planning.planner import PlanningError
+    from quad_planning.experiments import buildings_near_route, event_table, replan_walk
+    from quad_planning.planner import CityPlanner, PlanningError
 
     progress = Progress(args.json)
     if args.mode not in ('grid2d', 'grid3d'):
@@ -62,12 +62,18 @@ def cmd_replan(args: argparse.Namespace) -> int:
         raise usage_error(f'--scan-radius must be > 0, got {args.scan_radius}')
     start, goal = parse_point('--start', args.start), parse_point('--goal', args.goal)
     path, world = load_map(args.map)
-    fraction = args.hide_fraction
     ids = parse_ids('--hide-ids', args.hide_ids)
-    if not ids and fraction is None:
-        fraction = 0.1
-    _, hidden = split_world(world, ids, fraction, args.seed)
+    _, hidden = split_world(world, ids, args.hide_fraction, args.seed)
     config = planner_config(args, 'dstar_lite')
+    if args.hide_near_route:
+        try:
+            route = CityPlanner(world, config).plan(start, goal)
+        except PlanningError as exc:
+            raise usage_error(str(exc)) from exc
+        if route.found:  # the buildings the true optimal route passes closest to
+            near = buildings_near_route(world, route.path, args.hide_near_route,
+                                        config.grid.altitude_m - config.grid.margin_m)
+            hidden = np.union1d(hidden, near)
     progress(f'{path}: {len(world)} boxes, {len(hidden)} hidden, {config.mode}')
     try:
         walk = replan_walk(world, hidden, start, goal, config, args.scan_radius,
@@ -84,7 +90,9 @@ def cmd_replan(args: argparse.Namespace) -> int:
         lo = start[:2] - args.scan_radius
         hi = lo + size
         cropped = _crop(world, lo, hi)
-        corner_goal = np.array([hi[0] - args.scan_radius, hi[1] - args.scan_radius, goal[2]])
+        # the free cell nearest to the crop's far corner (inside it by the scan radius)
+        corner_goal = CityPlanner(cropped, config).nearest_free(
+            np.array([hi[0] - args.scan_radius, hi[1] - args.scan_radius, goal[2]]))
         keep = np.isin(hidden, cropped.ids)
         progress(f'grid size {size:g} m: {len(cropped)} boxes')
         try:
@@ -190,8 +198,10 @@ def register(subparsers: Any) -> None:
     replan.add_argument('--goal', default=DEFAULT_GOAL, metavar='E,N,U')
     add_planner_options(replan)
     replan.add_argument('--hide-fraction', type=float, metavar='F',
-                        help='hide this fraction of the buildings, chosen with --seed '
-                             '(default 0.1 when no --hide-ids)')
+                        help='hide this fraction of the buildings, chosen with --seed')
+    replan.add_argument('--hide-near-route', type=int, default=20, metavar='N',
+                        help='also hide the N buildings nearest the optimal route on the full '
+                             'map, so discoveries happen on the way (default 20; 0: none)')
     replan.add_argument('--scan-radius', type=float, default=30.0, metavar='M',
                         help='buildings this close are revealed [m] (default 30)')
     replan.add_argument('--grid-sizes', metavar='M,M,...',

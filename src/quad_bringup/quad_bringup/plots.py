@@ -24,6 +24,7 @@ def plot_replan_events(table: dict[str, dict[str, list[float]]], path: Path,
             ax.plot(x, np.cumsum(rows[key]), marker='o', ms=3, color=COLORS.get(algorithm),
                     label=LABELS.get(algorithm, algorithm))
     for ax, key in zip(axes, ('expansions', 'allocations'), strict=True):
+        ax.set_yscale('symlog', linthresh=10)  # both curves visible, zero included
         ax.set_xlabel('buildings discovered')
         ax.set_ylabel(f'cumulative {key} over replans')
         ax.grid(alpha=0.3)
@@ -46,6 +47,7 @@ def plot_grid_sizes(sizes: list[dict[str, Any]], path: Path, title: str) -> Path
                     marker='o', color=COLORS.get(algorithm),
                     label=LABELS.get(algorithm, algorithm))
     for ax, key in zip(axes, ('expansions', 'allocations'), strict=True):
+        ax.set_yscale('symlog', linthresh=10)
         ax.set_xlabel('grid cells')
         ax.set_ylabel(f'mean {key} per replan')
         ax.grid(alpha=0.3)

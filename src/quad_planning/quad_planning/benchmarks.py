@@ -1,8 +1,8 @@
 """The planning core's speed and memory targets, measured in one run (ROS-free).
 
 Everything on one city, one route: the 1 m 2D grid (initial plans of D* Lite and A*, scipy's
-C Dijkstra over the very same graph as a yardstick, repairs along a walk with hidden
-buildings), the 2 m 3D voxel grid, and the probabilistic roadmap against the grid optimum.
+C Dijkstra over the very same graph as a yardstick, repairs along a walk with the buildings
+nearest the route hidden), the 2 m 3D voxel grid, and the roadmap against the grid optimum.
 """
 from __future__ import annotations
 
@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from quad_common.world import World, hide_buildings
-from quad_planning.experiments import event_table, replan_walk
+from quad_common.world import World
+from quad_planning.experiments import buildings_near_route, event_table, replan_walk
 from quad_planning.grid import GridConfig
 from quad_planning.planner import CityPlanner, PlannerConfig
 
@@ -27,7 +27,7 @@ def _rss_mb() -> float:
 
 def planner_benchmarks(world: World, start: np.ndarray, goal: np.ndarray,
                        progress: Callable[[str], None] | None = None,
-                       hide_fraction: float = 0.1, scan_radius_m: float = 30.0,
+                       hide_near_route: int = 20, scan_radius_m: float = 30.0,
                        repeats: int = 3) -> dict[str, Any]:
     """Measure the targets of the planning core; see the module docstring."""
     from scipy.sparse.csgraph import dijkstra
@@ -68,8 +68,10 @@ def planner_benchmarks(world: World, start: np.ndarray, goal: np.ndarray,
     out['peak_rss_mb_after_grid2d'] = round(_rss_mb(), 1)
     say(f'scipy dijkstra {dijkstra_s:.3f} s')
 
-    # -- repairs along a walk with hidden buildings -------------------------------------------
-    _, hidden = hide_buildings(world, fraction=hide_fraction, seed=0)
+    # -- repairs along a walk: the buildings nearest the optimal route are missing -------------
+    route = CityPlanner(world, base).plan(start, goal).path
+    hidden = buildings_near_route(world, route, hide_near_route,
+                                  base.grid.altitude_m - base.grid.margin_m)
     walk = replan_walk(world, hidden, start, goal, base, scan_radius_m, progress=say)
     table = event_table(walk)
     ratios = [d / max(a, 1) for d, a in zip(table['dstar_lite']['expansions'],

@@ -25,6 +25,27 @@ def boxes_within(world: World, point: np.ndarray, radius_m: float) -> np.ndarray
     return np.flatnonzero((gap ** 2).sum(axis=1) <= radius_m ** 2)
 
 
+def buildings_near_route(world: World, route: np.ndarray, count: int,
+                         min_height_m: float = 0.0) -> np.ndarray:
+    """Ids of the ``count`` buildings (roof above ``min_height_m``) nearest to a route
+    [m; map ENU, shape (K, 3)], nearest first: hiding them puts discoveries on the way."""
+    route = np.asarray(route, dtype=float).reshape(-1, 3)
+    rows = np.flatnonzero(world.upper[:, 2] > min_height_m)
+    if not len(rows) or not len(route) or count <= 0:
+        return np.zeros(0, dtype=np.int64)
+    # dense enough: a point every metre along the route
+    steps = [np.linspace(a, b, max(int(np.linalg.norm(b - a)), 1) + 1)
+             for a, b in zip(route[:-1], route[1:], strict=True)]
+    points = np.vstack(steps)[:, :2] if steps else route[:, :2]
+    lo, hi = world.lower[rows, :2], world.upper[rows, :2]
+    best = np.full(len(rows), np.inf)
+    for start in range(0, len(points), 256):
+        p = points[start:start + 256, None, :]
+        gap = np.maximum(lo - p, 0.0) + np.maximum(p - hi, 0.0)
+        best = np.minimum(best, np.sqrt((gap ** 2).sum(axis=2)).min(axis=0))
+    return world.ids[rows[np.argsort(best, kind='stable')[:count]]]
+
+
 def _summary(result: PlanResult) -> dict[str, Any]:
     return {'found': result.found, 'reason': result.reason,
             'expansions': result.expansions, 'allocations': result.allocations,

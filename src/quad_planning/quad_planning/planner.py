@@ -161,6 +161,19 @@ class CityPlanner:
             raise PlanningError(f'{where} is in an occupied cell of the planner\'s grid')
         return p
 
+    def nearest_free(self, point: np.ndarray) -> np.ndarray:
+        """The centre of the free grid cell nearest to ``point`` [m; map ENU] (grid modes), at
+        the point's height in 3D and the altitude in 2D."""
+        if self.grid is None:
+            raise PlanningError('nearest_free needs a grid mode')
+        p = self._flight_point(point)
+        free = np.argwhere(self.grid.cells == 0)
+        if not len(free):
+            raise PlanningError('the grid has no free cell')
+        centres = self.grid.cell_to_world(free)
+        best = centres[np.argmin(((centres - p[:self.grid.ndim]) ** 2).sum(axis=1))]
+        return np.array([*best[:2], best[2] if self.grid.ndim == 3 else p[2]])
+
     def plan(self, start: np.ndarray, goal: np.ndarray) -> PlanResult:
         """Plan from ``start`` to ``goal`` [m; map ENU]; PlanningError for a bad point."""
         t0 = time.perf_counter()

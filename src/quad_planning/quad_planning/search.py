@@ -211,7 +211,7 @@ class GridGraph:
             return float(math.ceil(COST_SCALE * length - 1e-9))
         return COST_SCALE * length
 
-    def heuristic_table(self, target: int) -> array:
+    def heuristic_table(self, target: int) -> memoryview:
         """``heuristic(target)`` for every state at once (numpy), as an array indexed by flat
         state: ``table.__getitem__`` is a much faster ``h`` than the Python function, worth
         its build time (milliseconds) for a whole search."""
@@ -225,11 +225,12 @@ class GridGraph:
             if ndim == 2:
                 lo, hi = np.minimum(delta[0], delta[1]), np.maximum(delta[0], delta[1])
                 table = c2 * lo + c1 * (hi - lo)
-            else:
-                ordered = np.sort(np.stack(np.broadcast_arrays(*delta)), axis=0)  # smallest first
+            else:  # smallest, middle and largest offset without sorting full arrays
                 c3 = self._axis_cost[3]
-                table = (c3 * ordered[0] + c2 * (ordered[1] - ordered[0])
-                         + c1 * (ordered[2] - ordered[1]))
+                small = np.minimum(np.minimum(delta[0], delta[1]), delta[2])
+                large = np.maximum(np.maximum(delta[0], delta[1]), delta[2])
+                middle = delta[0] + delta[1] + delta[2] - small - large
+                table = c3 * small + c2 * (middle - small) + c1 * (large - middle)
         elif self.connectivity == 4:
             table = self._axis_cost[1] * (delta[0] + delta[1])
         else:
@@ -239,8 +240,8 @@ class GridGraph:
             else:
                 table = np.floor(np.sqrt(sum((d * s) ** 2 for d, s in
                                              zip(delta, steps, strict=True))))
-        table = np.broadcast_to(table, shape).astype(np.int64)
-        return array('q', table.tobytes())
+        table = np.ascontiguousarray(np.broadcast_to(table, shape), dtype=np.int64)
+        return memoryview(table.reshape(-1))  # indexing gives Python ints, no copy
 
     def _coords(self, index: int) -> tuple[int, ...]:
         out = []
@@ -323,7 +324,7 @@ class AStar(GridPlanner):
     def __init__(self, grid: OccupancyGrid, connectivity: int | None = None) -> None:
         super().__init__(grid, connectivity)
         self._table_goal = -1
-        self._table: array | None = None
+        self._table: memoryview | None = None
 
     def plan(self, start: tuple[int, ...], goal: tuple[int, ...]) -> SearchResult:
         """Search from ``start`` to ``goal`` (cells)."""
@@ -496,7 +497,8 @@ class DStarLite(GridPlanner):
                             m = gs if gs < value else value
                             ks = (m + h(s) + km) * _SPAN + m
                             key[s] = ks
-                            key_km[s] = km
+                            if km:  # keys made at km = 0 need no mark: see the pop above
+                                key_km[s] = km
                             push(heap, (ks << shift) | s)
                             pushes += 1
                         else:
