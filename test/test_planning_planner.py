@@ -144,6 +144,21 @@ def test_grid_rasterization_follows_fcnd_create_grid():
     assert OccupancyGrid.for_world(low, config, three_d=False).cells.sum() == 0
 
 
+def test_grid_updates_return_only_the_cells_that_changed():
+    centres, halves = corner_posts(50)
+    grid = OccupancyGrid.for_world(World(centres, halves), CONFIG, three_d=False)
+    changed = grid.add_cells(np.array([[3, 4], [3, 4], [5, 5], [-1, 2], [999, 0]]))
+    assert sorted(map(tuple, changed)) == [(3, 4), (5, 5)]
+    assert grid.add_cells(np.array([[3, 4]])).shape == (0, 2)
+    # a point grown by the 2 m margin: the 5 x 5 cells around it, less (3, 4) and (5, 5)
+    p = grid.cell_to_world(np.array([[5, 5]]))[0]
+    changed = grid.add_points(np.array([[p[0], p[1], 6.0]]))
+    assert len(changed) == 23 and {(3, 4), (5, 5)}.isdisjoint(map(tuple, changed))
+    assert len(grid.add_points(np.array([[0.0, 0.0, 2.0]]))) == 0  # 2 + 2 m does not reach 5 m
+    voxels = OccupancyGrid.for_world(World(centres, halves), CONFIG, three_d=True)
+    assert voxels.cells[:, :, 0].all() and not voxels.cells[:, :, 1:].any()  # the floor
+
+
 def test_replan_walk_reveals_buildings_and_both_algorithms_agree():
     centres, halves = corner_posts(100)
     rng = np.random.default_rng(3)

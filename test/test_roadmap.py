@@ -202,8 +202,11 @@ def test_the_medial_path_keeps_to_the_middle_of_a_street():
     # the PRM hugs the street corners; the medial path keeps ~20 m (the half width) away
     assert prm.min_clearance_m < 10.0
     assert 18.0 <= medial.min_clearance_m <= 20.0 + 1e-9
-    in_street = (abs(medial.waypoints[:, 0]) < 90.0)
-    assert abs(medial.waypoints[in_street, 1]).max() < 1.0
+    # every point flown along the street, not only the (simplified) waypoints
+    dense = densify(medial.waypoints)
+    in_street = abs(dense[:, 0]) < 90.0
+    assert in_street.any() and abs(dense[in_street, 1]).max() < 1.0
+    assert len(medial.waypoints) < len(medial.raw_waypoints)
     assert medial.length_m > prm.length_m
 
 

@@ -162,6 +162,16 @@ class OccupancyGrid:
                 region[...] = 1
         return np.concatenate(changed)
 
+    def add_cells(self, cells: np.ndarray) -> np.ndarray:
+        """Mark cells occupied as given (no margin); out-of-grid cells are ignored. Returns
+        the cells that were free, shape (K, ndim), each once."""
+        cells = np.asarray(cells, dtype=np.int64).reshape(-1, self.ndim)
+        inside = ((cells >= 0) & (cells < np.array(self.shape))).all(axis=1)
+        cells = np.unique(cells[inside], axis=0)
+        free = cells[self.cells[tuple(cells.T)] == 0] if len(cells) else cells
+        self.cells[tuple(free.T)] = 1
+        return free
+
     def add_points(self, points: np.ndarray) -> np.ndarray:
         """Mark what a sensor found occupied: each point [m; map ENU] as a zero-size box (grown
         by the margin, and in 2D only if it reaches the altitude); return the newly occupied

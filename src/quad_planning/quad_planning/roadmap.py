@@ -108,8 +108,13 @@ class MedialConfig:
     then shortest: skeleton edges closer to the grown obstacles than the widest achievable
     narrowest passage minus this are left out before the shortest-path search (longer paths
     that avoid narrow gaps)."""
+    simplify_m: float = 1.0
+    """The skeleton path (hundreds of Voronoi vertices) is simplified (Douglas-Peucker) to
+    waypoints within this distance of it [m], kept only if every segment is still free; 0: the
+    raw path."""
 
     def __post_init__(self) -> None:
+        _check_finite('medial', 'simplify_m', self.simplify_m, 0.0, strict=False)
         _check_common('medial', self.altitude_m, self.margin_m, self.bounds_padding_m)
         _check_finite('medial', 'boundary_step_m', self.boundary_step_m, 0.0, strict=True)
         _check_int('medial', 'terminal_neighbors', self.terminal_neighbors, 1)
@@ -440,4 +445,15 @@ def plan_medial(world: World, start: np.ndarray | list[float], goal: np.ndarray 
     if not path:
         return _result('medial', obstacles, None, None, config.altitude_m, t0, len(xy), edges)
     route = xy[path]
-    return _result('medial', obstacles, route, route, config.altitude_m, t0, len(xy), edges)
+    return _result('medial', obstacles, route, _simplified(obstacles, route, config.simplify_m),
+                   config.altitude_m, t0, len(xy), edges)
+
+
+def _simplified(obstacles: _Obstacles, route: np.ndarray, tolerance_m: float) -> np.ndarray:
+    """Douglas-Peucker within ``tolerance_m`` of the route, if that stays collision-free."""
+    if tolerance_m <= 0 or len(route) < 3:
+        return route
+    simple = np.asarray(shapely.simplify(shapely.LineString(route), tolerance_m).coords)
+    if len(simple) >= 2 and _segments_free(obstacles, simple[:-1], simple[1:]).all():
+        return simple
+    return route
