@@ -156,7 +156,8 @@ def test_grid_updates_return_only_the_cells_that_changed():
     assert len(changed) == 23 and {(3, 4), (5, 5)}.isdisjoint(map(tuple, changed))
     assert len(grid.add_points(np.array([[0.0, 0.0, 2.0]]))) == 0  # 2 + 2 m does not reach 5 m
     voxels = OccupancyGrid.for_world(World(centres, halves), CONFIG, three_d=True)
-    assert voxels.cells[:, :, 0].all() and not voxels.cells[:, :, 1:].any()  # the floor
+    # the ground (below floor_m = 1 m) is occupied; above it, away from the posts, free
+    assert voxels.cells[:, :, 0].all() and not voxels.cells[40:60, 40:60, 1:].any()
 
 
 def test_replan_walk_reveals_buildings_and_both_algorithms_agree():
