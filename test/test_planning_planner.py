@@ -190,3 +190,45 @@ def test_boxes_within_uses_the_distance_to_the_box():
     world = World([[10, 0, 5]], [[2, 2, 5]])
     assert boxes_within(world, np.array([0.0, 0.0, 5.0]), 8.0).tolist() == [0]
     assert boxes_within(world, np.array([0.0, 0.0, 5.0]), 7.9).tolist() == []
+
+
+@pytest.mark.parametrize('algorithm', ['dstar_lite', 'astar'])
+def test_the_first_and_last_legs_from_the_true_points_are_clear(algorithm):
+    # margin 0; a post just beside the straight line from a start near its cell's corner
+    centres, halves = corner_posts(30)
+    centres.append([4.45, 0.45, 10])
+    halves.append([0.45, 0.45, 10])
+    world = World(centres, halves)
+    config = GridConfig(resolution_m=1.0, margin_m=0.0, altitude_m=5.0)
+    for start, goal in (([0.99, 0.01, 5], [10.5, 2.5, 5]), ([10.5, 2.5, 5], [0.99, 0.01, 5])):
+        planner = CityPlanner(world, PlannerConfig(algorithm=algorithm, grid=config))
+        result = planner.plan(start, goal)
+        assert np.allclose(result.waypoints[0], start) and np.allclose(result.waypoints[-1], goal)
+        for a, b in zip(result.waypoints[:-1], result.waypoints[1:], strict=True):
+            t = np.linspace(0, 1, 2000)[:, None]
+            assert not world.contains(a + t * (b - a), 0.0).any(), (a, b)
+
+
+def test_a_second_plan_and_boxes_added_before_planning():
+    centres, halves = corner_posts()
+    planner = CityPlanner(World(centres, halves), PlannerConfig(grid=CONFIG))
+    assert np.isclose(planner.plan([-40, 0, 5], [-20, 0, 5]).length_m, 20)
+    assert np.isclose(planner.plan([-40, 0, 5], [40, 0, 5]).length_m, 80)  # a new goal
+    planner.add_boxes([[-2, -58, 0]], [[2, 50, 20]])  # found before the next plan
+    result = planner.plan([-40, 0, 5], [40, 0, 5])
+    assert result.found and result.length_m > 100
+    truth = World(centres + [[0, -4, 10]], halves + [[2, 54, 10]])
+    dense_free(truth, result.waypoints, CONFIG.margin_m, 5.0)
+
+
+def test_the_3d_grid_never_plans_above_its_ceiling():
+    config = GridConfig(resolution_m=3.0, margin_m=2.0, ceiling_m=40.2)
+    result = CityPlanner(wall_world(height=35.0), PlannerConfig(mode='grid3d', grid=config)) \
+        .plan([-30, 0, 5], [30, 0, 5])
+    assert result.found and result.path[:, 2].max() <= 40.2
+
+
+def test_a_scan_radius_inside_the_margin_is_refused():
+    with pytest.raises(ValueError, match='must exceed the margin plus a cell diagonal'):
+        replan_walk(wall_world(), np.array([4]), np.array([-30.0, 0, 5]),
+                    np.array([30.0, 0, 5]), PlannerConfig(grid=CONFIG), scan_radius_m=3.0)

@@ -252,3 +252,37 @@ def test_repairs_near_the_vehicle_touch_far_fewer_states_than_a_fresh_search():
         ratios_allocated.append(result.stats.allocations / fresh.stats.allocations)
     assert np.median(ratios_expanded) < 0.25
     assert np.median(ratios_allocated) < 0.1
+
+
+@pytest.mark.parametrize('algorithm', ['astar', 'dstar_lite'])
+def test_a_second_plan_forgets_the_first_goal(algorithm):
+    grid = empty_grid((10, 10))
+    planner = make_planner(algorithm, grid)
+    assert planner.plan((0, 0), (9, 0)).cost == 9 * C1
+    assert planner.plan((0, 0), (9, 9)).cost == 9 * C2
+    assert planner.plan((0, 0), (2, 0)).cost == 2 * C1
+
+
+@pytest.mark.parametrize('algorithm', ['astar', 'dstar_lite'])
+def test_cells_changed_before_a_plan_are_respected(algorithm):
+    grid = empty_grid((12, 12))
+    planner = make_planner(algorithm, grid)
+    wall = np.array([(6, y) for y in range(0, 11)])
+    for c in wall:
+        grid.cells[tuple(c)] = 1
+    result = planner.plan((0, 0), (11, 0), wall)
+    assert result.cost == oracle_costs(grid, (11, 0), 8)[0, 0]
+    assert_valid_path(grid, result.cells, (0, 0), (11, 0))
+
+
+def test_changes_reported_while_the_start_is_off_the_grid_are_not_lost():
+    grid = empty_grid((12, 12))
+    dstar = DStarLite(grid)
+    assert dstar.plan((0, 5), (11, 5)).found
+    wall = np.array([(6, y) for y in range(0, 11)])
+    for c in wall:
+        grid.cells[tuple(c)] = 1
+    assert not dstar.replan((-1, 5), wall).found  # the vehicle is off the grid for a moment
+    back = dstar.replan((1, 5), np.zeros((0, 2), dtype=np.int64))
+    assert back.cost == AStar(grid).plan((1, 5), (11, 5)).cost
+    assert_valid_path(grid, back.cells, (1, 5), (11, 5))

@@ -71,14 +71,15 @@ def cmd_replan(args: argparse.Namespace) -> int:
         except PlanningError as exc:
             raise usage_error(str(exc)) from exc
         if route.found:  # the buildings the true optimal route passes closest to
-            near = buildings_near_route(world, route.path, args.hide_near_route,
-                                        config.grid.altitude_m - config.grid.margin_m)
+            lowest = (config.grid.altitude_m - config.grid.margin_m
+                      if config.mode == 'grid2d' else 0.0)  # 2D: only those that block
+            near = buildings_near_route(world, route.path, args.hide_near_route, lowest)
             hidden = np.union1d(hidden, near)
     progress(f'{path}: {len(world)} boxes, {len(hidden)} hidden, {config.mode}')
     try:
         walk = replan_walk(world, hidden, start, goal, config, args.scan_radius,
                            progress=progress)
-    except PlanningError as exc:
+    except ValueError as exc:  # PlanningError included: a bad point or scan radius
         raise usage_error(str(exc)) from exc
     report: dict[str, Any] = {'map': str(path), 'walk': walk}
     table = event_table(walk)
@@ -90,15 +91,15 @@ def cmd_replan(args: argparse.Namespace) -> int:
         lo = start[:2] - args.scan_radius
         hi = lo + size
         cropped = _crop(world, lo, hi)
-        # the free cell nearest to the crop's far corner (inside it by the scan radius)
-        corner_goal = CityPlanner(cropped, config).nearest_free(
-            np.array([hi[0] - args.scan_radius, hi[1] - args.scan_radius, goal[2]]))
         keep = np.isin(hidden, cropped.ids)
         progress(f'grid size {size:g} m: {len(cropped)} boxes')
         try:
+            # the free cell nearest to the crop's far corner (inside it by the scan radius)
+            corner_goal = CityPlanner(cropped, config).nearest_free(
+                np.array([hi[0] - args.scan_radius, hi[1] - args.scan_radius, goal[2]]))
             sub = replan_walk(cropped, hidden[keep], start, corner_goal, config,
                               args.scan_radius)
-        except PlanningError as exc:
+        except ValueError as exc:
             sweep.append({'size_m': size, 'error': str(exc)})
             continue
         sub_table = event_table(sub)

@@ -62,6 +62,11 @@ def replan_walk(true_world: World, hidden_ids: np.ndarray, start: np.ndarray, go
     """Walk from ``start`` to ``goal`` on the first algorithm's path, revealing hidden buildings
     within ``scan_radius_m``; every algorithm replans at every event. Returns a JSON-friendly
     dict with the initial plans and one entry per event."""
+    reach = config.grid.margin_m + config.grid.resolution_m * math.sqrt(3.0)
+    if not scan_radius_m > reach:
+        raise ValueError(f'scan radius {scan_radius_m:g} m must exceed the margin plus a cell '
+                         f'diagonal ({reach:.2f} m): the vehicle would walk into the margin of '
+                         'a building before seeing it')
     hidden = true_world.only(hidden_ids) if len(hidden_ids) else true_world.select(
         np.zeros(len(true_world), dtype=bool))
     planner_map = true_world.without(hidden_ids) if len(hidden_ids) else true_world
@@ -121,6 +126,8 @@ def replan_walk(true_world: World, hidden_ids: np.ndarray, start: np.ndarray, go
             out['reason'] = f'no path after event {event["event"]}: {results[lead].reason}'
             return out
         path, index = results[lead].path, 0
+    else:
+        out['reason'] = f'gave up after {max_steps} steps'
     return out
 
 

@@ -8,7 +8,8 @@ so searches need no bounds checks, and numpy views of it for vectorized work. Ce
 FCND ``create_grid`` semantics in 2D: a box is an obstacle when ``top + margin > altitude``, and
 it marks every cell that its footprint grown by the margin touches (boundaries included).
 In 3D a voxel is occupied when the box grown by the margin on every side (up included)
-touches it, and voxels at or below ``floor_m`` are occupied too (the ground).
+touches it, voxels centred at or below ``floor_m`` are occupied too (the ground), and the grid
+holds only whole voxels below ``ceiling_m``.
 """
 from __future__ import annotations
 
@@ -35,7 +36,8 @@ class GridConfig:
     ceiling_m: float = 40.0
     """Top of the 3D grid [m above ground]: the vehicle never plans above it."""
     floor_m: float = 1.0
-    """Voxels entirely at or below this height are occupied in 3D [m above ground]."""
+    """Voxels whose centre is at or below this height are occupied in 3D (the ground)
+    [m above ground]."""
 
     def __post_init__(self) -> None:
         for name in ('resolution_m', 'ceiling_m'):
@@ -95,10 +97,12 @@ class OccupancyGrid:
         origin_xy = np.floor(lo[:2] / res) * res
         size_xy = np.maximum(np.ceil((hi[:2] - origin_xy) / res).astype(int), 1)
         if three_d:
-            nz = max(int(math.ceil(config.ceiling_m / config.vertical_m)), 1)
+            # whole voxels below the ceiling only: nothing is planned above it
+            nz = max(int(math.floor(config.ceiling_m / config.vertical_m + 1e-9)), 1)
             grid = cls((*size_xy, nz), np.array([*origin_xy, 0.0]),
                        np.array([res, res, config.vertical_m]), config)
-            floor_cells = int(math.floor(config.floor_m / config.vertical_m + 1e-9))
+            # the ground: voxels whose centre is at or below floor_m
+            floor_cells = int(math.floor(config.floor_m / config.vertical_m + 0.5 + 1e-9))
             grid.cells[:, :, :floor_cells] = 1
         else:
             grid = cls(tuple(size_xy), origin_xy, np.array([res, res]), config)

@@ -16,7 +16,7 @@ import numpy as np
 
 from quad_common.world import World
 from quad_planning.grid import GridConfig, OccupancyGrid
-from quad_planning.pruning import path_length, prune_path
+from quad_planning.pruning import path_length, prune_path, segment_free
 from quad_planning.roadmap import MedialConfig, PrmConfig, plan_medial, plan_prm
 from quad_planning.search import ALGORITHMS, make_planner
 
@@ -137,11 +137,14 @@ class CityPlanner:
             raise PlanningError(f'{what} must be three finite numbers E,N,U, got {raw.tolist()}')
         p = self._flight_point(raw)
         lo, hi = self.world.bounds()
+        inside = lo[0] <= p[0] < hi[0] and lo[1] <= p[1] < hi[1]
         if self.grid is not None:
             lo = self.grid.origin[:2]
             hi = lo + np.array(self.grid.shape[:2]) * self.grid.cell_size[:2]
+            cell = self.grid.world_to_cell(p)  # decides, so rounding never disagrees
+            inside = self.grid.in_bounds(cell[:2] + (0,) * (self.grid.ndim - 2))
         where = f'{what} ({p[0]:g}, {p[1]:g}, {p[2]:g})'
-        if not (lo[0] <= p[0] < hi[0] and lo[1] <= p[1] < hi[1]):
+        if not inside:
             raise PlanningError(f'{where} is outside the map: east {lo[0]:g}..{hi[0]:g} m, '
                                 f'north {lo[1]:g}..{hi[1]:g} m')
         grid = self.config.grid
@@ -181,7 +184,9 @@ class CityPlanner:
         self.goal = g
         if self.search is None:
             return self._roadmap(s, g, t0)
-        result = self.search.plan(self.grid.world_to_cell(s), self.grid.world_to_cell(g))
+        changed, self._pending = self._pending, self._pending[:0]  # obstacles added before
+        result = self.search.plan(self.grid.world_to_cell(s), self.grid.world_to_cell(g),
+                                  changed)
         return self._grid_result(result, s, g, t0)
 
     def add_points(self, points: np.ndarray) -> np.ndarray:
@@ -213,7 +218,11 @@ class CityPlanner:
         if self.goal is None:
             raise PlanningError('replan before any plan: no goal')
         t0 = time.perf_counter()
-        p = self._flight_point(position)
+        raw = np.asarray(position, dtype=float).reshape(-1)
+        if raw.shape != (3,) or not np.isfinite(raw).all():
+            raise PlanningError(f'position must be three finite numbers E,N,U, got '
+                                f'{raw.tolist()}')
+        p = self._flight_point(raw)
         if self.search is None:
             return self._roadmap(p, self.goal, t0)
         changed, self._pending = self._pending, self._pending[:0]
@@ -240,13 +249,26 @@ class CityPlanner:
             return PlanResult(False, result.reason, _empty(), _empty(), math.inf, 0.0,
                               total_time_s=time.perf_counter() - t0, **common)
         pruned = prune_path(self.grid, result.cells)
-        path = self._to_world(result.cells)
-        waypoints = self._to_world(pruned)
-        # fly from the true start to the true goal, not from cell centres
-        path[0], path[-1] = start, goal
-        waypoints[0], waypoints[-1] = start, goal
+        # fly from the true start to the true goal, not from cell centres: each end joins the
+        # next waypoint directly only if that leg is clear too, else through its cell centre
+        # (a point inside its own free cell always reaches that centre)
+        inner = self._to_world(pruned)
+        points = [start, *inner[1:-1], goal]
+        if len(inner) >= 2:
+            if not self._clear(points[0], points[1]):
+                points.insert(1, inner[0])
+            if not self._clear(points[-2], points[-1]):
+                points.insert(len(points) - 1, inner[-1])
+        waypoints = np.vstack(points)
+        path = np.vstack([start, self._to_world(result.cells), goal])
         return PlanResult(True, '', waypoints, path, result.cost_m, path_length(waypoints),
                           total_time_s=time.perf_counter() - t0, **common)
+
+    def _clear(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """Line of sight on the grid between two points [m; map ENU]."""
+        grid = self.grid
+        return segment_free(grid, (a[:grid.ndim] - grid.origin) / grid.cell_size,
+                            (b[:grid.ndim] - grid.origin) / grid.cell_size)
 
     def _roadmap(self, start: np.ndarray, goal: np.ndarray, t0: float) -> PlanResult:
         grid = self.config.grid

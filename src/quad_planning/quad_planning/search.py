@@ -119,6 +119,10 @@ class GridGraph:
         self.move_sets = _MoveSets(self.moves)
         """Allowed (offset, cost) pairs per mask value."""
         self.isotropic = bool(np.all(grid.cell_size == grid.cell_size[0]))
+        # The rounded-down Euclidean heuristic (anisotropic 26-connected voxels) can break the
+        # triangle inequality by one unit: D* Lite then adds one to km per move, so stored keys
+        # stay lower bounds (floor(a) <= floor(b) + floor(c) + 1 when a <= b + c).
+        self.km_slack = int(grid.ndim == 3 and not self.isotropic and connectivity == 26)
         self._axis_cost = {sum(1 for x in d if x): c
                            for d, (_, _, c) in zip(vectors, moves, strict=True)}
         dtype = np.uint8 if len(moves) <= 8 else np.uint32
@@ -302,8 +306,10 @@ class GridPlanner:
             return f'{what} cell {cell} is occupied'
         return ''
 
-    def plan(self, start: tuple[int, ...], goal: tuple[int, ...]) -> SearchResult:
-        """First plan from ``start`` to ``goal`` (cells)."""
+    def plan(self, start: tuple[int, ...], goal: tuple[int, ...],
+             changed: np.ndarray | None = None) -> SearchResult:
+        """A new plan from ``start`` to ``goal`` (cells); ``changed`` cells (shape (K, ndim))
+        became occupied since the planner was made or last searched."""
         raise NotImplementedError
 
     def replan(self, start: tuple[int, ...], changed: np.ndarray) -> SearchResult:
@@ -326,13 +332,17 @@ class AStar(GridPlanner):
         self._table_goal = -1
         self._table: memoryview | None = None
 
-    def plan(self, start: tuple[int, ...], goal: tuple[int, ...]) -> SearchResult:
+    def plan(self, start: tuple[int, ...], goal: tuple[int, ...],
+             changed: np.ndarray | None = None) -> SearchResult:
         """Search from ``start`` to ``goal`` (cells)."""
+        if changed is None:
+            changed = np.zeros((0, self.grid.ndim), dtype=np.int64)
         reason = self._check(goal, 'goal')
         if reason:
+            self.graph.refresh(changed)
             return _failure(reason, self.grid.ndim)
         self.goal = self.grid.flat(goal)
-        return self.replan(start, np.zeros((0, self.grid.ndim), dtype=np.int64))
+        return self.replan(start, changed)
 
     def replan(self, start: tuple[int, ...], changed: np.ndarray) -> SearchResult:
         """Search from scratch from ``start``; ``changed`` cells only refresh the masks."""
@@ -409,6 +419,10 @@ class DStarLite(GridPlanner):
 
     def __init__(self, grid: OccupancyGrid, connectivity: int | None = None) -> None:
         super().__init__(grid, connectivity)
+        self._reset()
+
+    def _reset(self) -> None:
+        """Forget every search: a new plan starts from nothing."""
         size = self.graph.size
         self.g = array('q', [INF]) * size
         self.rhs = array('q', [INF]) * size
@@ -543,13 +557,34 @@ class DStarLite(GridPlanner):
             return _failure('no path', self.grid.ndim, self._stats)
         return SearchResult(True, self.graph.path_cells(path), cost, self._stats)
 
+    def _apply(self, changed: np.ndarray) -> None:
+        """Cells became occupied: refresh the move masks, then recompute rhs of every vertex
+        whose outgoing edges changed (the cells and their neighbours). Done at once, even when
+        no search follows, so later repairs stay exact."""
+        self.graph.refresh(changed)
+        rhs, goal = self.rhs, self.goal
+        offsets = [0] + [d for _, d, _ in self.graph.moves]
+        flats = {int(f) for f in np.ravel_multi_index(
+            (np.asarray(changed) + 1).T, self.grid.padded_shape)}
+        for u in {f + d for f in flats for d in offsets}:
+            if u == goal:
+                continue
+            rhs[u] = self.graph.best_successor(u, self.g)[0]  # INF when occupied
+            self._update_vertex(u)
+
     # -- the interface ------------------------------------------------------------------------
-    def plan(self, start: tuple[int, ...], goal: tuple[int, ...]) -> SearchResult:
+    def plan(self, start: tuple[int, ...], goal: tuple[int, ...],
+             changed: np.ndarray | None = None) -> SearchResult:
         """Initialize on ``goal`` and search back to ``start`` (cells)."""
         t0 = time.perf_counter()
+        if changed is not None and len(changed):
+            self.graph.refresh(changed)
+        if self.goal >= 0:
+            self._reset()  # a second plan: the old goal must not act as one
         reason = self._check(start, 'start') or self._check(goal, 'goal')
         self._stats = SearchStats()
         if reason:
+            self.goal = -1
             return _failure(reason, self.grid.ndim)
         self.start, self.goal = self.grid.flat(start), self.grid.flat(goal)
         self.last = self.start
@@ -565,26 +600,15 @@ class DStarLite(GridPlanner):
         self._stats = SearchStats(changed_cells=len(changed))
         if self.goal < 0:
             return _failure('no goal', self.grid.ndim, self._stats)
+        if len(changed):
+            self._apply(changed)
         if not self.grid.in_bounds(start):
             return _failure(self._check(start, 'start'), self.grid.ndim, self._stats)
         new_start = self.grid.flat(start)
         if new_start != self.start:
-            self.km += self.graph.heuristic(self.last)(new_start)
+            self.km += self.graph.heuristic(self.last)(new_start) + self.graph.km_slack
             self.start = self.last = new_start
             self._h = self.graph.heuristic(self.start)
-        if len(changed):
-            self.graph.refresh(changed)
-            rhs, goal = self.rhs, self.goal
-            offsets = [0] + [d for _, d, _ in self.graph.moves]
-            flats = {int(f) for f in np.ravel_multi_index(
-                (np.asarray(changed) + 1).T, self.grid.padded_shape)}
-            affected = {f + d for f in flats for d in offsets}
-            for u in affected:
-                if u == goal:
-                    continue
-                rhs[u] = self.graph.best_successor(u, self.g)[0]  # INF when occupied
-                self._update_vertex(u)
-        # the changes are applied even when no search can follow, so later repairs stay exact
         reason = self._check(start, 'start') or self._check(self.grid.unflat(self.goal), 'goal')
         if reason:
             return _failure(reason, self.grid.ndim, self._stats)
