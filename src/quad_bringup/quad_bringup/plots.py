@@ -14,19 +14,18 @@ COLORS = {'dstar_lite': 'tab:blue', 'astar': 'tab:orange'}
 LABELS = {'dstar_lite': 'D* Lite (repair)', 'astar': 'A* (from scratch)'}
 
 
-def plot_replan_events(table: dict[str, dict[str, list[float]]], path: Path,
-                       title: str) -> Path:
-    """Cumulative expansions and allocations against buildings discovered (Fig. VIII.12)."""
+def _two_panels(series: dict[str, tuple[list[float], dict[str, list[float]]]], xlabel: str,
+                ylabel: str, path: Path, title: str, marker_size: float) -> Path:
+    """Expansions (left) and allocations (right) per algorithm against ``x``, symlog y."""
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    for algorithm, rows in table.items():
-        x = rows['discovered']
+    for algorithm, (x, values) in series.items():
         for ax, key in zip(axes, ('expansions', 'allocations'), strict=True):
-            ax.plot(x, np.cumsum(rows[key]), marker='o', ms=3, color=COLORS.get(algorithm),
+            ax.plot(x, values[key], marker='o', ms=marker_size, color=COLORS.get(algorithm),
                     label=LABELS.get(algorithm, algorithm))
     for ax, key in zip(axes, ('expansions', 'allocations'), strict=True):
         ax.set_yscale('symlog', linthresh=10)  # both curves visible, zero included
-        ax.set_xlabel('buildings discovered')
-        ax.set_ylabel(f'cumulative {key} over replans')
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel.format(key))
         ax.grid(alpha=0.3)
         ax.legend()
     fig.suptitle(title)
@@ -34,26 +33,25 @@ def plot_replan_events(table: dict[str, dict[str, list[float]]], path: Path,
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_replan_events(table: dict[str, dict[str, list[float]]], path: Path,
+                       title: str) -> Path:
+    """Cumulative expansions and allocations against buildings discovered (Fig. VIII.12)."""
+    series = {a: (rows['discovered'], {k: np.cumsum(rows[k]).tolist()
+                                       for k in ('expansions', 'allocations')})
+              for a, rows in table.items()}
+    return _two_panels(series, 'buildings discovered', 'cumulative {} over replans', path,
+                       title, 3)
 
 
 def plot_grid_sizes(sizes: list[dict[str, Any]], path: Path, title: str) -> Path:
     """Mean expansions and allocations per replan against grid size (Fig. IV.4)."""
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     algorithms = sorted({a for s in sizes for a in s['mean']})
+    series = {}
     for algorithm in algorithms:
-        cells = [s['cells'] for s in sizes if algorithm in s['mean']]
-        for ax, key in zip(axes, ('expansions', 'allocations'), strict=True):
-            ax.plot(cells, [s['mean'][algorithm][key] for s in sizes if algorithm in s['mean']],
-                    marker='o', color=COLORS.get(algorithm),
-                    label=LABELS.get(algorithm, algorithm))
-    for ax, key in zip(axes, ('expansions', 'allocations'), strict=True):
-        ax.set_yscale('symlog', linthresh=10)
-        ax.set_xlabel('grid cells')
-        ax.set_ylabel(f'mean {key} per replan')
-        ax.grid(alpha=0.3)
-        ax.legend()
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+        rows = [s for s in sizes if algorithm in s['mean']]
+        series[algorithm] = ([s['cells'] for s in rows],
+                             {k: [s['mean'][algorithm][k] for s in rows]
+                              for k in ('expansions', 'allocations')})
+    return _two_panels(series, 'grid cells', 'mean {} per replan', path, title, 6)
