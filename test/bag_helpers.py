@@ -13,23 +13,17 @@ T0_NS = 1_700_000_000_000_000_000
 PERIOD_NS = 1_000_000
 
 
-def stamp(k: int):
-    from builtin_interfaces.msg import Time
-    ns = T0_NS + k * PERIOD_NS
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
 def small_messages(count: int):
     """(topic, type, message, time_ns) for ``count`` steps of three topics."""
     out = []
     for k in range(count):
         state = circle_state(k * 1e-3, 20.0, 5.0)
         t = T0_NS + k * PERIOD_NS
-        out.append(('/imu', 'sensor_msgs/msg/Imu', imu_message(stamp(k), state), t))
+        out.append(('/imu', 'sensor_msgs/msg/Imu', imu_message(t, state), t))
         out.append(('/path', 'nav_msgs/msg/Path',
-                    path_message(stamp(k), [state, circle_state(k * 1e-3 + 1, 20.0, 5.0)]), t))
+                    path_message(t, [state, circle_state(k * 1e-3 + 1, 20.0, 5.0)]), t))
         out.append(('/points', 'sensor_msgs/msg/PointCloud2',
-                    cloud_message(stamp(k), state['p_W'], 8), t))
+                    cloud_message(t, state['p_W'], 8), t))
     return out
 
 

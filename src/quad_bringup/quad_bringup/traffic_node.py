@@ -18,9 +18,9 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.task import Future
-from rclpy.time import Time
-from sensor_msgs.msg import Imu, PointCloud2, PointField
+from sensor_msgs.msg import Imu, PointCloud2
 
+from quad_common.ros.conversions import cloud_msg, imu_msg, odometry_msg, time_msg
 from quad_common.ros.node_main import run_node
 
 #: Standard gravity [m/s^2] (the IMU reports specific force, so at rest it reads +g on z).
@@ -110,54 +110,40 @@ class TrafficNode(Node):
     def _publish(self, k: int) -> None:
         assert self.t0_ns is not None
         t_s = k / self.rate_hz
-        stamp = Time(nanoseconds=self.t0_ns + round(t_s * 1e9)).to_msg()
+        t_ns = self.t0_ns + round(t_s * 1e9)
         state = circle_state(t_s, self.radius_m, self.speed_mps)
-        self.pub_imu.publish(imu_message(stamp, state))
-        self.pub_odom.publish(odometry_message(stamp, state))
-        self.pub_path.publish(path_message(stamp, [
+        self.pub_imu.publish(imu_message(t_ns, state))
+        self.pub_odom.publish(odometry_message(t_ns, state))
+        self.pub_path.publish(path_message(t_ns, [
             circle_state(t_s + i, self.radius_m, self.speed_mps) for i in range(self.path_poses)]))
-        self.pub_points.publish(cloud_message(stamp, state['p_W'], self.points))
+        self.pub_points.publish(cloud_message(t_ns, state['p_W'], self.points))
 
 
-def _yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
+def _yaw_quaternion(yaw: float) -> np.ndarray:
     """(x, y, z, w) of a rotation by ``yaw`` about z."""
-    return 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)
+    return np.array([0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)])
 
 
-def imu_message(stamp: Any, state: dict[str, Any]) -> Imu:
+def imu_message(t_ns: int, state: dict[str, Any]) -> Imu:
     """Specific force and rate [m/s^2, rad/s; base_link FLU] of level flight on the circle."""
-    msg = Imu()
-    msg.header.stamp, msg.header.frame_id = stamp, 'base_link'
-    yaw = state['yaw']
-    a_W = state['a_W']
-    # body x points along the velocity: rotate the world acceleration into FLU
-    msg.linear_acceleration.x = math.cos(yaw) * a_W[0] + math.sin(yaw) * a_W[1]
-    msg.linear_acceleration.y = -math.sin(yaw) * a_W[0] + math.cos(yaw) * a_W[1]
-    msg.linear_acceleration.z = GRAVITY_MPS2
-    msg.angular_velocity.z = state['yaw_rate']
-    q = _yaw_quaternion(yaw)
-    msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = q
-    return msg
+    yaw, a_W = state['yaw'], state['a_W']
+    # body x points along the velocity: the world acceleration in FLU, plus +g on z
+    accel_B = [math.cos(yaw) * a_W[0] + math.sin(yaw) * a_W[1],
+               -math.sin(yaw) * a_W[0] + math.cos(yaw) * a_W[1], GRAVITY_MPS2]
+    return imu_msg(t_ns, accel_B, [0.0, 0.0, state['yaw_rate']],
+                   q_WB=_yaw_quaternion(yaw))
 
 
-def odometry_message(stamp: Any, state: dict[str, Any]) -> Odometry:
+def odometry_message(t_ns: int, state: dict[str, Any]) -> Odometry:
     """Pose in ``map`` and twist in ``base_link`` on the circle."""
-    msg = Odometry()
-    msg.header.stamp, msg.header.frame_id, msg.child_frame_id = stamp, 'map', 'base_link'
-    p = msg.pose.pose.position
-    p.x, p.y, p.z = (float(v) for v in state['p_W'])
-    q = _yaw_quaternion(state['yaw'])
-    o = msg.pose.pose.orientation
-    o.x, o.y, o.z, o.w = q
-    msg.twist.twist.linear.x = math.hypot(*state['v_W'])
-    msg.twist.twist.angular.z = state['yaw_rate']
-    return msg
+    return odometry_msg(t_ns, state['p_W'], _yaw_quaternion(state['yaw']), state['v_W'],
+                        [0.0, 0.0, state['yaw_rate']])
 
 
-def path_message(stamp: Any, states: list[dict[str, Any]]) -> Path:
+def path_message(t_ns: int, states: list[dict[str, Any]]) -> Path:
     """The next stretch of the circle as a path in ``map``."""
     msg = Path()
-    msg.header.stamp, msg.header.frame_id = stamp, 'map'
+    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), 'map'
     for state in states:
         pose = PoseStamped()
         pose.header = msg.header
@@ -168,24 +154,12 @@ def path_message(stamp: Any, states: list[dict[str, Any]]) -> Path:
     return msg
 
 
-_XYZ_FIELDS = [PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1)
-               for i, n in enumerate('xyz')]
-
-
-def cloud_message(stamp: Any, centre_W: tuple[float, float, float], count: int) -> PointCloud2:
-    """``count`` points on a ring of 10 m around ``centre_W`` [m; map], float32 x, y, z."""
+def cloud_message(t_ns: int, centre_W: tuple[float, float, float], count: int) -> PointCloud2:
+    """``count`` points on a ring of 10 m around ``centre_W`` [m; map]."""
     angles = np.linspace(0.0, 2.0 * np.pi, count, endpoint=False)
-    points = np.column_stack([centre_W[0] + 10.0 * np.cos(angles),
-                              centre_W[1] + 10.0 * np.sin(angles),
-                              np.full(count, centre_W[2])]).astype(np.float32)
-    msg = PointCloud2()
-    msg.header.stamp, msg.header.frame_id = stamp, 'map'
-    msg.height, msg.width = 1, count
-    msg.fields = _XYZ_FIELDS
-    msg.is_bigendian, msg.point_step, msg.row_step = False, 12, 12 * count
-    msg.is_dense = True
-    msg.data = points.tobytes()
-    return msg
+    return cloud_msg(t_ns, np.column_stack([centre_W[0] + 10.0 * np.cos(angles),
+                                            centre_W[1] + 10.0 * np.sin(angles),
+                                            np.full(count, centre_W[2])]))
 
 
 NODE_CLASS = TrafficNode

@@ -1,0 +1,144 @@
+"""Conversions between numpy arrays and the standard messages every package uses.
+
+One implementation of each: stamps, Odometry (pose in ``map``, twist in ``base_link`` as
+nav_msgs specifies), PointCloud2 of x, y, z float32 points, and finite-value checks. Quaternions
+are (x, y, z, w) everywhere.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import Imu, PointCloud2, PointField
+
+NS_PER_S = 1_000_000_000
+_XYZ_FIELDS = [PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1)
+               for i, n in enumerate('xyz')]
+
+
+def time_msg(t_ns: int) -> Time:
+    """builtin_interfaces/Time of a time in integer nanoseconds."""
+    return Time(sec=int(t_ns // NS_PER_S), nanosec=int(t_ns % NS_PER_S))
+
+
+def time_ns(stamp: Any) -> int:
+    """Integer nanoseconds of a builtin_interfaces/Time."""
+    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+
+
+def rotate_W_to_B(q_WB: np.ndarray, v_W: np.ndarray) -> np.ndarray:
+    """``R_WB^T v_W``: a world vector in body axes, for a unit quaternion (x, y, z, w)."""
+    x, y, z, w = q_WB
+    u = np.array([-x, -y, -z])  # the inverse rotation
+    t = 2.0 * np.cross(u, v_W)
+    return v_W + w * t + np.cross(u, t)
+
+
+def odometry_msg(t_ns: int, p_W: np.ndarray, q_WB: np.ndarray, v_W: np.ndarray,
+                 omega_B: np.ndarray, pose_cov: np.ndarray | None = None,
+                 twist_cov: np.ndarray | None = None, frame_id: str = 'map',
+                 child_frame_id: str = 'base_link') -> Odometry:
+    """nav_msgs/Odometry: pose [m; map ENU], twist in the child frame [m/s, rad/s; FLU].
+
+    ``pose_cov``/``twist_cov`` are 6x6 (x, y, z, rot x, rot y, rot z); zero when not given.
+    """
+    msg = Odometry()
+    msg.header.stamp = time_msg(t_ns)
+    msg.header.frame_id, msg.child_frame_id = frame_id, child_frame_id
+    pose = msg.pose.pose
+    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in p_W)
+    (pose.orientation.x, pose.orientation.y, pose.orientation.z,
+     pose.orientation.w) = (float(v) for v in q_WB)
+    v_B = rotate_W_to_B(np.asarray(q_WB, float), np.asarray(v_W, float))
+    twist = msg.twist.twist
+    twist.linear.x, twist.linear.y, twist.linear.z = (float(v) for v in v_B)
+    twist.angular.x, twist.angular.y, twist.angular.z = (float(v) for v in omega_B)
+    if pose_cov is not None:
+        msg.pose.covariance = [float(v) for v in np.asarray(pose_cov).reshape(36)]
+    if twist_cov is not None:
+        msg.twist.covariance = [float(v) for v in np.asarray(twist_cov).reshape(36)]
+    return msg
+
+
+def odometry_arrays(msg: Odometry) -> dict[str, np.ndarray]:
+    """The arrays of an Odometry: p_W, q_WB (x, y, z, w), v_B, omega_B, v_W, covariances."""
+    pose, twist = msg.pose.pose, msg.twist.twist
+    q = np.array([pose.orientation.x, pose.orientation.y, pose.orientation.z,
+                  pose.orientation.w])
+    v_B = np.array([twist.linear.x, twist.linear.y, twist.linear.z])
+    # v_W = R_WB v_B: rotate by the inverse of the inverse
+    v_W = rotate_W_to_B(np.array([-q[0], -q[1], -q[2], q[3]]), v_B)
+    return {
+        'p_W': np.array([pose.position.x, pose.position.y, pose.position.z]),
+        'q_WB': q, 'v_B': v_B, 'v_W': v_W,
+        'omega_B': np.array([twist.angular.x, twist.angular.y, twist.angular.z]),
+        'pose_cov': np.array(msg.pose.covariance).reshape(6, 6),
+        'twist_cov': np.array(msg.twist.covariance).reshape(6, 6),
+    }
+
+
+def cloud_msg(t_ns: int, points: np.ndarray, frame_id: str = 'map') -> PointCloud2:
+    """sensor_msgs/PointCloud2 of (N, 3) points as float32 x, y, z, unordered (height 1)."""
+    points = np.ascontiguousarray(np.asarray(points, dtype=np.float32).reshape(-1, 3))
+    msg = PointCloud2()
+    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), frame_id
+    msg.height, msg.width = 1, len(points)
+    msg.fields = _XYZ_FIELDS
+    msg.is_bigendian, msg.point_step, msg.row_step = False, 12, 12 * len(points)
+    msg.is_dense = bool(np.isfinite(points).all())
+    msg.data = points.tobytes()
+    return msg
+
+
+def cloud_points(msg: PointCloud2) -> np.ndarray:
+    """(N, 3) float64 x, y, z of a PointCloud2 with float32 x, y, z fields (any point step);
+    ValueError if the fields are missing or the data is short."""
+    offsets = {f.name: f.offset for f in msg.fields if f.datatype == PointField.FLOAT32}
+    if not {'x', 'y', 'z'} <= offsets.keys():
+        raise ValueError('point cloud has no float32 x, y, z fields')
+    count = msg.width * msg.height
+    data = bytes(msg.data)
+    if msg.point_step < 12 or len(data) < count * msg.point_step:
+        raise ValueError(f'point cloud data is {len(data)} bytes, expected '
+                         f'{count} x {msg.point_step}')
+    raw = np.frombuffer(data, dtype=np.uint8, count=count * msg.point_step).reshape(
+        count, msg.point_step)
+    dtype = np.dtype('>f4' if msg.is_bigendian else '<f4')
+    return np.column_stack([raw[:, offsets[a]:offsets[a] + 4].copy().view(dtype).reshape(-1)
+                            for a in 'xyz']).astype(np.float64)
+
+
+def imu_msg(t_ns: int, accel_B: np.ndarray, gyro_B: np.ndarray,
+            accel_var: np.ndarray | None = None, gyro_var: np.ndarray | None = None,
+            q_WB: np.ndarray | None = None, frame_id: str = 'base_link') -> Imu:
+    """sensor_msgs/Imu: specific force [m/s^2] and rates [rad/s] in FLU, variances on the
+    covariance diagonals; without ``q_WB`` the orientation is marked unknown (-1)."""
+    msg = Imu()
+    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), frame_id
+    a, w = msg.linear_acceleration, msg.angular_velocity
+    a.x, a.y, a.z = (float(v) for v in accel_B)
+    w.x, w.y, w.z = (float(v) for v in gyro_B)
+    if accel_var is not None:
+        msg.linear_acceleration_covariance = _diagonal(accel_var)
+    if gyro_var is not None:
+        msg.angular_velocity_covariance = _diagonal(gyro_var)
+    if q_WB is None:
+        msg.orientation_covariance[0] = -1.0
+    else:
+        o = msg.orientation
+        o.x, o.y, o.z, o.w = (float(v) for v in q_WB)
+    return msg
+
+
+def _diagonal(values: np.ndarray) -> list[float]:
+    out = [0.0] * 9
+    for i, v in enumerate(np.asarray(values, dtype=float).reshape(3)):
+        out[4 * i] = float(v)
+    return out
+
+
+def all_finite(*values: Any) -> bool:
+    """Whether every number in the given arrays or scalars is finite."""
+    return all(np.isfinite(np.asarray(v, dtype=float)).all() for v in values)
