@@ -127,6 +127,14 @@ class World:
         return out
 
 
+def grid_origin(world: World, resolution_m: float) -> np.ndarray:
+    """(E, N) of the lower corner of cell (0, 0) of any grid of this world at this resolution
+    [m; map ENU]: the boxes' lower bound rounded down to a multiple of the resolution. The
+    planner's grids and the scanner's cells agree because both use this."""
+    lo, _ = world.bounds()
+    return np.floor(lo[:2] / resolution_m) * resolution_m
+
+
 def hide_buildings(world: World, ids: list[int] | np.ndarray | None = None,
                    fraction: float | None = None, seed: int = 0) -> tuple[World, np.ndarray]:
     """Split off buildings the planner's map will not have; the true world keeps them.

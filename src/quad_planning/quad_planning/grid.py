@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quad_common.world import World
+from quad_common.world import World, grid_origin
 
 
 @dataclass(frozen=True)
@@ -92,9 +92,9 @@ class OccupancyGrid:
     @classmethod
     def for_world(cls, world: World, config: GridConfig, three_d: bool) -> OccupancyGrid:
         """The 2D grid at ``config.altitude_m`` or the 3D voxel grid of ``world``."""
-        lo, hi = world.bounds()
+        _, hi = world.bounds()
         res = config.resolution_m
-        origin_xy = np.floor(lo[:2] / res) * res
+        origin_xy = grid_origin(world, res)
         size_xy = np.maximum(np.ceil((hi[:2] - origin_xy) / res).astype(int), 1)
         if three_d:
             # whole voxels below the ceiling only: nothing is planned above it

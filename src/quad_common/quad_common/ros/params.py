@@ -1,0 +1,39 @@
+"""Declare a core's frozen config dataclass as ROS parameters and build it from their values.
+
+Every field with a default becomes a parameter ``<prefix>.<field>`` with that default (tuples
+as arrays), so the dataclass stays the one place where defaults live, and its ``__post_init__``
+validation makes a node fail at start-up on a bad value, naming the field.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from rcl_interfaces.msg import ParameterDescriptor
+
+
+def _ros_value(value: Any) -> Any:
+    if isinstance(value, tuple | list):
+        items = list(value)
+        if items and all(isinstance(v, int | float) and not isinstance(v, bool) for v in items):
+            return [float(v) for v in items]
+        return items
+    return value
+
+
+def declare_dataclass(node: Any, prefix: str, cls: type, **fixed: Any) -> Any:
+    """Declare ``prefix.field`` for every field of ``cls`` (except those given in ``fixed``),
+    read them, and return ``cls(**values, **fixed)``."""
+    values: dict[str, Any] = {}
+    defaults = cls()
+    for field in dataclasses.fields(cls):
+        if field.name in fixed or not field.init:
+            continue
+        default = getattr(defaults, field.name)
+        if default is None or dataclasses.is_dataclass(default):
+            continue  # optional or nested: keep the dataclass default
+        name = f'{prefix}.{field.name}' if prefix else field.name
+        value = node.declare_parameter(name, _ros_value(default), ParameterDescriptor(
+            description=f'{cls.__name__}.{field.name} (see the config file\'s comment)')).value
+        values[field.name] = tuple(value) if isinstance(default, tuple) else value
+    return cls(**values, **fixed)
