@@ -1,0 +1,253 @@
+"""Vehicle parameters and rotor geometry of the quadcopter, shared by the simulator and the mixer.
+
+Frames: ``base_link`` is FLU (x forward, y left, z up), REP 103. The rotors sit on the diagonals
+(an X configuration) at ``arm_length_m`` from the geometric centre, in its x-y plane, so the
+moment arm about each body axis is ``l = L / sqrt(2)``. Every rotor pushes along +z (FLU).
+
+Rotor order, used everywhere (thrust vectors, commands, the mixer):
+
+====  ===========  ==============  ============================  ========
+index  rotor        position [l]    spin, seen from above          yaw_sign
+====  ===========  ==============  ============================  ========
+0      front-left   (+1, +1, 0)     counter-clockwise               -1
+1      front-right  (+1, -1, 0)     clockwise                       +1
+2      rear-left    (-1, +1, 0)     clockwise                       +1
+3      rear-right   (-1, -1, 0)     counter-clockwise               -1
+====  ===========  ==============  ============================  ========
+
+Diagonal rotors spin the same way. A rotor spinning counter-clockwise seen from above (angular
+velocity +z) drags the airframe clockwise: its reaction torque is ``-kappa * thrust`` about +z.
+Hence the yaw torque is ``sum(yaw_sign[i] * kappa * thrust[i])`` [N m, about +z FLU]; speeding
+up rotors 1 and 2 yaws the vehicle to the left (counter-clockwise, +yaw in ENU).
+
+With a rotor at ``r = (x, y, 0)`` and force ``(0, 0, T)`` the moment is ``r x F = (y T, -x T, 0)``:
+
+- roll torque (about +x) ``= l (T0 - T1 + T2 - T3)``: more thrust on the left rotors lifts the
+  left side, a positive roll (right side down);
+- pitch torque (about +y) ``= -l (T0 + T1 - T2 - T3)``: more thrust on the front rotors lifts
+  the nose, which in FLU is a *negative* rotation about +y (positive pitch is nose down);
+- yaw torque (about +z) ``= kappa (-T0 + T1 + T2 - T3)``.
+
+The mixer's moments are about the geometric centre (the rotors' centre). The dynamics adds the
+moment of the collective thrust about a centre of mass displaced by ``com_offset_m``.
+"""
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: Standard gravity [m/s^2] (CGPM 1901; REP 103 uses SI).
+STANDARD_GRAVITY_MPS2 = 9.80665
+
+#: Rotor names in index order.
+ROTOR_NAMES = ('front_left', 'front_right', 'rear_left', 'rear_right')
+#: Signs of the rotor positions along body x and y, in units of the moment arm L/sqrt(2).
+ROTOR_SIGNS_XY = ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0))
+#: Reaction yaw torque sign per rotor: yaw torque = sum(YAW_SIGN[i] * kappa * thrust[i]).
+YAW_SIGN = (-1.0, 1.0, 1.0, -1.0)
+
+_VECTOR_FIELDS = ('inertia_kgm2', 'drag_linear_ns_per_m', 'com_offset_m')
+#: Relative slack of the inertia triangle inequality (FCND's flat 0.0023 + 0.0023 = 0.0046).
+_INERTIA_SLACK = 1e-9
+
+
+def _number(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ValueError(f'{name}: expected a number, got {value!r}')
+    out = float(value)
+    if not math.isfinite(out):
+        raise ValueError(f'{name}: must be finite, got {value!r}')
+    return out
+
+
+def _vector(name: str, value: Any) -> tuple[float, float, float]:
+    if isinstance(value, str | bytes) or not hasattr(value, '__len__') or len(value) != 3:
+        raise ValueError(f'{name}: expected a list of 3 numbers, got {value!r}')
+    x, y, z = (_number(f'{name}[{i}]', v) for i, v in enumerate(value))
+    return x, y, z
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Physical parameters of one quadcopter; defaults are FCND's (udacity/FCND-Controls-CPP)."""
+
+    mass_kg: float = 0.5
+    """Total mass [kg]."""
+    arm_length_m: float = 0.17
+    """Distance of each rotor from the geometric centre [m]; moment arm L/sqrt(2) per axis."""
+    inertia_kgm2: tuple[float, float, float] = (0.0023, 0.0023, 0.0046)
+    """Principal moments of inertia about the centre of mass, FLU axes (Ixx, Iyy, Izz) [kg m^2]."""
+    kappa_m: float = 0.016
+    """Yaw torque per unit thrust [N m / N = m]: reaction torque = kappa * thrust per rotor."""
+    thrust_min_n: float = 0.1
+    """Smallest thrust of an armed rotor [N] (the motors idle); disarmed rotors give 0."""
+    thrust_max_n: float = 4.5
+    """Largest thrust of one rotor [N]."""
+    motor_tau_up_s: float = 0.01
+    """First-order time constant of a rotor's thrust when it increases [s]."""
+    motor_tau_down_s: float = 0.02
+    """First-order time constant of a rotor's thrust when it decreases [s]."""
+    # FCND's physics has no drag; these are ours. At the 5 m/s horizontal speed limit,
+    # 0.1 N s/m gives 0.5 N (1 m/s^2 on 0.5 kg), about an eighth of the horizontal force at the
+    # 0.7 rad tilt limit (m g tan 0.7 = 4.1 N): a visible but small effect, the order of the
+    # rotor (induced) drag of a 0.5 kg, 0.34 m quadcopter near hover. Vertically the rotor discs
+    # meet the flow broadside, so more: 0.15 N s/m costs 0.3 N (6 % of the weight) at the 2 m/s
+    # descent limit.
+    drag_linear_ns_per_m: tuple[float, float, float] = (0.1, 0.1, 0.15)
+    """Linear drag per world axis (E, N, U) [N s/m]: force = -drag * (v_W - wind_W)."""
+    com_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Centre of mass relative to the geometric centre [m; FLU]; the rotors are placed about the
+    geometric centre, so an offset makes the collective thrust a moment about the centre of mass.
+    """
+    gravity_mps2: float = STANDARD_GRAVITY_MPS2
+    """Magnitude of gravity [m/s^2]; it acts along -z of ``map`` (ENU)."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            clean = (_vector(f.name, value) if f.name in _VECTOR_FIELDS
+                     else _number(f.name, value))
+            object.__setattr__(self, f.name, clean)
+        for name in ('mass_kg', 'arm_length_m', 'kappa_m', 'motor_tau_up_s', 'motor_tau_down_s',
+                     'gravity_mps2'):
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f'{name}: must be > 0, got {getattr(self, name)!r}')
+        inertia = self.inertia_kgm2
+        if min(inertia) <= 0.0:
+            raise ValueError(f'inertia_kgm2: every moment must be > 0, got {list(inertia)}')
+        for i in range(3):
+            others = sum(inertia) - inertia[i]
+            if inertia[i] > others * (1.0 + _INERTIA_SLACK):
+                raise ValueError(f'inertia_kgm2: {list(inertia)} is not a rigid body (each '
+                                 'principal moment must be <= the sum of the other two)')
+        if self.thrust_min_n < 0.0:
+            raise ValueError(f'thrust_min_n: must be >= 0, got {self.thrust_min_n!r}')
+        if self.thrust_max_n <= self.thrust_min_n:
+            raise ValueError(f'thrust_max_n: must be > thrust_min_n ({self.thrust_min_n!r}), '
+                             f'got {self.thrust_max_n!r}')
+        if min(self.drag_linear_ns_per_m) < 0.0:
+            raise ValueError('drag_linear_ns_per_m: must be >= 0, got '
+                             f'{list(self.drag_linear_ns_per_m)}')
+        if math.hypot(*self.com_offset_m) >= self.arm_length_m:
+            raise ValueError(f'com_offset_m: {list(self.com_offset_m)} must lie closer to the '
+                             f'centre than the rotors (arm_length_m {self.arm_length_m!r})')
+
+    @property
+    def moment_arm_m(self) -> float:
+        """Moment arm of each rotor about the body x and y axes, L/sqrt(2) [m]."""
+        return self.arm_length_m / math.sqrt(2.0)
+
+    @property
+    def weight_n(self) -> float:
+        """Weight m g [N]."""
+        return self.mass_kg * self.gravity_mps2
+
+    @property
+    def hover_thrust_n(self) -> float:
+        """Thrust per rotor that holds a level hover with no centre-of-mass offset [N]."""
+        return self.weight_n / 4.0
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> VehicleParams:
+        """Parameters from a mapping of field names (vectors as lists); missing keys default.
+
+        Raises ValueError naming an unknown key or a bad value.
+        """
+        if not isinstance(values, Mapping):
+            raise ValueError(f'vehicle parameters: expected a mapping, got {values!r}')
+        known = {f.name for f in fields(cls)}
+        for key in values:
+            if key not in known:
+                raise ValueError(f'{key}: unknown vehicle parameter (known: '
+                                 f'{", ".join(sorted(known))})')
+        return cls(**dict(values))
+
+    def to_mapping(self) -> dict[str, Any]:
+        """Field names to plain floats and lists (YAML/JSON friendly)."""
+        return {key: list(value) if isinstance(value, tuple) else value
+                for key, value in asdict(self).items()}
+
+
+def rotor_positions_B(params: VehicleParams) -> np.ndarray:
+    """Rotor positions relative to the geometric centre [m; FLU], shape (4, 3), rotor order."""
+    arm = params.moment_arm_m
+    return np.array([[sx * arm, sy * arm, 0.0] for sx, sy in ROTOR_SIGNS_XY])
+
+
+def yaw_signs() -> np.ndarray:
+    """Reaction yaw torque sign per rotor (see the module docstring), shape (4,)."""
+    return np.array(YAW_SIGN)
+
+
+def mixer_matrix(params: VehicleParams) -> np.ndarray:
+    """Matrix M with ``M @ thrusts = (collective, torque_x, torque_y, torque_z)``.
+
+    Thrusts [N] in rotor order; collective thrust [N] along +z FLU; torques [N m] about the FLU
+    axes through the geometric centre (not the centre of mass; see the module docstring).
+    """
+    positions = rotor_positions_B(params)
+    thrust_dir = np.array([0.0, 0.0, 1.0])
+    moments = np.cross(positions, thrust_dir).T  # column i: r_i x z_B, the moment per newton
+    moments[2] = params.kappa_m * yaw_signs()
+    return np.vstack([np.ones(4), moments])
+
+
+def wrench_from_thrusts(params: VehicleParams, thrusts_n: np.ndarray) -> np.ndarray:
+    """(collective [N], torque_x, torque_y, torque_z [N m]) of the rotor thrusts (4,) [N]."""
+    return mixer_matrix(params) @ np.asarray(thrusts_n, dtype=float).reshape(4)
+
+
+def thrusts_from_wrench(params: VehicleParams, collective_n: float,
+                        torques_nm: np.ndarray) -> np.ndarray:
+    """Rotor thrusts (4,) [N] giving the collective thrust [N] and torques (3,) [N m; FLU about
+    the geometric centre]; the exact inverse of ``mixer_matrix``, not clipped to the limits.
+    """
+    wrench = np.concatenate([[float(collective_n)],
+                             np.asarray(torques_nm, dtype=float).reshape(3)])
+    return np.linalg.solve(mixer_matrix(params), wrench)
+
+
+def load_vehicle(path: str | os.PathLike[str]) -> VehicleParams:
+    """Read a vehicle from a ROS 2 parameter file (``config/vehicle.yaml``).
+
+    Layout: ``/**: {ros__parameters: {vehicle: {mass_kg: 0.5, inertia_kgm2: [...], ...}}}``.
+    Missing keys take the defaults. Raises FileNotFoundError if the file does not exist, and
+    ValueError naming the file and the key for any unknown key or bad value.
+    """
+    import yaml
+
+    path = Path(path)
+    try:
+        text = path.read_text(encoding='utf-8')
+    except FileNotFoundError:
+        raise FileNotFoundError(f'{path}: no such vehicle file') from None
+    try:
+        document = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ValueError(f'{path}: not valid YAML: {exc}') from None
+    where = ''
+    node = document
+    for key in ('/**', 'ros__parameters', 'vehicle'):
+        if not isinstance(node, dict):
+            raise ValueError(f'{path}: {where or "the file"} must be a mapping with the key '
+                             f'{key!r} (layout /**: ros__parameters: vehicle: ...)')
+        unknown = [k for k in node if k != key]
+        if unknown:
+            raise ValueError(f'{path}: {where + "." if where else ""}{unknown[0]}: unknown key '
+                             f'(expected only {key!r})')
+        if key not in node:
+            raise ValueError(f'{path}: missing {where + "." if where else ""}{key}')
+        node = node[key]
+        where = f'{where}.{key}' if where else key
+    if not isinstance(node, dict):
+        raise ValueError(f'{path}: {where} must be a mapping of vehicle parameters')
+    try:
+        return VehicleParams.from_mapping(node)
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f'{path}: vehicle.{exc}') from None

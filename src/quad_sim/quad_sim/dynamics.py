@@ -1,0 +1,446 @@
+"""Rigid-body dynamics of one quadcopter with four lagged rotors, drag and ground (ROS-free).
+
+Frames and units: world ``map`` ENU with gravity ``-g`` along z; body ``base_link`` FLU; SI.
+State: position ``p_W`` [m], attitude ``q_WB`` (x, y, z, w; body to world, renormalized after
+every step), velocity ``v_W`` [m/s], body rates ``omega_B`` [rad/s], and the actual thrust of
+each rotor [N] (rotor order of ``quad_common.vehicle``).
+
+Equations (about the centre of mass ``c``, which lies ``com_offset_m`` from the geometric
+centre the rotors are placed about; inertia diagonal about ``c``):
+
+- ``m dv_W/dt = R_WB (0, 0, sum T) - D (v_W - wind_W) + m (0, 0, -g)``, with D the diagonal
+  linear drag in world axes (drag and gravity act at the centre of mass: no moment);
+- ``I domega_B/dt = tau_B - omega_B x (I omega_B)``, with ``tau_B`` the mixer's torques about the
+  geometric centre (``quad_common.vehicle.mixer_matrix``) minus ``c x (0, 0, sum T)``;
+- ``dq_WB/dt = q_WB * (omega_B, 0) / 2``.
+
+Rotors: each thrust follows its command with a first-order lag, time constant
+``motor_tau_up_s`` while rising and ``motor_tau_down_s`` while falling. Within a step the
+command is held, so the thrust moves monotonically toward it and the lag is solved exactly,
+``T(t) = T_cmd + (T0 - T_cmd) exp(-t/tau)``; the RK4 stages use that exact thrust at their
+times (start, middle, end). Armed, commands are clipped to ``[thrust_min_n, thrust_max_n]``;
+disarmed, every rotor is commanded 0 N (the idle thrust does not apply) and spins down with
+``motor_tau_down_s``. Rotor gyroscopic and rotor-drag effects are not modelled.
+
+Integration: classical RK4 at ``physics_rate_hz``; ``step`` splits its interval into equal
+substeps no longer than ``1 / physics_rate_hz``, holding the thrust command and the wind.
+The hot loop is written on Python floats: on 3- and 4-vectors that is several times faster than
+numpy calls, and it keeps one vehicle well above 50x real time at 1 kHz.
+
+Ground: the plane z = 0. When a substep ends on or below it and the net vertical force on a
+vehicle resting there (thrust along world z, drag at zero vertical speed, weight) points down or
+is zero, the vehicle is ``landed``: z is 0 exactly, the vertical velocity 0, and the horizontal
+velocity and body rates decay from their values at the start of the substep with
+``ground_damping_tau_s`` (0: they stop at once), the ground taking up the horizontal forces and
+the torques. The attitude turns with that decaying rate only (there are no legs to level it).
+The vehicle takes off in the first substep whose vertical thrust exceeds the weight; one that
+reaches the ground with the thrust above the weight is stopped at z = 0 (no sinking, vertical
+velocity clipped to >= 0) but not landed.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from quad_common.vehicle import VehicleParams, mixer_matrix
+from quad_sim.rotations import (
+    euler_zyx_from_quat_scalars,
+    quat_from_euler_zyx,
+    rotation_matrix,
+)
+
+
+@dataclass(frozen=True)
+class QuadrotorConfig:
+    """Integration and contact settings of the dynamics."""
+
+    physics_rate_hz: float = 1000.0
+    """RK4 substep rate [Hz] (FCND: 1 kHz); a ``step`` is split into substeps of at most 1/rate."""
+    ground_damping_tau_s: float = 0.05
+    """Decay time of horizontal velocity and body rates while landed [s]; 0 stops them at once."""
+
+    def __post_init__(self) -> None:
+        for name in ('physics_rate_hz', 'ground_damping_tau_s'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(
+                    value):
+                raise ValueError(f'{name}: must be a finite number, got {value!r}')
+            object.__setattr__(self, name, float(value))
+        if self.physics_rate_hz <= 0.0:
+            raise ValueError(f'physics_rate_hz: must be > 0, got {self.physics_rate_hz!r}')
+        if self.ground_damping_tau_s < 0.0:
+            raise ValueError(
+                f'ground_damping_tau_s: must be >= 0, got {self.ground_damping_tau_s!r}')
+
+
+def _floats(name: str, value: object, size: int) -> list[float]:
+    """``value`` as a list of ``size`` finite floats, or ValueError naming ``name``."""
+    items = value.tolist() if isinstance(value, np.ndarray) else value
+    try:
+        out = list(map(float, items))  # type: ignore[call-overload]
+    except (TypeError, ValueError):
+        raise ValueError(f'{name}: expected {size} numbers, got {value!r}') from None
+    if len(out) != size:
+        raise ValueError(f'{name}: expected {size} numbers, got {len(out)}')
+    if not all(map(math.isfinite, out)):
+        raise ValueError(f'{name}: values must be finite, got {out}')
+    return out
+
+
+#: Rates of (q_WB, v_W, omega_B) given the attitude/velocity/rate components, the wrench about
+#: the centre of mass (collective [N], torques [N m; FLU]) and the wind [m/s; map].
+RatesFn = Callable[..., tuple[float, ...]]
+
+
+def _make_rates(params: VehicleParams) -> RatesFn:
+    """The equations of motion as a closure over the vehicle's constants (fast local lookups).
+
+    Position is left out: its rate is the velocity, and nothing depends on it.
+    """
+    m_inv = 1.0 / params.mass_kg
+    g = params.gravity_mps2
+    dx, dy, dz = params.drag_linear_ns_per_m
+    ixx, iyy, izz = params.inertia_kgm2
+    ix, iy, iz = 1.0 / ixx, 1.0 / iyy, 1.0 / izz
+    gx, gy, gz = izz - iyy, ixx - izz, iyy - ixx  # omega x (I omega) = (gx q r, gy r p, gz p q)
+
+    def rates(qx: float, qy: float, qz: float, qw: float, vx: float, vy: float, vz: float,
+              wx: float, wy: float, wz: float, force: float, tx: float, ty: float, tz: float,
+              ux: float, uy: float, uz: float) -> tuple[float, ...]:
+        return (0.5 * (qw * wx + qy * wz - qz * wy),      # dq/dt = q * (omega, 0) / 2
+                0.5 * (qw * wy - qx * wz + qz * wx),
+                0.5 * (qw * wz + qx * wy - qy * wx),
+                -0.5 * (qx * wx + qy * wy + qz * wz),
+                # m dv/dt = R_WB (0, 0, F) - D (v - wind) - m g z_W; R_WB's third column
+                (force * 2.0 * (qx * qz + qw * qy) - dx * (vx - ux)) * m_inv,
+                (force * 2.0 * (qy * qz - qw * qx) - dy * (vy - uy)) * m_inv,
+                (force * (1.0 - 2.0 * (qx * qx + qy * qy)) - dz * (vz - uz)) * m_inv - g,
+                # I domega/dt = tau - omega x (I omega)
+                (tx - gx * wy * wz) * ix,
+                (ty - gy * wz * wx) * iy,
+                (tz - gz * wx * wy) * iz)
+
+    return rates
+
+
+def _rk4(rates: RatesFn, s: list[float], wrench0: tuple[float, ...],
+         wrench_mid: tuple[float, ...], wrench_end: tuple[float, ...],
+         wind: tuple[float, float, float], h: float) -> list[float]:
+    """One classical RK4 step of length h [s] of the 13-state s = (p_W, q_WB, v_W, omega_B).
+
+    The wrench is given at the step's start, middle and end (the exact rotor lag); the wind is
+    held. Written out on local floats: this is the simulator's hot loop.
+    """
+    px, py, pz, qx, qy, qz, qw, vx, vy, vz, wx, wy, wz = s
+    ux, uy, uz = wind
+    hh = 0.5 * h
+    a0, a1, a2, a3, a4, a5, a6, a7, a8, a9 = rates(
+        qx, qy, qz, qw, vx, vy, vz, wx, wy, wz, *wrench0, ux, uy, uz)
+    v2x, v2y, v2z = vx + hh * a4, vy + hh * a5, vz + hh * a6
+    b0, b1, b2, b3, b4, b5, b6, b7, b8, b9 = rates(
+        qx + hh * a0, qy + hh * a1, qz + hh * a2, qw + hh * a3, v2x, v2y, v2z,
+        wx + hh * a7, wy + hh * a8, wz + hh * a9, *wrench_mid, ux, uy, uz)
+    v3x, v3y, v3z = vx + hh * b4, vy + hh * b5, vz + hh * b6
+    c0, c1, c2, c3, c4, c5, c6, c7, c8, c9 = rates(
+        qx + hh * b0, qy + hh * b1, qz + hh * b2, qw + hh * b3, v3x, v3y, v3z,
+        wx + hh * b7, wy + hh * b8, wz + hh * b9, *wrench_mid, ux, uy, uz)
+    v4x, v4y, v4z = vx + h * c4, vy + h * c5, vz + h * c6
+    d0, d1, d2, d3, d4, d5, d6, d7, d8, d9 = rates(
+        qx + h * c0, qy + h * c1, qz + h * c2, qw + h * c3, v4x, v4y, v4z,
+        wx + h * c7, wy + h * c8, wz + h * c9, *wrench_end, ux, uy, uz)
+    h6 = h / 6.0
+    return [px + h6 * (vx + 2.0 * (v2x + v3x) + v4x),
+            py + h6 * (vy + 2.0 * (v2y + v3y) + v4y),
+            pz + h6 * (vz + 2.0 * (v2z + v3z) + v4z),
+            qx + h6 * (a0 + 2.0 * (b0 + c0) + d0),
+            qy + h6 * (a1 + 2.0 * (b1 + c1) + d1),
+            qz + h6 * (a2 + 2.0 * (b2 + c2) + d2),
+            qw + h6 * (a3 + 2.0 * (b3 + c3) + d3),
+            vx + h6 * (a4 + 2.0 * (b4 + c4) + d4),
+            vy + h6 * (a5 + 2.0 * (b5 + c5) + d5),
+            vz + h6 * (a6 + 2.0 * (b6 + c6) + d6),
+            wx + h6 * (a7 + 2.0 * (b7 + c7) + d7),
+            wy + h6 * (a8 + 2.0 * (b8 + c8) + d8),
+            wz + h6 * (a9 + 2.0 * (b9 + c9) + d9)]
+
+
+class Quadrotor:
+    """One quadcopter: state, rotors, ``step`` in simulated time; see the module docstring."""
+
+    def __init__(self, params: VehicleParams | None = None,
+                 config: QuadrotorConfig | None = None, *,
+                 p_W: tuple[float, float, float] | np.ndarray = (0.0, 0.0, 0.0),
+                 yaw_rad: float = 0.0) -> None:
+        """A level vehicle at rest at ``p_W`` [m; map ENU], heading ``yaw_rad`` [rad, ENU],
+        disarmed with its rotors stopped; ``p_W[2]`` must be >= 0 (the ground is z = 0).
+        """
+        self.params = params if params is not None else VehicleParams()
+        self.config = config if config is not None else QuadrotorConfig()
+        prm = self.params
+        self._rates = _make_rates(prm)
+        self._g = prm.gravity_mps2
+        # Wrench about the centre of mass per newton of each rotor: the mixer (about the geometric
+        # centre) minus the moment arm of the collective thrust, c x (0, 0, 1) = (c_y, -c_x, 0).
+        wrench = mixer_matrix(prm)
+        cx, cy, _ = prm.com_offset_m
+        wrench[1] -= cy * wrench[0]
+        wrench[2] += cx * wrench[0]
+        self._wrench_per_n = tuple(tuple(float(v) for v in row) for row in wrench)
+        self._thrust_range = (prm.thrust_min_n, prm.thrust_max_n)
+        self._h = -1.0  # substep the cached decay factors belong to [s]
+        self._decay: tuple[float, ...] = ()
+        self._armed = False
+        self._landed = False
+        self._t_s = 0.0
+        self._wind = (0.0, 0.0, 0.0)
+        self._cmd = [0.0, 0.0, 0.0, 0.0]
+        self._s: list[float] = []
+        self._thrust = [0.0, 0.0, 0.0, 0.0]
+        self.set_state(p_W=p_W, q_WB=quat_from_euler_zyx(0.0, 0.0, float(yaw_rad)),
+                       v_W=(0.0, 0.0, 0.0), omega_B=(0.0, 0.0, 0.0),
+                       thrusts_n=(0.0, 0.0, 0.0, 0.0))
+
+    # -- state ----------------------------------------------------------------------------------
+    def set_state(self, *, p_W: object = None, q_WB: object = None, v_W: object = None,
+                  omega_B: object = None, thrusts_n: object = None) -> None:
+        """Overwrite parts of the state (arrays as in the properties; others are kept).
+
+        ``q_WB`` is normalized; the actual rotor thrusts [N] are set as given (they then follow
+        the commands). ValueError for a position below the ground or non-finite values.
+        """
+        s = self._s or [0.0] * 13
+        if p_W is not None:
+            s[0:3] = _floats('p_W', p_W, 3)
+        if q_WB is not None:
+            q = _floats('q_WB', q_WB, 4)
+            norm = math.sqrt(sum(v * v for v in q))
+            if norm < 1e-12:
+                raise ValueError(f'q_WB: {q} is not a rotation')
+            s[3:7] = [v / norm for v in q]
+        if v_W is not None:
+            s[7:10] = _floats('v_W', v_W, 3)
+        if omega_B is not None:
+            s[10:13] = _floats('omega_B', omega_B, 3)
+        if thrusts_n is not None:
+            thrust = _floats('thrusts_n', thrusts_n, 4)
+            if min(thrust) < 0.0:
+                raise ValueError(f'thrusts_n: rotor thrusts must be >= 0, got {thrust}')
+            self._thrust = thrust
+        if s[2] < 0.0:
+            raise ValueError(f'p_W: z = {s[2]!r} m is below the ground (z = 0)')
+        self._s = s
+        self._landed = s[2] == 0.0 and s[9] <= 0.0 and self._rest_force_z(s) <= 0.0
+        if self._landed:
+            s[9] = 0.0
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time at the end of the last step [s] (0 before the first)."""
+        return self._t_s
+
+    @property
+    def p_W(self) -> np.ndarray:
+        """Position of the centre of mass [m; map ENU], shape (3,)."""
+        return np.array(self._s[0:3])
+
+    @property
+    def q_WB(self) -> np.ndarray:
+        """Attitude, body to world, unit quaternion (x, y, z, w), shape (4,)."""
+        return np.array(self._s[3:7])
+
+    @property
+    def R_WB(self) -> np.ndarray:
+        """Rotation matrix body (FLU) to world (ENU), shape (3, 3)."""
+        return rotation_matrix(self.q_WB)
+
+    @property
+    def v_W(self) -> np.ndarray:
+        """Velocity [m/s; map ENU], shape (3,)."""
+        return np.array(self._s[7:10])
+
+    @property
+    def omega_B(self) -> np.ndarray:
+        """Body rates p, q, r [rad/s; base_link FLU], shape (3,)."""
+        return np.array(self._s[10:13])
+
+    @property
+    def thrusts_n(self) -> np.ndarray:
+        """Actual thrust of each rotor [N], rotor order, shape (4,)."""
+        return np.array(self._thrust)
+
+    @property
+    def thrust_cmd_n(self) -> np.ndarray:
+        """Thrust command in effect (after clipping, or zeros when disarmed) [N], shape (4,)."""
+        return np.array(self._cmd)
+
+    @property
+    def landed(self) -> bool:
+        """True while the vehicle rests on the ground (see the module docstring)."""
+        return self._landed
+
+    @property
+    def armed(self) -> bool:
+        """True when the rotors follow the commands; False: they are commanded 0 N."""
+        return self._armed
+
+    def arm(self) -> None:
+        """Let the rotors follow the (clipped) commands from the next step."""
+        self._armed = True
+
+    def disarm(self) -> None:
+        """Command every rotor to 0 N from the next step (they spin down with tau_down)."""
+        self._armed = False
+
+    def twelve_state(self) -> np.ndarray:
+        """(x, y, z, roll, pitch, yaw, vx, vy, vz, p, q, r), shape (12,).
+
+        Position [m; map ENU], ZYX Euler angles of q_WB [rad] (yaw about z up, in (-pi, pi]),
+        velocity [m/s; map ENU], body rates [rad/s; FLU]. Finite at any attitude (no division by
+        cos(pitch): the attitude is a quaternion).
+        """
+        s = self._s
+        roll, pitch, yaw = euler_zyx_from_quat_scalars(s[3], s[4], s[5], s[6])
+        return np.array([s[0], s[1], s[2], roll, pitch, yaw, *s[7:13]])
+
+    def acceleration_W(self) -> np.ndarray:
+        """Acceleration of the centre of mass now [m/s^2; map ENU], shape (3,).
+
+        In flight, from the current thrusts and the wind of the last step; landed, the ground's
+        deceleration of the horizontal velocity and 0 vertically.
+        """
+        s = self._s
+        if self._landed:
+            tau = self.config.ground_damping_tau_s
+            if tau == 0.0:
+                return np.zeros(3)
+            return np.array([-s[7] / tau, -s[8] / tau, 0.0])
+        rates = self._rates(*s[3:13], *self._wrench(self._thrust), *self._wind)
+        return np.array(rates[4:7])
+
+    def specific_force_B(self) -> np.ndarray:
+        """What an ideal accelerometer at the centre of mass reads [m/s^2; base_link FLU].
+
+        (Total non-gravitational force) / mass = R_WB^T (a_W - g_W): (0, 0, +g) when hovering
+        level or resting level on the ground, zero in free fall.
+        """
+        a_W = self.acceleration_W()
+        a_W[2] += self._g
+        return self.R_WB.T @ a_W
+
+    # -- dynamics -------------------------------------------------------------------------------
+    def _wrench(self, thrust: list[float]) -> tuple[float, float, float, float]:
+        """(collective [N], torques [N m; FLU]) about the centre of mass of rotor thrusts [N]."""
+        a, b, c, d = thrust
+        w0, w1, w2, w3 = self._wrench_per_n
+        return (w0[0] * a + w0[1] * b + w0[2] * c + w0[3] * d,
+                w1[0] * a + w1[1] * b + w1[2] * c + w1[3] * d,
+                w2[0] * a + w2[1] * b + w2[2] * c + w2[3] * d,
+                w3[0] * a + w3[1] * b + w3[2] * c + w3[3] * d)
+
+    def _rest_force_z(self, s: list[float]) -> float:
+        """Net vertical force [N] on the vehicle at rest (v_z = 0) at state s, current thrusts."""
+        force = self._wrench(self._thrust)[0]
+        qx, qy = s[3], s[4]
+        return (force * (1.0 - 2.0 * (qx * qx + qy * qy))
+                + self.params.drag_linear_ns_per_m[2] * self._wind[2] - self.params.weight_n)
+
+    def _decay_factors(self, h: float) -> tuple[float, ...]:
+        if h != self._h:
+            prm = self.params
+            tau_g = self.config.ground_damping_tau_s
+            self._h = h
+            self._decay = (math.exp(-0.5 * h / prm.motor_tau_up_s),
+                           math.exp(-h / prm.motor_tau_up_s),
+                           math.exp(-0.5 * h / prm.motor_tau_down_s),
+                           math.exp(-h / prm.motor_tau_down_s),
+                           math.exp(-h / tau_g) if tau_g > 0.0 else 0.0)
+        return self._decay
+
+    def step(self, t_s: float, dt_s: float, thrust_cmd_n: object,
+             wind_W: object = (0.0, 0.0, 0.0)) -> None:
+        """Advance from time ``t_s`` [s] by ``dt_s`` [s] (substeps of at most 1/physics_rate_hz).
+
+        ``thrust_cmd_n``: commanded thrust per rotor [N], rotor order, held over the step
+        (clipped to the rotor limits when armed, ignored when disarmed); ``wind_W``: wind velocity
+        [m/s; map ENU], held over the step. The dynamics are time-invariant: ``t_s`` is only
+        recorded (``time_s`` becomes ``t_s + dt_s``). ValueError for non-finite or wrongly sized
+        input or ``dt_s <= 0``; the state is then unchanged.
+        """
+        dt_s = float(dt_s)
+        if not (math.isfinite(dt_s) and dt_s > 0.0):
+            raise ValueError(f'dt_s: must be a finite number > 0, got {dt_s!r}')
+        t_s = float(t_s)
+        if not math.isfinite(t_s):
+            raise ValueError(f't_s: must be finite, got {t_s!r}')
+        cmd = _floats('thrust_cmd_n', thrust_cmd_n, 4)
+        wind = _floats('wind_W', wind_W, 3)
+        if self._armed:
+            lo, hi = self._thrust_range
+            cmd = [lo if v < lo else hi if v > hi else v for v in cmd]
+        else:
+            cmd = [0.0, 0.0, 0.0, 0.0]
+        self._cmd = cmd
+        self._wind = (wind[0], wind[1], wind[2])
+        substeps = max(1, math.ceil(dt_s * self.config.physics_rate_hz - 1e-9))
+        h = dt_s / substeps
+        for _ in range(substeps):
+            self._substep(h, cmd, self._wind)
+        self._t_s = t_s + dt_s
+
+    def _substep(self, h: float, cmd: list[float], wind: tuple[float, float, float]) -> None:
+        up_half, up_full, down_half, down_full, ground = self._decay_factors(h)
+        thrust0 = self._thrust
+        thrust_mid = []
+        thrust_end = []
+        for t0, tc in zip(thrust0, cmd, strict=True):
+            half, full = (up_half, up_full) if tc > t0 else (down_half, down_full)
+            thrust_mid.append(tc + (t0 - tc) * half)
+            thrust_end.append(tc + (t0 - tc) * full)
+        s0 = self._s
+        s = _rk4(self._rates, s0, self._wrench(thrust0), self._wrench(thrust_mid),
+                 self._wrench(thrust_end), wind, h)
+        qx, qy, qz, qw = s[3], s[4], s[5], s[6]
+        norm_inv = 1.0 / math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+        s[3], s[4], s[5], s[6] = qx * norm_inv, qy * norm_inv, qz * norm_inv, qw * norm_inv
+        self._thrust = thrust_end
+
+        if s[2] > 0.0:
+            self._landed = False
+        elif self._rest_force_z(s) > 0.0:
+            # Reached the ground with the thrust above the weight: no sinking, free to climb.
+            self._landed = False
+            s[2] = 0.0
+            if s[9] < 0.0:
+                s[9] = 0.0
+        else:
+            self._landed = True
+            self._rest_on_ground(s0, s, h, ground)
+        self._s = s
+
+    @staticmethod
+    def _rest_on_ground(s0: list[float], s: list[float], h: float, decay: float) -> None:
+        """Overwrite the end state s of a substep from s0 with the ground holding the vehicle."""
+        for i in (7, 8, 10, 11, 12):
+            s[i] = s0[i] * decay
+        s[0] = s0[0] + 0.5 * h * (s0[7] + s[7])
+        s[1] = s0[1] + 0.5 * h * (s0[8] + s[8])
+        s[2] = 0.0
+        s[9] = 0.0
+        # Attitude: rotate by the mean body rate over the substep (exact for a constant rate).
+        rx, ry, rz = (0.5 * h * (s0[i] + s[i]) for i in (10, 11, 12))
+        angle = math.sqrt(rx * rx + ry * ry + rz * rz)
+        if angle > 0.0:
+            scale = math.sin(0.5 * angle) / angle
+            bx, by, bz, bw = scale * rx, scale * ry, scale * rz, math.cos(0.5 * angle)
+            ax, ay, az, aw = s0[3], s0[4], s0[5], s0[6]
+            q = (aw * bx + ax * bw + ay * bz - az * by,
+                 aw * by - ax * bz + ay * bw + az * bx,
+                 aw * bz + ax * by - ay * bx + az * bw,
+                 aw * bw - ax * bx - ay * by - az * bz)
+            norm = math.sqrt(sum(v * v for v in q))
+            s[3:7] = [v / norm for v in q]
+        else:
+            s[3:7] = s0[3:7]

@@ -1,0 +1,525 @@
+"""Vehicle parameters, mixer, rigid-body dynamics and wind against closed-form results."""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from quad_common.vehicle import (
+    VehicleParams,
+    load_vehicle,
+    mixer_matrix,
+    rotor_positions_B,
+    thrusts_from_wrench,
+    wrench_from_thrusts,
+    yaw_signs,
+)
+from quad_sim.dynamics import Quadrotor, QuadrotorConfig
+from quad_sim.rotations import (
+    euler_zyx_from_quat,
+    quat_from_euler_zyx,
+    quat_multiply,
+    rotation_matrix,
+    wrap_angle,
+)
+from quad_sim.wind import WindConfig, WindModel
+
+ROOT = Path(__file__).resolve().parent.parent
+G = 9.80665
+DT = 1e-3
+NO_DRAG = VehicleParams(drag_linear_ns_per_m=(0.0, 0.0, 0.0))
+
+
+def _run(quad: Quadrotor, seconds: float, cmd, wind=(0.0, 0.0, 0.0), dt: float = DT,
+         every=None) -> None:
+    for k in range(round(seconds / dt)):
+        quad.step(quad.time_s, dt, cmd, wind)
+        if every is not None:
+            every(k)
+
+
+# -- vehicle parameters and the mixer --------------------------------------------------------
+def test_shipped_vehicle_file_holds_the_fcnd_defaults():
+    params = load_vehicle(ROOT / 'config' / 'vehicle.yaml')
+    assert params == VehicleParams()
+    assert params.mass_kg == 0.5 and params.inertia_kgm2 == (0.0023, 0.0023, 0.0046)
+    assert params.kappa_m == 0.016 and params.thrust_max_n == 4.5
+    assert params.gravity_mps2 == G
+
+
+def test_every_key_of_the_vehicle_file_has_a_comment():
+    lines = (ROOT / 'config' / 'vehicle.yaml').read_text().splitlines()
+    keys = [i for i, line in enumerate(lines) if line.startswith('      ') and ':' in line
+            and not line.strip().startswith('#')]
+    assert len(keys) == len(VehicleParams().to_mapping())
+    for i in keys:
+        assert lines[i - 1].strip().startswith('#') and '[' in lines[i - 1], lines[i]
+
+
+def test_vehicle_file_errors_name_the_key_and_the_file(tmp_path):
+    good = (ROOT / 'config' / 'vehicle.yaml').read_text()
+    path = tmp_path / 'heavy.yaml'
+    path.write_text(good.replace('mass_kg: 0.5', 'mass_kg: 0.8'))
+    assert load_vehicle(path) == replace(VehicleParams(), mass_kg=0.8)
+
+    path.write_text(good.replace('mass_kg: 0.5', 'mas_kg: 0.8'))
+    with pytest.raises(ValueError, match=r'heavy\.yaml.*mas_kg.*unknown'):
+        load_vehicle(path)
+    path.write_text(good.replace('mass_kg: 0.5', 'mass_kg: -0.5'))
+    with pytest.raises(ValueError, match=r'heavy\.yaml.*vehicle\.mass_kg.*> 0'):
+        load_vehicle(path)
+    path.write_text(good.replace('[0.0, 0.0, 0.0]', '[0.0, 0.0]'))
+    with pytest.raises(ValueError, match=r'heavy\.yaml.*com_offset_m.*3 numbers'):
+        load_vehicle(path)
+    path.write_text(good.replace('thrust_max_n: 4.5', 'thrust_max_n: lots'))
+    with pytest.raises(ValueError, match=r'heavy\.yaml.*thrust_max_n.*number'):
+        load_vehicle(path)
+    path.write_text(good.replace('/**:', 'sim:'))
+    with pytest.raises(ValueError, match=r'heavy\.yaml.*sim.*unknown'):
+        load_vehicle(path)
+    with pytest.raises(FileNotFoundError, match='missing.yaml'):
+        load_vehicle(tmp_path / 'missing.yaml')
+
+
+@pytest.mark.parametrize(('field', 'value', 'message'), [
+    ('mass_kg', 0.0, '> 0'),
+    ('mass_kg', float('nan'), 'finite'),
+    ('mass_kg', True, 'number'),
+    ('inertia_kgm2', (0.001, 0.001, 0.0046), 'rigid body'),
+    ('inertia_kgm2', (0.0023, -0.0023, 0.0046), '> 0'),
+    ('thrust_max_n', 0.05, 'thrust_min_n'),
+    ('thrust_min_n', -0.1, '>= 0'),
+    ('motor_tau_down_s', 0.0, '> 0'),
+    ('drag_linear_ns_per_m', (0.1, -0.1, 0.1), '>= 0'),
+    ('com_offset_m', (0.2, 0.0, 0.0), 'rotors'),
+])
+def test_bad_vehicle_values_name_the_field(field, value, message):
+    with pytest.raises(ValueError, match=rf'^{field}.*{message}'):
+        VehicleParams(**{field: value})
+
+
+def test_vehicle_mapping_round_trip():
+    params = VehicleParams(mass_kg=0.8, com_offset_m=[0.05, 0, 0])
+    assert params.com_offset_m == (0.05, 0.0, 0.0)  # lists become tuples of floats
+    mapping = params.to_mapping()
+    assert mapping['com_offset_m'] == [0.05, 0.0, 0.0]
+    assert VehicleParams.from_mapping(mapping) == params
+    assert VehicleParams.from_mapping({}) == VehicleParams()
+    with pytest.raises(ValueError, match='^weight: unknown'):
+        VehicleParams.from_mapping({'weight': 1.0})
+
+
+def test_rotor_geometry_is_an_x_with_diagonals_spinning_alike():
+    params = VehicleParams()
+    arm = 0.17 / math.sqrt(2.0)
+    np.testing.assert_allclose(rotor_positions_B(params), [[arm, arm, 0], [arm, -arm, 0],
+                                                           [-arm, arm, 0], [-arm, -arm, 0]],
+                               rtol=0, atol=1e-15)
+    np.testing.assert_allclose(np.linalg.norm(rotor_positions_B(params), axis=1), 0.17, rtol=1e-15)
+    signs = yaw_signs()
+    assert signs[0] == signs[3] == -1.0 and signs[1] == signs[2] == 1.0  # FL, RR spin CCW
+
+
+def test_mixer_matches_the_hand_derived_matrix():
+    arm, k = 0.17 / math.sqrt(2.0), 0.016
+    expected = [[1, 1, 1, 1], [arm, -arm, arm, -arm], [-arm, -arm, arm, arm], [-k, k, k, -k]]
+    np.testing.assert_allclose(mixer_matrix(VehicleParams()), expected, rtol=1e-15, atol=0)
+
+
+def test_mixer_round_trip():
+    params = VehicleParams()
+    rng = np.random.default_rng(4)
+    for thrusts in rng.uniform(0.1, 4.5, size=(200, 4)):
+        wrench = wrench_from_thrusts(params, thrusts)
+        back = thrusts_from_wrench(params, wrench[0], wrench[1:])
+        np.testing.assert_allclose(back, thrusts, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(thrusts_from_wrench(params, params.weight_n, [0, 0, 0]),
+                               [params.hover_thrust_n] * 4, rtol=1e-15)
+
+
+@pytest.mark.parametrize(('rotors', 'axis', 'sign', 'per_newton'), [
+    ((0, 2), 1, +1, 'arm'),   # left rotors: left side up, positive roll about +x
+    ((1, 3), 1, -1, 'arm'),   # right rotors: negative roll
+    ((0, 1), 2, -1, 'arm'),   # front rotors: nose up, which is negative pitch about +y in FLU
+    ((2, 3), 2, +1, 'arm'),   # rear rotors: nose down, positive pitch
+    ((1, 2), 3, +1, 'kappa'),  # clockwise rotors: reaction torque counter-clockwise, +yaw
+    ((0, 3), 3, -1, 'kappa'),  # counter-clockwise rotors: negative yaw
+])
+def test_mixer_torque_signs(rotors, axis, sign, per_newton):
+    params = VehicleParams()
+    delta = 0.3
+    thrusts = np.full(4, 1.0)
+    thrusts[list(rotors)] += delta
+    wrench = wrench_from_thrusts(params, thrusts) - wrench_from_thrusts(params, np.ones(4))
+    scale = params.moment_arm_m if per_newton == 'arm' else params.kappa_m
+    expected = np.zeros(4)
+    expected[0] = 2 * delta
+    expected[axis] = sign * 2 * delta * scale
+    np.testing.assert_allclose(wrench, expected, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize(('rotors', 'index', 'sign', 'accel_axis', 'accel_sign'), [
+    ((0, 2), 3, +1, 1, -1),   # more left thrust: roll right (+roll), drift toward -y (right)
+    ((0, 1), 4, -1, 0, -1),   # more front thrust: nose up (-pitch), drift backwards (-x)
+    ((1, 2), 5, +1, None, 0),  # clockwise rotors faster: yaw left (+yaw, counter-clockwise)
+])
+def test_differential_thrust_moves_the_vehicle_the_expected_way(rotors, index, sign,
+                                                                accel_axis, accel_sign):
+    params = NO_DRAG
+    quad = Quadrotor(params, p_W=(0.0, 0.0, 10.0))
+    hover = params.hover_thrust_n
+    cmd = np.full(4, hover)
+    cmd[list(rotors)] += 0.05
+    cmd[[i for i in range(4) if i not in rotors]] -= 0.05
+    quad.set_state(thrusts_n=cmd)
+    quad.arm()
+    _run(quad, 0.2, cmd)
+    state = quad.twelve_state()
+    assert sign * state[index] > 0.01
+    assert sign * state[index + 6] > 0.1  # the body rate that produced it
+    if accel_axis is not None:
+        assert accel_sign * quad.acceleration_W()[accel_axis] > 0.01
+
+
+# -- closed-form physics ---------------------------------------------------------------------
+def test_free_fall_matches_closed_form():
+    quad = Quadrotor(NO_DRAG, p_W=(3.0, -2.0, 100.0))  # disarmed, rotors at 0 N: no rotor force
+    assert not quad.armed and np.all(quad.thrusts_n == 0.0)
+    errors = []
+
+    def check(k):
+        t = (k + 1) * DT
+        errors.append(abs(quad.p_W[2] - (100.0 - 0.5 * G * t * t)))
+
+    _run(quad, 1.0, [1.0, 2.0, 3.0, 4.0], every=check)  # ignored while disarmed
+    assert quad.time_s == pytest.approx(1.0, abs=1e-12)
+    assert max(errors) < 1e-9
+    assert quad.p_W[2] == pytest.approx(100.0 - 0.5 * G, abs=1e-9)
+    assert quad.v_W[2] == pytest.approx(-G, abs=1e-9)
+    np.testing.assert_array_equal(quad.p_W[:2], [3.0, -2.0])
+    np.testing.assert_allclose(quad.specific_force_B(), 0.0, atol=1e-12)  # weightless
+
+
+def test_hover_holds_position_for_ten_seconds():
+    params = VehicleParams()  # with drag: it does nothing at zero air-relative velocity
+    p0 = np.array([5.0, -7.0, 10.0])
+    quad = Quadrotor(params, p_W=p0, yaw_rad=0.7)
+    hover = params.weight_n / 4.0
+    quad.set_state(thrusts_n=[hover] * 4)
+    quad.arm()
+    worst = [0.0]
+
+    def check(k):
+        worst[0] = max(worst[0], float(np.linalg.norm(quad.p_W - p0)))
+
+    _run(quad, 10.0, [hover] * 4, every=check)
+    assert worst[0] < 1e-3
+    assert not quad.landed
+    np.testing.assert_allclose(quad.twelve_state()[3:6], [0.0, 0.0, 0.7], atol=1e-12)
+    np.testing.assert_allclose(quad.specific_force_B(), [0.0, 0.0, G], atol=1e-9)
+
+
+def test_torque_free_spin_conserves_energy_and_angular_momentum():
+    inertia = np.array([0.0023, 0.0031, 0.0046])  # asymmetric; y is the intermediate axis
+    params = replace(NO_DRAG, inertia_kgm2=tuple(inertia))
+    quad = Quadrotor(params, p_W=(0.0, 0.0, 100.0))
+    quad.set_state(q_WB=quat_from_euler_zyx(0.2, -0.3, 1.0), omega_B=[4.0, 0.0, 3.0])
+
+    def invariants():
+        omega = quad.omega_B
+        energy = 0.5 * float(omega @ (inertia * omega))
+        momentum_W = rotation_matrix(quad.q_WB) @ (inertia * omega)
+        return energy, momentum_W
+
+    e0, l0 = invariants()
+    energy_drift, momentum_drift, omega_y = [], [], []
+
+    def check(k):
+        e, lw = invariants()
+        energy_drift.append(abs(e - e0) / e0)
+        momentum_drift.append(float(np.linalg.norm(lw - l0) / np.linalg.norm(l0)))
+        omega_y.append(quad.omega_B[1])
+
+    _run(quad, 2.0, [0.0] * 4, every=check)
+    assert max(np.abs(omega_y)) > 0.5  # the body rates really change (no trivial spin)
+    assert max(energy_drift) < 1e-8
+    assert max(momentum_drift) < 1e-8
+    assert abs(np.linalg.norm(quad.q_WB) - 1.0) < 1e-15
+
+
+@pytest.mark.parametrize(('start', 'target', 'tau'), [(1.0, 3.0, 0.01), (3.0, 1.0, 0.02)])
+def test_motor_lag_time_constant(start, target, tau):
+    params = VehicleParams()
+    quad = Quadrotor(params, p_W=(0.0, 0.0, 100.0))
+    quad.set_state(thrusts_n=[start] * 4)
+    quad.arm()
+    dt = 1e-4
+    fractions = []
+    _run(quad, tau, [target] * 4, dt=dt,
+         every=lambda k: fractions.append((quad.thrusts_n[0] - start) / (target - start)))
+    assert abs(fractions[-1] - (1.0 - math.exp(-1.0))) < 0.01
+    assert np.all(np.diff(fractions) > 0.0) and fractions[-1] < 1.0  # monotonic, no overshoot
+    np.testing.assert_array_equal(quad.thrusts_n, [quad.thrusts_n[0]] * 4)
+
+
+def test_climb_after_a_thrust_step_integrates_the_exact_rotor_lag():
+    params = NO_DRAG
+    m, tau = params.mass_kg, params.motor_tau_up_s
+    t0_n, tc_n = params.hover_thrust_n, 2.0  # per rotor: hover, then a step up to 2 N
+    quad = Quadrotor(params, p_W=(0.0, 0.0, 10.0))
+    quad.set_state(thrusts_n=[t0_n] * 4)
+    quad.arm()
+    _run(quad, 0.05, [tc_n] * 4)
+    t = quad.time_s
+    # 4 T(s) = 4 (Tc + (T0 - Tc) e^(-s/tau)); v = (1/m) int 4 T - g t, z = z0 + int v
+    lag = 1.0 - math.exp(-t / tau)
+    v_z = 4.0 * (tc_n * t + (t0_n - tc_n) * tau * lag) / m - G * t
+    z = 10.0 + 4.0 * (tc_n * t * t / 2 + (t0_n - tc_n) * tau * (t - tau * lag)) / m - G * t * t / 2
+    # RK4 on a known forcing is Simpson's rule: error ~ t h^4 max|f''''| / 2880 = 2e-9 m/s here;
+    # thrust evaluated at the wrong stage times is off by ~2e-3
+    assert quad.v_W[2] == pytest.approx(v_z, abs=1e-8)
+    assert quad.p_W[2] == pytest.approx(z, abs=1e-9)
+
+
+def test_rotor_commands_are_clipped_when_armed_and_zero_when_disarmed():
+    params = VehicleParams()
+    quad = Quadrotor(params, p_W=(0.0, 0.0, 100.0))
+    quad.set_state(thrusts_n=[2.0] * 4)
+    quad.arm()
+    _run(quad, 0.5, [-1.0, 0.0, 9.0, 2.0])
+    np.testing.assert_allclose(quad.thrust_cmd_n, [0.1, 0.1, 4.5, 2.0])
+    np.testing.assert_allclose(quad.thrusts_n, [0.1, 0.1, 4.5, 2.0], atol=1e-9)
+    quad.disarm()
+    _run(quad, 0.02, [2.0] * 4)  # one tau_down: the idle thrust does not apply
+    np.testing.assert_allclose(quad.thrusts_n, np.array([0.1, 0.1, 4.5, 2.0]) / math.e,
+                               rtol=1e-9)
+    with pytest.raises(ValueError, match='thrust_cmd_n.*finite'):
+        quad.step(quad.time_s, DT, [1.0, float('nan'), 1.0, 1.0])
+    with pytest.raises(ValueError, match='thrust_cmd_n.*4 numbers'):
+        quad.step(quad.time_s, DT, [1.0, 1.0, 1.0])
+    with pytest.raises(ValueError, match='dt_s'):
+        quad.step(quad.time_s, 0.0, [1.0] * 4)
+
+
+def test_yaw_wraps_across_pi():
+    quad = Quadrotor(NO_DRAG, p_W=(0.0, 0.0, 100.0), yaw_rad=3.0)
+    quad.set_state(omega_B=[0.0, 0.0, 0.5])
+    yaws = [quad.twelve_state()[5]]
+    _run(quad, 4.0, [0.0] * 4, every=lambda k: yaws.append(quad.twelve_state()[5]))
+    yaws = np.array(yaws)
+    assert np.all(yaws > -math.pi) and np.all(yaws <= math.pi)
+    assert yaws.max() > 3.1 and yaws.min() < -3.1  # it did cross
+    steps = wrap_angle(np.diff(yaws))
+    np.testing.assert_allclose(steps, 0.5 * DT, atol=1e-12)  # continuous modulo 2 pi
+    assert yaws[-1] == pytest.approx(3.0 + 2.0 - 2.0 * math.pi, abs=1e-9)
+
+
+def test_wrap_angle_interval():
+    assert wrap_angle(-math.pi) == math.pi
+    assert wrap_angle(math.pi) == math.pi
+    assert wrap_angle(3.0 * math.pi) == pytest.approx(math.pi)
+    assert wrap_angle(-3.0 * math.pi) == pytest.approx(math.pi)
+    wrapped = wrap_angle(np.array([-math.pi, 0.5, 7.0, -7.0]))
+    np.testing.assert_allclose(wrapped, [math.pi, 0.5, 7.0 - 2 * math.pi, 2 * math.pi - 7.0])
+    _, _, yaw = euler_zyx_from_quat(quat_from_euler_zyx(0.0, 0.0, math.pi))
+    assert yaw == math.pi
+
+
+@pytest.mark.parametrize('pitch_deg', [89.9, 90.0, -89.9])
+def test_pitch_near_ninety_degrees_stays_finite(pitch_deg):
+    params = VehicleParams()
+    quad = Quadrotor(params, p_W=(0.0, 0.0, 50.0))
+    quad.set_state(q_WB=quat_from_euler_zyx(0.3, math.radians(pitch_deg), -0.5),
+                   omega_B=[1.0, 2.0, -1.5], thrusts_n=[params.hover_thrust_n] * 4)
+    assert quad.twelve_state()[4] == pytest.approx(math.radians(pitch_deg), abs=1e-9)
+    quad.arm()
+    for _ in range(100):
+        quad.step(quad.time_s, DT, [1.0, 2.0, 1.5, 1.2], [1.0, 0.0, 0.0])
+        outputs = np.concatenate([quad.twelve_state(), quad.specific_force_B(),
+                                  quad.acceleration_W(), quad.q_WB])
+        assert np.all(np.isfinite(outputs))
+        assert abs(quad.twelve_state()[4]) <= math.pi / 2
+
+
+# -- ground contact --------------------------------------------------------------------------
+def test_vehicle_rests_on_the_ground_then_takes_off():
+    params = VehicleParams()
+    quad = Quadrotor(params, p_W=(1.0, 2.0, 0.0))
+    assert quad.landed
+    quad.arm()
+    below = 0.9 * params.hover_thrust_n
+    samples = []
+    _run(quad, 5.0, [below] * 4, every=lambda k: samples.append(
+        (quad.p_W[2], *quad.v_W, quad.landed)))
+    samples = np.array(samples)
+    assert np.all(samples[:, 0] == 0.0)          # z exactly 0, never negative
+    assert np.all(samples[:, 1:4] == 0.0)        # at rest
+    assert np.all(samples[:, 4] == 1.0)          # landed throughout
+    np.testing.assert_array_equal(quad.p_W, [1.0, 2.0, 0.0])
+    np.testing.assert_allclose(quad.specific_force_B(), [0.0, 0.0, G], atol=1e-12)
+
+    above = 1.1 * params.hover_thrust_n
+    heights, lifting = [], []
+    _run(quad, 1.0, [above] * 4, every=lambda k: (
+        heights.append(quad.p_W[2]), lifting.append(quad.thrusts_n.sum() > params.weight_n)))
+    assert not quad.landed
+    # the rotors spin up from 0.9 to 1.1 hover thrust (tau_up 10 ms): the weight is exceeded
+    # after about tau_up ln 2 = 7 ms; from the step after that on, the vehicle climbs
+    first = lifting.index(True)
+    assert 5 <= first <= 8
+    assert np.all(np.array(heights[:first]) == 0.0)
+    assert np.all(np.diff(heights[first:]) > 0.0) and heights[first + 1] > 0.0
+    # about 0.1 g upwards once the rotors have spun up: z ~ 0.05 g t^2 over 1 s, less the lag
+    assert 0.3 < heights[-1] < 0.5
+
+
+def test_falling_vehicle_stops_at_the_ground():
+    quad = Quadrotor(VehicleParams(), p_W=(0.0, 0.0, 2.0))
+    quad.set_state(v_W=[1.0, 0.0, 0.0], omega_B=[0.0, 0.0, 1.0])
+    heights = []
+    _run(quad, 2.0, [0.0] * 4, every=lambda k: heights.append(quad.p_W[2]))
+    assert min(heights) == 0.0 and heights[-1] == 0.0
+    assert quad.landed
+    # horizontal speed and rates decay with ground_damping_tau_s (0.05 s) after touchdown
+    assert np.all(np.abs(quad.v_W) < 1e-6) and np.all(np.abs(quad.omega_B) < 1e-6)
+    stopped = Quadrotor(VehicleParams(), p_W=(0.0, 0.0, 2.0),
+                        config=QuadrotorConfig(ground_damping_tau_s=0.0))
+    stopped.set_state(v_W=[1.0, 0.0, 0.0])
+    _run(stopped, 1.0, [0.0] * 4)
+    assert stopped.landed and np.all(stopped.v_W == 0.0)
+
+
+# -- centre of mass, drag, wind --------------------------------------------------------------
+def test_com_offset_creates_the_expected_moment():
+    offset = 0.05  # FCND scenario 4: the centre of mass 5 cm forward
+    params = replace(NO_DRAG, com_offset_m=(offset, 0.0, 0.0))
+    quad = Quadrotor(params, p_W=(0.0, 0.0, 10.0))
+    hover = params.hover_thrust_n
+    quad.set_state(thrusts_n=[hover] * 4)
+    quad.arm()
+    quad.step(0.0, DT, [hover] * 4)
+    # tau_y about the com = -(c x F)_y = +c_x * m g: the heavy nose drops (positive pitch in FLU)
+    expected_rate = offset * params.weight_n / params.inertia_kgm2[1] * DT
+    np.testing.assert_allclose(quad.omega_B, [0.0, expected_rate, 0.0], rtol=1e-9, atol=1e-15)
+
+    # the mixer compensates with the moment about the geometric centre: front rotors work harder
+    thrusts = thrusts_from_wrench(params, params.weight_n, [0.0, -offset * params.weight_n, 0.0])
+    assert thrusts[0] > hover > thrusts[2]
+    balanced = Quadrotor(params, p_W=(0.0, 0.0, 10.0))
+    balanced.set_state(thrusts_n=thrusts)
+    balanced.arm()
+    _run(balanced, 2.0, thrusts)
+    np.testing.assert_allclose(balanced.omega_B, 0.0, atol=1e-12)
+    np.testing.assert_allclose(balanced.p_W, [0.0, 0.0, 10.0], atol=1e-9)
+
+
+def test_drag_decelerates_exponentially():
+    params = VehicleParams()
+    quad = Quadrotor(params, p_W=(0.0, 0.0, 100.0))  # disarmed: drag and gravity only
+    quad.set_state(v_W=[4.0, -2.0, 0.0])
+    _run(quad, 1.0, [0.0] * 4)
+    d_x, d_y, _ = params.drag_linear_ns_per_m
+    np.testing.assert_allclose(quad.v_W[:2], [4.0 * math.exp(-d_x / params.mass_kg),
+                                              -2.0 * math.exp(-d_y / params.mass_kg)],
+                               rtol=1e-10)
+    # vertically: terminal-velocity approach, v = -(m g / d) (1 - exp(-d t / m))
+    d_z = params.drag_linear_ns_per_m[2]
+    v_terminal = params.weight_n / d_z
+    assert quad.v_W[2] == pytest.approx(-v_terminal * (1 - math.exp(-d_z / params.mass_kg)),
+                                        rel=1e-10)
+
+
+def test_wind_pushes_on_the_air_relative_velocity():
+    params = VehicleParams()
+    hover = params.hover_thrust_n
+    quad = Quadrotor(params, p_W=(0.0, 0.0, 10.0))
+    quad.set_state(thrusts_n=[hover] * 4)
+    quad.arm()
+    wind = (2.0, -1.0, 0.0)
+    quad.step(0.0, DT, [hover] * 4, wind)
+    d = np.array(params.drag_linear_ns_per_m)
+    np.testing.assert_allclose(quad.acceleration_W(), d * (np.array(wind) - quad.v_W) / 0.5,
+                               atol=1e-12)
+    _run(quad, 20.0, [hover] * 4, wind, dt=0.01)  # 1 kHz substeps inside each 10 ms step
+    # carried along with the air: v = wind (1 - exp(-d t / m)), level and at hover thrust
+    t = quad.time_s
+    np.testing.assert_allclose(quad.v_W, np.array(wind) * (1 - np.exp(-d * t / 0.5)),
+                               rtol=1e-9, atol=1e-12)
+
+
+def test_one_long_step_equals_its_substeps():
+    params = VehicleParams()
+    quads = [Quadrotor(params, p_W=(0.0, 0.0, 10.0)) for _ in range(2)]
+    for quad in quads:
+        quad.set_state(thrusts_n=[1.0, 1.3, 1.2, 1.1], omega_B=[0.3, -0.2, 0.1])
+        quad.arm()
+    cmd, wind = [1.5, 1.0, 1.4, 1.2], (1.0, 2.0, -0.5)
+    quads[0].step(0.0, 0.004, cmd, wind)
+    for k in range(4):
+        quads[1].step(k * DT, DT, cmd, wind)
+    np.testing.assert_array_equal(quads[0].twelve_state(), quads[1].twelve_state())
+    np.testing.assert_array_equal(quads[0].thrusts_n, quads[1].thrusts_n)
+
+
+def test_wind_is_deterministic_for_a_seed():
+    config = WindConfig(mean_W=(3.0, 0.0, 0.0), gust_std_mps=(1.0, 1.0, 0.3), seed=11)
+    times = np.arange(0.0, 5.0, 0.01)
+    first = np.array([v for v in map(WindModel(config).velocity_W, times)])
+    model = WindModel(config)
+    again = np.array([model.velocity_W(t) for t in times])
+    np.testing.assert_array_equal(first, again)
+    given = WindModel(config, np.random.default_rng(11))  # an explicit stream replaces the seed
+    np.testing.assert_array_equal([given.velocity_W(t) for t in times], first)
+    other = WindModel(replace(config, seed=12))
+    assert not np.allclose([other.velocity_W(t) for t in times], first)
+    np.testing.assert_array_equal(model.velocity_W(times[-1]), first[-1])  # same time, same wind
+    with pytest.raises(ValueError, match='earlier'):
+        model.velocity_W(1.0)
+    calm = WindModel(WindConfig(mean_W=(1.0, 2.0, 0.0)))
+    np.testing.assert_array_equal(calm.velocity_W(0.0), [1.0, 2.0, 0.0])
+    np.testing.assert_array_equal(calm.velocity_W(100.0), [1.0, 2.0, 0.0])
+
+
+def test_gust_statistics_match_the_configuration():
+    std = np.array([1.5, 0.8, 0.3])
+    tau, dt = 2.0, 0.1
+    model = WindModel(WindConfig(mean_W=(3.0, -1.0, 0.0), gust_std_mps=tuple(std),
+                                 gust_tau_s=tau, seed=3))
+    samples = np.array([model.velocity_W(k * dt) for k in range(200_000)])  # 10,000 tau
+    gusts = samples - [3.0, -1.0, 0.0]
+    np.testing.assert_allclose(gusts.std(axis=0), std, rtol=0.10)
+    np.testing.assert_allclose(gusts.mean(axis=0), 0.0, atol=0.1 * std.max())
+    lag = round(tau / dt)  # autocorrelation after one correlation time: e^-1
+    for axis in range(3):
+        x = gusts[:, axis]
+        rho = np.corrcoef(x[:-lag], x[lag:])[0, 1]
+        assert rho == pytest.approx(math.exp(-1.0), abs=0.05)
+
+
+@pytest.mark.parametrize(('field', 'value'), [
+    ('gust_std_mps', (1.0, -1.0, 0.0)), ('gust_tau_s', 0.0), ('seed', -1),
+    ('mean_W', (1.0, float('inf'), 0.0)),
+])
+def test_bad_wind_values_name_the_field(field, value):
+    with pytest.raises(ValueError, match=f'^{field}'):
+        WindConfig(**{field: value})
+
+
+# -- rotations -------------------------------------------------------------------------------
+def test_rotation_helpers_agree_with_scipy():
+    rng = np.random.default_rng(9)
+    for roll, pitch, yaw in rng.uniform([-3, -1.5, -3], [3, 1.5, 3], size=(50, 3)):
+        q = quat_from_euler_zyx(roll, pitch, yaw)
+        ref = Rotation.from_euler('ZYX', [yaw, pitch, roll])
+        np.testing.assert_allclose(rotation_matrix(q), ref.as_matrix(), atol=1e-14)
+        np.testing.assert_allclose(euler_zyx_from_quat(q), [roll, pitch, yaw], atol=1e-12)
+    a, b = Rotation.random(2, random_state=5)
+    np.testing.assert_allclose(rotation_matrix(quat_multiply(a.as_quat(), b.as_quat())),
+                               (a * b).as_matrix(), atol=1e-14)
+    # FLU body x (forward) at yaw 90 degrees points north (ENU +y)
+    np.testing.assert_allclose(rotation_matrix(quat_from_euler_zyx(0, 0, math.pi / 2)) @ [1, 0, 0],
+                               [0, 1, 0], atol=1e-15)
