@@ -60,6 +60,13 @@ class RosHarness:
         """Spin the executor until ``predicate`` holds; fail the test after ``timeout_s``."""
         return poll(predicate, timeout_s, lambda: self.executor.spin_once(timeout_sec=0.01), what)
 
+    def spin_for(self, seconds: float) -> None:
+        """Spin for a bounded time: to let messages in flight arrive, or to observe that
+        nothing happens."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.01)
+
     def close(self) -> None:
         """Destroy every node, then the executor and the context (ROS_NOTES pitfall 7)."""
         import rclpy

@@ -46,8 +46,9 @@ def test_console_script_names_are_globally_unique():
 
 
 def test_core_modules_do_not_import_ros():
-    # ROS-free cores: only node modules, ros_qos and quad_common.ros may import rclpy or *_msgs
-    allowed = ('_node.py', 'ros_qos.py', 'composed.py', 'cli.py')
+    # ROS-free cores: only node modules, their message conversions (STYLE: one module per
+    # package next to the node), ros_qos and quad_common.ros may import rclpy or *_msgs
+    allowed = ('_node.py', 'conversions.py', 'ros_qos.py', 'composed.py', 'cli.py')
     offenders = []
     for path in (ROOT / 'src').glob('*/*/**/*.py'):
         if path.name.endswith(allowed) or 'quad_common/ros/' in path.as_posix():

@@ -19,6 +19,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'quad_sim_node = quad_sim.sim_node:main',
+            'quad_scan_node = quad_sim.scan_node:main',
         ],
     },
 )

@@ -33,7 +33,11 @@ def declare_dataclass(node: Any, prefix: str, cls: type, **fixed: Any) -> Any:
         if default is None or dataclasses.is_dataclass(default):
             continue  # optional or nested: keep the dataclass default
         name = f'{prefix}.{field.name}' if prefix else field.name
+        doc = field.metadata.get('doc')
+        unit = field.metadata.get('unit')
+        description = (f'{doc} [{unit}]' if doc and unit else doc) or \
+            f'{cls.__name__}.{field.name} (see the config file\'s comment)'
         value = node.declare_parameter(name, _ros_value(default), ParameterDescriptor(
-            description=f'{cls.__name__}.{field.name} (see the config file\'s comment)')).value
+            description=description)).value
         values[field.name] = tuple(value) if isinstance(default, tuple) else value
     return cls(**values, **fixed)

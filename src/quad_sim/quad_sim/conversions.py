@@ -1,0 +1,101 @@
+"""Messages of the simulator and the scanner, built from the cores' numpy outputs."""
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import TwistWithCovarianceStamped
+from sensor_msgs.msg import JointState, MagneticField, NavSatFix, NavSatStatus
+from visualization_msgs.msg import Marker, MarkerArray
+
+from quad_common.ros.conversions import time_msg
+from quad_common.vehicle import ROTOR_NAMES as VEHICLE_ROTORS
+from quad_common.world import World
+
+#: Rotor names in /motor_commands, in the rotor order of quad_common.vehicle.
+ROTOR_NAMES = tuple(f'rotor_{name}' for name in VEHICLE_ROTORS)
+
+
+def navsatfix_msg(t_ns: int, lat_deg: float, lon_deg: float, alt_m: float,
+                  variance_enu: np.ndarray, frame_id: str = 'base_link') -> NavSatFix:
+    """sensor_msgs/NavSatFix with a diagonal ENU covariance [m^2]."""
+    msg = NavSatFix()
+    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), frame_id
+    msg.status.status, msg.status.service = NavSatStatus.STATUS_FIX, NavSatStatus.SERVICE_GPS
+    msg.latitude, msg.longitude, msg.altitude = float(lat_deg), float(lon_deg), float(alt_m)
+    cov = [0.0] * 9
+    for i, v in enumerate(np.asarray(variance_enu, dtype=float).reshape(3)):
+        cov[4 * i] = float(v)
+    msg.position_covariance = cov
+    msg.position_covariance_type = NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN
+    return msg
+
+
+def gps_velocity_msg(t_ns: int, v_enu: np.ndarray, variance: np.ndarray,
+                     frame_id: str = 'map') -> TwistWithCovarianceStamped:
+    """geometry_msgs/TwistWithCovarianceStamped: GPS velocity [m/s; ENU axes]."""
+    msg = TwistWithCovarianceStamped()
+    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), frame_id
+    lin = msg.twist.twist.linear
+    lin.x, lin.y, lin.z = (float(v) for v in v_enu)
+    cov = [0.0] * 36
+    for i, v in enumerate(np.asarray(variance, dtype=float).reshape(3)):
+        cov[7 * i] = float(v)
+    for i in range(3, 6):
+        cov[7 * i] = -1.0  # angular velocity not measured
+    msg.twist.covariance = cov
+    return msg
+
+
+def magnetic_field_msg(t_ns: int, field_B: np.ndarray, variance: np.ndarray,
+                       frame_id: str = 'base_link') -> MagneticField:
+    """sensor_msgs/MagneticField [T; FLU], per-axis noise variances [T^2] on the diagonal."""
+    msg = MagneticField()
+    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), frame_id
+    f = msg.magnetic_field
+    f.x, f.y, f.z = (float(v) for v in field_B)
+    cov = [0.0] * 9
+    for i, v in enumerate(np.asarray(variance, dtype=float).reshape(3)):
+        cov[4 * i] = float(v)
+    msg.magnetic_field_covariance = cov
+    return msg
+
+
+def motor_command_msg(t_ns: int, thrusts_n: np.ndarray) -> JointState:
+    """sensor_msgs/JointState: one entry per rotor, ``effort`` = commanded thrust [N]."""
+    msg = JointState()
+    msg.header.stamp = time_msg(t_ns)
+    msg.name = list(ROTOR_NAMES)
+    msg.effort = [float(v) for v in thrusts_n]
+    return msg
+
+
+def motor_command_arrays(msg: JointState) -> np.ndarray:
+    """The four thrusts [N] of a motor command, in rotor order; ValueError naming what is wrong
+    (missing rotors, wrong lengths). Values are not range-checked here."""
+    if len(msg.effort) != len(msg.name) and msg.name:
+        raise ValueError(f'{len(msg.name)} names but {len(msg.effort)} efforts')
+    if msg.name:
+        index = {n: i for i, n in enumerate(msg.name)}
+        missing = [n for n in ROTOR_NAMES if n not in index]
+        if missing:
+            raise ValueError(f'missing rotors {", ".join(missing)}')
+        return np.array([msg.effort[index[n]] for n in ROTOR_NAMES], dtype=float)
+    if len(msg.effort) != len(ROTOR_NAMES):
+        raise ValueError(f'expected {len(ROTOR_NAMES)} efforts, got {len(msg.effort)}')
+    return np.array(msg.effort, dtype=float)
+
+
+def world_markers(world: World, frame_id: str = 'map', t_ns: int = 0,
+                  color: tuple[float, float, float, float] = (0.6, 0.6, 0.65, 0.8),
+                  namespace: str = 'buildings') -> MarkerArray:
+    """One CUBE marker per box (marker id = building id), for Foxglove and RViz."""
+    out = MarkerArray()
+    for centre, half, building in zip(world.centers, world.half_sizes, world.ids, strict=True):
+        m = Marker()
+        m.header.stamp, m.header.frame_id = time_msg(t_ns), frame_id
+        m.ns, m.id, m.type, m.action = namespace, int(building), Marker.CUBE, Marker.ADD
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in centre)
+        m.pose.orientation.w = 1.0
+        m.scale.x, m.scale.y, m.scale.z = (float(2 * v) for v in half)
+        m.color.r, m.color.g, m.color.b, m.color.a = color
+        out.markers.append(m)
+    return out

@@ -1,0 +1,85 @@
+"""Scan node: the lidar window around the vehicle, ray cast against the true city.
+
+At ``lidar.rate_hz`` of simulated time it casts the scan from the ground-truth pose and
+publishes the hits on ``scan/points`` (PointCloud2 in ``map``) and, on ``obstacles/detected``,
+the centres of occupied voxels never reported before (each once; only when there are new
+ones). The voxels line up with the planner's grid: same world, ``cell_resolution_m`` and origin
+(quad_common.world.grid_origin), ``cell_vertical_m`` from the ground. With ``lockstep_report``
+it reports on ``lockstep/scan`` the time up to which it has processed ground truth, so a
+lockstep simulator waits for its scans.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import PointCloud2
+
+from quad_common.ros.conversions import cloud_msg, odometry_arrays, time_msg, time_ns
+from quad_common.ros.node_main import run_node
+from quad_common.ros.params import declare_dataclass
+from quad_common.world import grid_origin
+from quad_sim.lidar import CellMemory, Lidar, LidarConfig
+from quad_sim.sim_node import SENSOR_QOS, load_world
+
+NS_PER_S = 1_000_000_000
+
+
+class ScanNode(Node):
+    """See the module docstring."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        kwargs.setdefault('node_name', 'scan')
+        super().__init__(**kwargs)
+        world_file = self.declare_parameter('world_file', '', ParameterDescriptor(
+            description='true world (as the sim node\'s)')).value
+        resolution = self.declare_parameter('cell_resolution_m', 1.0, ParameterDescriptor(
+            description='horizontal cell size of the planner\'s grid [m]')).value
+        vertical = self.declare_parameter('cell_vertical_m', 1.0, ParameterDescriptor(
+            description='vertical cell size [m]: detections are voxel centres, so a 2D planner '
+                        'can still tell a low roof from a wall')).value
+        self.report = self.declare_parameter('lockstep_report', False, ParameterDescriptor(
+            description='report processed time on lockstep/scan')).value
+        config = declare_dataclass(self, 'lidar', LidarConfig)
+        if not resolution > 0 or not vertical > 0:
+            raise ValueError('scan: cell_resolution_m and cell_vertical_m must be > 0')
+        world = load_world(world_file)
+        self.lidar = Lidar(world, config)
+        origin = grid_origin(world, resolution)
+        self.memory = CellMemory([*origin, 0.0], resolution, vertical)
+        self.period_ns = round(NS_PER_S / config.rate_hz)
+        self.next_ns = 0
+        self.pub_points = self.create_publisher(PointCloud2, 'scan/points', SENSOR_QOS)
+        self.pub_new = self.create_publisher(PointCloud2, 'obstacles/detected', SENSOR_QOS)
+        self.pub_ack = self.create_publisher(Clock, 'lockstep/scan', SENSOR_QOS)
+        self.create_subscription(Odometry, 'ground_truth/odom', self._on_truth, SENSOR_QOS)
+        self.scans = 0
+
+    def _on_truth(self, msg: Odometry) -> None:
+        t = time_ns(msg.header.stamp)
+        if t >= self.next_ns:
+            self.next_ns = t - t % self.period_ns + self.period_ns
+            state = odometry_arrays(msg)
+            scan = self.lidar.scan(state['p_W'], state['q_WB'])
+            self.pub_points.publish(cloud_msg(t, scan.points_W))
+            new = self.memory.new_cells_of_scan(scan)  # face points nudged into their box
+            if len(new):
+                self.pub_new.publish(cloud_msg(t, new))
+            self.scans += 1
+        if self.report:
+            self.pub_ack.publish(Clock(clock=time_msg(t)))
+
+
+NODE_CLASS = ScanNode
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``quad_scan_node``."""
+    return run_node(ScanNode, __doc__.splitlines()[0], argv, prog='quad_scan_node')
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,204 @@
+"""Sim node: the simulated quadcopter in the city, publishing clock, sensors and ground truth.
+
+Lockstep (``lockstep: true``, the default): simulated time advances one control period only
+after the motor command stamped with the current time has arrived on ``motor_commands``, and
+after every node listed in ``lockstep_participants`` has reported on ``lockstep/<name>``
+(rosgraph_msgs/Clock) that it processed its inputs up to the current time. Without a command
+time stands still, and every 0.2 s of wall time the ground truth and clock of the current
+time are published again for nodes that joined late. Real time (``lockstep: false``): a wall
+timer advances one period each ``control_period_s / realtime_factor`` with the last valid
+command.
+
+Arming: the ``arm`` service (std_srvs/SetBool: true arms, false disarms). Disarmed rotors
+produce no thrust whatever the command. NaN or out-of-range commands are rejected with a
+throttled warning and the last valid command is held.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from geometry_msgs.msg import TwistWithCovarianceStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState, MagneticField, NavSatFix
+from std_srvs.srv import SetBool
+from visualization_msgs.msg import MarkerArray
+
+from quad_common.paths import ConfigNotFoundError, resolve_config_file
+from quad_common.ros.conversions import imu_msg, odometry_msg, time_msg, time_ns
+from quad_common.ros.node_main import run_node
+from quad_common.ros.params import declare_dataclass
+from quad_common.vehicle import VehicleParams
+from quad_common.world_io import WorldFormatError, load_colliders
+from quad_sim.conversions import (
+    gps_velocity_msg,
+    magnetic_field_msg,
+    motor_command_arrays,
+    navsatfix_msg,
+    world_markers,
+)
+from quad_sim.sensors import (
+    BarometerConfig,
+    GpsConfig,
+    ImuConfig,
+    MagnetometerConfig,
+    SensorConfig,
+)
+from quad_sim.simulator import Output, SimConfig, Simulator
+from quad_sim.wind import WindConfig
+
+SENSOR_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+WARN_PERIOD_S = 1.0
+#: Wall period of the clock repeated while lockstep waits [s].
+HEARTBEAT_PERIOD_S = 0.2
+
+
+def load_world(name: str) -> Any:
+    """The true world from a path or a name in config/worlds/; ValueError saying what failed."""
+    try:
+        path = resolve_config_file(name or 'default_city', 'worlds', suffix='.csv')
+        return load_colliders(path)
+    except (ConfigNotFoundError, WorldFormatError, OSError) as exc:
+        raise ValueError(f'world_file {name!r}: {exc}') from exc
+
+
+class SimNode(Node):
+    """See the module docstring."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        kwargs.setdefault('node_name', 'sim')
+        super().__init__(**kwargs)
+        world_file = self.declare_parameter('world_file', '', ParameterDescriptor(
+            description='true world: a colliders.csv path or a name in config/worlds/ '
+                        '(default default_city)')).value
+        self.lockstep = self.declare_parameter('lockstep', True, ParameterDescriptor(
+            description='advance only on commands (true) or with the wall clock')).value
+        self.realtime_factor = self.declare_parameter('realtime_factor', 1.0, ParameterDescriptor(
+            description='real-time mode: simulated seconds per wall second')).value
+        participants = self.declare_parameter(
+            'lockstep_participants', Parameter.Type.STRING_ARRAY, ParameterDescriptor(
+                description='nodes that must report on lockstep/<name> before time advances')
+        ).value or []
+        armed = self.declare_parameter('armed_at_start', False, ParameterDescriptor(
+            description='start armed (tests, scenarios); normally the mission arms')).value
+        if not self.realtime_factor > 0:
+            raise ValueError(f'sim: realtime_factor must be > 0, got {self.realtime_factor}')
+        config = declare_dataclass(self, '', SimConfig)
+        sensors = SensorConfig(imu=declare_dataclass(self, 'imu', ImuConfig),
+                               gps=declare_dataclass(self, 'gps', GpsConfig),
+                               magnetometer=declare_dataclass(self, 'magnetometer',
+                                                              MagnetometerConfig),
+                               barometer=declare_dataclass(self, 'barometer', BarometerConfig))
+        self.sim = Simulator(load_world(world_file), declare_dataclass(self, 'vehicle',
+                                                                       VehicleParams),
+                             sensors, config, declare_dataclass(self, 'wind', WindConfig))
+        if armed:
+            self.sim.quad.arm()
+
+        self.pub_clock = self.create_publisher(Clock, '/clock', 10)
+        self.pub_imu = self.create_publisher(Imu, 'imu/data', SENSOR_QOS)
+        self.pub_fix = self.create_publisher(NavSatFix, 'gps/fix', SENSOR_QOS)
+        self.pub_vel = self.create_publisher(TwistWithCovarianceStamped, 'gps/vel', SENSOR_QOS)
+        self.pub_mag = self.create_publisher(MagneticField, 'magnetic_field', SENSOR_QOS)
+        self.pub_truth = self.create_publisher(Odometry, 'ground_truth/odom', SENSOR_QOS)
+        self.pub_markers = self.create_publisher(MarkerArray, 'world/markers', LATCHED_QOS)
+        self.pub_markers.publish(world_markers(self.sim.world))
+        self.create_subscription(JointState, 'motor_commands', self._on_command, SENSOR_QOS)
+        self.create_service(SetBool, 'arm', self._on_arm)
+        self._acks = {name: -1 for name in participants}
+        for name in participants:
+            self.create_subscription(Clock, f'lockstep/{name}',
+                                     lambda msg, n=name: self._on_ack(n, msg), SENSOR_QOS)
+        self._command_ready = False
+        self._publish(self.sim.outputs_now())
+        if not self.lockstep:
+            self.create_timer(config.control_period_s / self.realtime_factor, self._step)
+        else:  # while waiting, repeat the clock so late joiners learn where time stands
+            self.create_timer(HEARTBEAT_PERIOD_S, self._heartbeat)
+        self._last_heartbeat_t = -1
+        self.get_logger().info(
+            f'{len(self.sim.world)} buildings, {"lockstep" if self.lockstep else "real time"}'
+            f', control period {config.control_period_s * 1e3:g} ms')
+
+    # -- inputs -------------------------------------------------------------------------------
+    def _on_command(self, msg: JointState) -> None:
+        try:
+            reason = self.sim.set_command(motor_command_arrays(msg))
+        except ValueError as exc:
+            reason = str(exc)
+        if reason:
+            self.get_logger().warn(f'motor command rejected, holding the last one: {reason}',
+                                   throttle_duration_sec=WARN_PERIOD_S)
+            return
+        if self.lockstep and time_ns(msg.header.stamp) >= self.sim.t_ns:
+            self._command_ready = True
+            self._advance_while_ready()
+
+    def _on_ack(self, name: str, msg: Clock) -> None:
+        self._acks[name] = max(self._acks[name], time_ns(msg.clock))
+        self._advance_while_ready()
+
+    def _on_arm(self, request: SetBool.Request, response: SetBool.Response) -> Any:
+        if request.data:
+            self.sim.quad.arm()
+        else:
+            self.sim.quad.disarm()
+        response.success = True
+        response.message = 'armed' if request.data else 'disarmed'
+        self.get_logger().info(response.message)
+        return response
+
+    # -- time ---------------------------------------------------------------------------------
+    def _advance_while_ready(self) -> None:
+        if self._command_ready and all(t >= self.sim.t_ns for t in self._acks.values()):
+            self._command_ready = False
+            self._step()
+
+    def _step(self) -> None:
+        self._publish(self.sim.advance())
+
+    def _heartbeat(self) -> None:
+        """No progress since the last beat: repeat the ground truth and the clock, so nodes
+        that joined late (a controller, a lockstep participant) learn where time stands."""
+        if self._last_heartbeat_t == self.sim.t_ns:
+            self._publish([Output('ground_truth', self.sim.t_ns, self.sim.ground_truth())])
+        self._last_heartbeat_t = self.sim.t_ns
+
+    def _publish(self, outputs: list) -> None:
+        sim = self.sim
+        for out in outputs:
+            data = out.data
+            if out.kind == 'imu':
+                self.pub_imu.publish(imu_msg(out.t_ns, data.accel_B, data.gyro_B,
+                                             np.diag(sim.imu.accel_covariance),
+                                             np.diag(sim.imu.gyro_covariance)))
+            elif out.kind == 'gps':
+                self.pub_fix.publish(navsatfix_msg(out.t_ns, data.lat_deg, data.lon_deg,
+                                                   data.alt_m, data.position_covariance_enu))
+                self.pub_vel.publish(gps_velocity_msg(out.t_ns, data.v_enu,
+                                                      data.velocity_covariance))
+            elif out.kind == 'magnetometer':
+                self.pub_mag.publish(magnetic_field_msg(out.t_ns, data.field_B,
+                                                        data.field_covariance))
+            elif out.kind == 'ground_truth':
+                self.pub_truth.publish(odometry_msg(out.t_ns, data['p_W'], data['q_WB'],
+                                                    data['v_W'], data['omega_B']))
+        self.pub_clock.publish(Clock(clock=time_msg(sim.t_ns)))
+
+
+NODE_CLASS = SimNode
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``quad_sim_node``."""
+    return run_node(SimNode, __doc__.splitlines()[0], argv, prog='quad_sim_node')
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

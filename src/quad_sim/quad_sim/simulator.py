@@ -1,0 +1,167 @@
+"""The simulator core: one vehicle in the city, stepped in simulated time (ROS-free).
+
+``Simulator.advance()`` moves simulated time on by one control period with the current motor
+command, running the physics at its own rate, and returns the sensor samples that fell due, in
+time order; integer nanoseconds throughout, so a run is exactly reproducible. The sim node only
+converts these outputs to messages; ``quad scenario`` can run the same core with no ROS at all.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from quad_common.geodesy import LocalFrame
+from quad_common.vehicle import VehicleParams
+from quad_common.world import World
+from quad_sim.dynamics import Quadrotor, QuadrotorConfig
+from quad_sim.sensors import SensorConfig, SensorSchedule, make_sensor_models
+from quad_sim.wind import WindConfig, WindModel
+
+NS_PER_S = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Timing, start and seed of a simulation."""
+
+    control_period_s: float = 0.002
+    """Simulated time per command: the controller's period [s] (500 Hz)."""
+    physics_rate_hz: float = 1000.0
+    """Rigid-body integration rate [Hz]; a whole number of steps per control period."""
+    start_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Where the vehicle starts [m; map ENU]."""
+    start_yaw_rad: float = 0.0
+    """Initial heading [rad, ENU: 0 faces east]."""
+    seed: int = 0
+    """Seed of every random process (sensor noise, gusts)."""
+
+    def __post_init__(self) -> None:
+        if not self.control_period_s > 0:
+            raise ValueError(f'sim: control_period_s must be > 0, got {self.control_period_s}')
+        steps = self.control_period_s * self.physics_rate_hz
+        if not self.physics_rate_hz > 0 or abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
+            raise ValueError(f'sim: physics_rate_hz ({self.physics_rate_hz}) must give a whole '
+                             f'number of steps per control period ({self.control_period_s} s)')
+        if len(self.start_position_m) != 3 or not all(map(math.isfinite,
+                                                           self.start_position_m)):
+            raise ValueError(f'sim: start_position_m must be 3 finite numbers, got '
+                             f'{self.start_position_m}')
+
+    @property
+    def period_ns(self) -> int:
+        """Control period [ns]."""
+        return round(self.control_period_s * NS_PER_S)
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control period."""
+        return round(self.control_period_s * self.physics_rate_hz)
+
+
+@dataclass
+class Output:
+    """A sensor sample (or ground truth) due at ``t_ns``."""
+
+    kind: str
+    """'imu', 'gps', 'magnetometer' or 'ground_truth'."""
+    t_ns: int
+    data: Any
+
+
+@dataclass
+class Simulator:
+    """See the module docstring."""
+
+    world: World
+    vehicle: VehicleParams
+    sensors: SensorConfig
+    config: SimConfig = field(default_factory=SimConfig)
+    wind: WindConfig = field(default_factory=WindConfig)
+
+    def __post_init__(self) -> None:
+        sensor_seed, wind_seed = np.random.SeedSequence(self.config.seed).generate_state(2)
+        self.quad = Quadrotor(self.vehicle, QuadrotorConfig(
+            physics_rate_hz=self.config.physics_rate_hz),
+            p_W=np.array(self.config.start_position_m, dtype=float),
+            yaw_rad=self.config.start_yaw_rad)
+        models = make_sensor_models(self.sensors, LocalFrame(self.world.lat0_deg,
+                                                             self.world.lon0_deg),
+                                    int(sensor_seed))
+        self.imu, self.gps, self.mag = models.imu, models.gps, models.magnetometer
+        self.wind_model = WindModel(self.wind, np.random.default_rng(int(wind_seed)))
+        # the barometer is not published: the EKF does not use it yet
+        rates = {k: v for k, v in self.sensors.rates_hz().items() if k != 'barometer'}
+        self.schedule = SensorSchedule(rates)
+        self.t_ns = 0
+        self.command = np.zeros(4)
+        self.rejected_commands = 0
+
+    # -- commands -----------------------------------------------------------------------------
+    def set_command(self, thrusts_n: np.ndarray) -> str:
+        """Take a motor command (four thrusts [N], rotor order of quad_common.vehicle); return
+        '' when accepted, else why it was rejected (the last valid command is kept)."""
+        thrusts = np.asarray(thrusts_n, dtype=float).reshape(-1)
+        reason = ''
+        if thrusts.shape != (4,):
+            reason = f'expected 4 thrusts, got {thrusts.size}'
+        elif not np.isfinite(thrusts).all():
+            reason = f'non-finite thrust in {thrusts.tolist()}'
+        elif (thrusts < 0).any() or (thrusts > self.vehicle.thrust_max_n + 1e-9).any():
+            reason = (f'thrust outside [0, {self.vehicle.thrust_max_n:g}] N: '
+                      f'{np.round(thrusts, 3).tolist()}')
+        if reason:
+            self.rejected_commands += 1
+            return reason
+        self.command = thrusts
+        return ''
+
+    # -- time ---------------------------------------------------------------------------------
+    def outputs_now(self) -> list[Output]:
+        """The samples due at the current time (use once at start, before the first advance)."""
+        return self._sample(self.t_ns) + [Output('ground_truth', self.t_ns, self.ground_truth())]
+
+    def advance(self) -> list[Output]:
+        """One control period on: physics at its rate, sensors when due, ground truth at the
+        end. Returns the outputs in time order."""
+        outputs: list[Output] = []
+        dt_ns = self.config.period_ns // self.config.substeps
+        for _ in range(self.config.substeps):
+            t_s = self.t_ns / NS_PER_S
+            self.quad.step(t_s, dt_ns / NS_PER_S, self.command,
+                           self.wind_model.velocity_W(t_s))
+            self.t_ns += dt_ns
+            outputs += self._sample(self.t_ns)
+        outputs.append(Output('ground_truth', self.t_ns, self.ground_truth()))
+        return outputs
+
+    def _sample(self, t_ns: int) -> list[Output]:
+        out = []
+        t_s = t_ns / NS_PER_S
+        q = self.quad.q_WB
+        for kind in self.schedule.due(t_ns):
+            if kind == 'imu':
+                data = self.imu.sample(t_s, self.quad.specific_force_B(), self.quad.omega_B)
+            elif kind == 'gps':
+                data = self.gps.sample(t_s, self.quad.p_W, self.quad.v_W)
+            elif kind == 'magnetometer':
+                data = self.mag.sample(t_s, q)
+            else:
+                continue
+            out.append(Output(kind, t_ns, data))
+        return out
+
+    # -- state --------------------------------------------------------------------------------
+    def ground_truth(self) -> dict[str, np.ndarray]:
+        """True state: p_W, q_WB (x, y, z, w), v_W, omega_B, rotor thrusts, twelve_state."""
+        quad = self.quad
+        return {'p_W': quad.p_W.copy(), 'q_WB': quad.q_WB.copy(), 'v_W': quad.v_W.copy(),
+                'omega_B': quad.omega_B.copy(), 'thrusts_n': quad.thrusts_n.copy(),
+                'twelve': quad.twelve_state(), 'landed': quad.landed}
+
+    def collision(self) -> int:
+        """Id of the true building the vehicle is inside, or -1."""
+        rows = self.world.boxes_containing(self.quad.p_W)
+        return int(self.world.ids[rows[0]]) if len(rows) else -1

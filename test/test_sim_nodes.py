@@ -1,0 +1,169 @@
+"""Sim and scan nodes, for real: rates in simulated time, lockstep, determinism, bad input."""
+from __future__ import annotations
+
+import subprocess
+
+import numpy as np
+import pytest
+from nav_msgs.msg import Odometry
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState, MagneticField, NavSatFix, PointCloud2
+
+from harness import PYTHON
+from quad_common.ros.conversions import cloud_points, odometry_arrays, time_ns
+from quad_common.vehicle import VehicleParams
+from quad_sim.conversions import motor_command_msg
+from quad_sim.scan_node import ScanNode
+from quad_sim.sim_node import SENSOR_QOS, SimNode
+
+HOVER_N = VehicleParams().mass_kg * VehicleParams().gravity_mps2 / 4
+
+
+class Pilot:
+    """Answers every /clock with a motor command stamped with that time (a stand-in
+    controller: constant thrusts)."""
+
+    def __init__(self, ros, thrusts, stop_ns: int) -> None:
+        self.node = ros.node('pilot')
+        self.thrusts = np.asarray(thrusts, dtype=float)
+        self.stop_ns = stop_ns
+        self.clock_ns = -1
+        self.pub = self.node.create_publisher(JointState, 'motor_commands', SENSOR_QOS)
+        self.node.create_subscription(Clock, '/clock', self._on_clock, SENSOR_QOS)
+
+    def _on_clock(self, msg: Clock) -> None:
+        self.clock_ns = time_ns(msg.clock)
+        if self.clock_ns < self.stop_ns:
+            self.pub.publish(motor_command_msg(self.clock_ns, self.thrusts))
+
+
+def listen(ros, topics: dict[str, type]) -> dict[str, list]:
+    node = ros.node('listener')
+    got: dict[str, list] = {t: [] for t in topics}
+    for topic, cls in topics.items():
+        node.create_subscription(cls, topic, lambda m, t=topic: got[t].append(m), SENSOR_QOS)
+    return got
+
+
+def sim_node(ros, **params):
+    overrides = [Parameter(k, value=v) for k, v in {'armed_at_start': True, **params}.items()]
+    return ros.node('sim', SimNode, parameter_overrides=overrides)
+
+
+def test_rates_in_simulated_time(ros):
+    got = listen(ros, {'imu/data': Imu, 'gps/fix': NavSatFix, 'magnetic_field': MagneticField,
+                       'ground_truth/odom': Odometry})
+    sim_node(ros, start_position_m=[0.0, 0.0, 10.0])
+    pilot = Pilot(ros, [HOVER_N] * 4, stop_ns=1_000_000_000)
+    ros.spin_until(lambda: pilot.clock_ns >= 1_000_000_000 and
+                   len(got['ground_truth/odom']) >= 500, 60.0, '1 s of simulated time')
+    ros.spin_for(0.3)
+
+    def after_start(topic):  # t = 0 may come before the subscriptions match: count from there
+        return [time_ns(m.header.stamp) for m in got[topic] if time_ns(m.header.stamp) > 0]
+
+    # while waiting, the sim repeats the last ground truth (a heartbeat): count each time once
+    got['ground_truth/odom'] = list({time_ns(m.header.stamp): m
+                                     for m in got['ground_truth/odom']}.values())
+
+    assert after_start('imu/data') == [2_000_000 * k for k in range(1, 501)]  # 500 Hz
+    assert after_start('magnetic_field') == [10_000_000 * k for k in range(1, 101)]  # 100 Hz
+    assert after_start('gps/fix') == [100_000_000 * k for k in range(1, 11)]  # 10 Hz
+    assert after_start('ground_truth/odom') == [2_000_000 * k for k in range(1, 501)]
+    truth = got['ground_truth/odom'][-1]
+    assert truth.header.frame_id == 'map' and truth.child_frame_id == 'base_link'
+    imu = got['imu/data'][-1]
+    assert imu.header.frame_id == 'base_link'
+    assert abs(imu.linear_acceleration.z - 9.80665) < 5 * np.sqrt(
+        imu.linear_acceleration_covariance[8])  # hovering: +g on z, within noise
+
+
+def test_lockstep_waits_for_commands(ros):
+    got = listen(ros, {'/clock': Clock})
+    sim_node(ros)
+    ros.spin_until(lambda: got['/clock'], 10.0, 'the first clock')
+    # with no controller, a bounded look (0.5 s): the clock stays at zero (heartbeats repeat it)
+    ros.spin_for(0.5)
+    assert all(time_ns(m.clock) == 0 for m in got['/clock'])
+    # one command for t = 0 advances exactly one period, then time waits again
+    pub = ros.node('one_shot').create_publisher(JointState, 'motor_commands', SENSOR_QOS)
+    ros.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'the sim to subscribe')
+    pub.publish(motor_command_msg(0, [HOVER_N] * 4))
+    ros.spin_until(lambda: time_ns(got['/clock'][-1].clock) == 2_000_000, 10.0, 'one step')
+    ros.spin_for(0.5)
+    assert max(time_ns(m.clock) for m in got['/clock']) == 2_000_000
+
+
+def _run(ros, seed: int, steps: int) -> np.ndarray:
+    got = listen(ros, {'ground_truth/odom': Odometry})
+    sim_node(ros, seed=seed, start_position_m=[0.0, 0.0, 5.0])
+    stop = steps * 2_000_000
+    pilot = Pilot(ros, [HOVER_N * 1.02, HOVER_N, HOVER_N, HOVER_N * 1.02], stop_ns=stop)
+    ros.spin_until(lambda: pilot.clock_ns >= stop and any(
+        time_ns(m.header.stamp) == stop for m in got['ground_truth/odom']), 60.0, 'the run')
+    rows = [np.concatenate([odometry_arrays(m)['p_W'], odometry_arrays(m)['q_WB']])
+            for m in got['ground_truth/odom'] if 0 < time_ns(m.header.stamp) <= stop]
+    return np.array(rows)
+
+
+def test_two_lockstep_runs_with_the_same_seed_are_identical():
+    from harness import RosHarness
+    runs = []
+    for _ in range(2):
+        ros = RosHarness()
+        try:
+            runs.append(_run(ros, seed=7, steps=300))
+        finally:
+            ros.close()
+    assert runs[0].shape[1] == 7 and len(runs[0]) >= 300
+    assert np.array_equal(runs[0], runs[1])
+    assert np.abs(runs[0][-1, :3] - runs[0][0, :3]).max() > 1e-3  # it did move
+
+
+def test_bad_commands_are_rejected_and_the_last_valid_one_held(ros):
+    node = sim_node(ros, start_position_m=[0.0, 0.0, 10.0])
+    pub = ros.node('bad_pilot').create_publisher(JointState, 'motor_commands', SENSOR_QOS)
+    ros.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'the sim to subscribe')
+    pub.publish(motor_command_msg(0, [HOVER_N] * 4))
+    ros.spin_until(lambda: node.sim.t_ns == 2_000_000, 10.0, 'one step')
+    for bad in ([np.nan, 1, 1, 1], [1, 1, 1, 99.0], [-1, 1, 1, 1]):
+        pub.publish(motor_command_msg(node.sim.t_ns, bad))
+    ros.spin_until(lambda: node.sim.rejected_commands == 3, 10.0, 'three rejections')
+    assert np.allclose(node.sim.command, HOVER_N)
+    assert node.sim.t_ns == 2_000_000  # rejected commands do not advance time
+
+
+def test_an_unknown_world_file_fails_at_start_up():
+    result = subprocess.run([PYTHON, '-m', 'quad_sim.sim_node', '--ros-args', '-p',
+                             'world_file:=no_such_city.csv'], capture_output=True, text=True,
+                            timeout=60)
+    assert result.returncode == 2
+    assert "world_file 'no_such_city.csv'" in result.stderr
+
+
+def test_the_scanner_reports_each_new_cell_once(ros):
+    got = listen(ros, {'obstacles/detected': PointCloud2, 'scan/points': PointCloud2,
+                       'lockstep/scan': Clock})
+    # resting in a street of the default city (thrust below weight): the same view every scan
+    sim_node(ros, start_position_m=[-400.0, -240.0, 0.0], lockstep_participants=['scan'])
+    ros.node('scan', ScanNode, parameter_overrides=[Parameter('lockstep_report', value=True)])
+    pilot = Pilot(ros, [HOVER_N / 2] * 4, stop_ns=500_000_000)
+    ros.spin_until(lambda: pilot.clock_ns >= 500_000_000, 60.0, '0.5 s with scans')
+    ros.spin_for(0.3)
+    stamps = [time_ns(m.header.stamp) for m in got['scan/points']]
+    assert [t for t in stamps if t > 0] == [100_000_000 * k for k in range(1, 6)]  # 10 Hz
+    cells = np.vstack([cloud_points(m) for m in got['obstacles/detected']])
+    assert len(cells) == len(np.unique(np.round(cells, 6), axis=0))  # each cell once
+    # standing still: only the first scan finds new cells
+    assert len({time_ns(m.header.stamp) for m in got['obstacles/detected']}) == 1
+    hits = cloud_points(got['scan/points'][0])
+    assert len(hits) > 10 and np.linalg.norm(hits[:, :2] - [-400, -240], axis=1).max() <= 30.01
+    assert got['lockstep/scan'] and time_ns(got['lockstep/scan'][-1].clock) >= 498_000_000
+
+
+@pytest.mark.parametrize('module', ['quad_sim.sim_node', 'quad_sim.scan_node'])
+def test_nodes_answer_help(module):
+    result = subprocess.run([PYTHON, '-m', module, '--help'], capture_output=True, text=True,
+                            timeout=60)
+    assert result.returncode == 0 and 'usage:' in result.stdout
