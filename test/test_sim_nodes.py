@@ -167,3 +167,29 @@ def test_nodes_answer_help(module):
     result = subprocess.run([PYTHON, '-m', module, '--help'], capture_output=True, text=True,
                             timeout=60)
     assert result.returncode == 0 and 'usage:' in result.stdout
+
+
+def test_real_time_mode_runs_without_commands(ros):
+    got = listen(ros, {'/clock': Clock})
+    sim_node(ros, lockstep=False, realtime_factor=4.0)
+    ros.spin_until(lambda: got['/clock'] and time_ns(got['/clock'][-1].clock) >= 400_000_000,
+                   20.0, '0.4 s of simulated time')
+    clocks = [time_ns(m.clock) for m in got['/clock']]
+    assert clocks == sorted(clocks) and len(set(clocks)) > 100
+
+
+def test_the_arm_service_switches_the_rotors(ros):
+    from std_srvs.srv import SetBool
+    node = sim_node(ros, start_position_m=[0.0, 0.0, 0.0], armed_at_start=False)
+    client = ros.node('armer').create_client(SetBool, 'arm')
+    ros.spin_until(lambda: client.service_is_ready(), 10.0, 'the arm service')
+    pilot = Pilot(ros, [VehicleParams().thrust_max_n] * 4, stop_ns=200_000_000)
+    ros.spin_until(lambda: pilot.clock_ns >= 200_000_000, 30.0, '0.2 s disarmed')
+    assert node.sim.quad.p_W[2] == 0.0 and node.sim.quad.landed  # full throttle, disarmed
+    future = client.call_async(SetBool.Request(data=True))
+    ros.spin_until(lambda: future.done(), 10.0, 'arming')
+    assert future.result().success and future.result().message == 'armed'
+    pilot.stop_ns = 400_000_000
+    pilot.pub.publish(motor_command_msg(node.sim.t_ns, pilot.thrusts))
+    ros.spin_until(lambda: pilot.clock_ns >= 400_000_000, 30.0, '0.2 s armed')
+    assert node.sim.quad.p_W[2] > 0.05 and not node.sim.quad.landed

@@ -184,6 +184,25 @@ def cmd_planners(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_sim(args: argparse.Namespace) -> int:
+    """``quad bench sim``: the dynamics core's real-time factor and the lidar's scan time."""
+    from quad_bringup.errors import EXIT_OK
+    from quad_sim.benchmarks import dynamics_benchmark
+    from quad_sim.lidar_benchmark import lidar_benchmark
+
+    progress = Progress(args.json)
+    if not args.seconds > 0:
+        raise usage_error(f'--seconds must be > 0, got {args.seconds}')
+    path, world = load_map(args.map)
+    progress(f'dynamics: {args.seconds:g} s at 1 kHz')
+    report = {'dynamics': dynamics_benchmark(args.seconds)}
+    progress(f'lidar: 1,000-ray scans on {path.name}')
+    report['lidar'] = lidar_benchmark(world)
+    report['map'] = str(path)
+    print(dumps_json(report, indent=None if args.json else 2))
+    return EXIT_OK
+
+
 def register(subparsers: Any) -> None:
     """Add ``quad bench`` to the parser."""
     bench = subparsers.add_parser('bench', help='planning benchmarks (JSON and plots)',
@@ -219,3 +238,12 @@ def register(subparsers: Any) -> None:
     planners.add_argument('--goal', default=DEFAULT_GOAL, metavar='E,N,U')
     planners.add_argument('--json', action='store_true', help='print one JSON document')
     planners.set_defaults(handler=cmd_planners)
+
+    sim = verbs.add_parser('sim', help='speed of the simulator: dynamics and lidar',
+                           description='Real-time factor of one vehicle at 1 kHz (hovering in '
+                                       'gusty wind) and the time of 1,000-ray lidar scans.')
+    sim.add_argument('--map', metavar='CSV', default=None)
+    sim.add_argument('--seconds', type=float, default=20.0, metavar='S',
+                     help='simulated seconds of the dynamics run (default 20)')
+    sim.add_argument('--json', action='store_true', help='print one JSON document')
+    sim.set_defaults(handler=cmd_sim)
