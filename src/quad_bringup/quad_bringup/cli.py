@@ -107,18 +107,19 @@ def _cmd_bag_info(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _node_cli(node_class: Any, overrides: dict[str, Any], ros_args: list[str], prog: str) -> int:
+def _node_cli(node_class: Any, overrides: dict[str, Any], ros_args: list[str], prog: str,
+              drain_s: float = 0.0) -> int:
     from rclpy.parameter import Parameter
 
     from quad_common.ros.node_main import run_node
 
     params = [Parameter(name, value=value) for name, value in overrides.items()]
     return run_node(lambda: node_class(parameter_overrides=params),
-                    node_class.__doc__ or prog, [prog, *ros_args], prog=prog)
+                    node_class.__doc__ or prog, [prog, *ros_args], prog=prog, drain_s=drain_s)
 
 
 def _cmd_bag_record(args: argparse.Namespace, ros_args: list[str]) -> int:
-    from quad_bringup.recorder_node import RecorderNode, default_bag_name
+    from quad_bringup.recorder_node import DRAIN_S, RecorderNode, default_bag_name
 
     if not args.all and not args.topics:
         raise UsageError('give topics to record, or -a for all of them')
@@ -130,7 +131,7 @@ def _cmd_bag_record(args: argparse.Namespace, ros_args: list[str]) -> int:
         overrides['topics'] = list(args.topics)
     if args.use_sim_time:
         overrides['use_sim_time'] = True
-    return _node_cli(RecorderNode, overrides, ros_args, 'quad bag record')
+    return _node_cli(RecorderNode, overrides, ros_args, 'quad bag record', drain_s=DRAIN_S)
 
 
 def _cmd_bag_play(args: argparse.Namespace, ros_args: list[str]) -> int:

@@ -21,6 +21,9 @@ from quad_bringup.ros_qos import adapted_qos, qos_to_dict
 from quad_common.ros.msg_types import get_message_class
 from quad_common.ros.node_main import run_node
 
+#: On SIGINT/SIGTERM, keep recording what is still arriving for up to this long [s].
+DRAIN_S = 3.0
+
 
 def default_bag_name() -> str:
     """rosbag2's default output name, ``rosbag2_YYYY_MM_DD-HH_MM_SS``."""
@@ -101,6 +104,11 @@ class RecorderNode(Node):
             adapted_qos(offered, self.queue_depth), raw=True)
         self.get_logger().info(f'Subscribed to {topic} ({type_name})')
 
+    @property
+    def activity(self) -> int:
+        """Messages written so far (run_node drains while this keeps changing)."""
+        return self.writer.message_count
+
     def _on_message(self, topic: str, data: bytes, info: dict[str, Any]) -> None:
         received = (self.get_clock().now().nanoseconds if self._use_sim_time
                     else info.get('received_timestamp') or time.time_ns())
@@ -120,7 +128,8 @@ NODE_CLASS = RecorderNode
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``quad_recorder``."""
-    return run_node(RecorderNode, __doc__.splitlines()[0], argv, prog='quad_recorder')
+    return run_node(RecorderNode, __doc__.splitlines()[0], argv, prog='quad_recorder',
+                    drain_s=DRAIN_S)
 
 
 if __name__ == '__main__':

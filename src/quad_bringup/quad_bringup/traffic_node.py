@@ -15,6 +15,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.task import Future
@@ -23,6 +24,8 @@ from sensor_msgs.msg import Imu, PointCloud2
 from quad_common.ros.conversions import cloud_msg, imu_msg, odometry_msg, time_msg
 from quad_common.ros.node_main import run_node
 
+#: Longest wait for subscribers to acknowledge the last messages [s].
+ACK_TIMEOUT_S = 5.0
 #: Standard gravity [m/s^2] (the IMU reports specific force, so at rest it reads +g on z).
 GRAVITY_MPS2 = 9.80665
 
@@ -104,6 +107,9 @@ class TrafficNode(Node):
             self._publish(self.sent)
             self.sent += 1
         if self.total is not None and self.sent >= self.total and not self.finished.done():
+            # one bounded wait, so that what was sent is delivered before the process ends
+            for publisher in (self.pub_imu, self.pub_odom, self.pub_path, self.pub_points):
+                publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
             self.get_logger().info(f'published {self.sent} messages per topic')
             self.finished.set_result(self.sent)
 
