@@ -9,6 +9,13 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from quad_common.rotations import (
+    euler_zyx_from_quat,
+    quat_from_euler_zyx,
+    quat_multiply,
+    rotation_matrix,
+    wrap_angle,
+)
 from quad_common.vehicle import (
     VehicleParams,
     load_vehicle,
@@ -19,13 +26,6 @@ from quad_common.vehicle import (
     yaw_signs,
 )
 from quad_sim.dynamics import Quadrotor, QuadrotorConfig
-from quad_sim.rotations import (
-    euler_zyx_from_quat,
-    quat_from_euler_zyx,
-    quat_multiply,
-    rotation_matrix,
-    wrap_angle,
-)
 from quad_sim.wind import WindConfig, WindModel
 
 ROOT = Path(__file__).resolve().parent.parent

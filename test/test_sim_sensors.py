@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from quad_common.geodesy import LocalFrame
+from quad_common.rotations import euler_zyx_from_quat
 from quad_common.world import DEFAULT_LAT0_DEG, DEFAULT_LON0_DEG
 from quad_sim.sensors import (
     STANDARD_GRAVITY_MPS2,
@@ -25,7 +26,6 @@ from quad_sim.sensors import (
     SensorConfig,
     SensorConfigError,
     SensorSchedule,
-    euler_zyx_from_quaternion,
     load_sensor_config,
     make_sensor_models,
     parameter_descriptions,
@@ -329,7 +329,7 @@ def test_mag_level_yaw_has_0_1_rad_sigma_and_the_true_mean(yaw):
 def test_mag_tilted_yaw_mean_equals_the_true_yaw(roll, pitch, yaw):
     model = MagnetometerModel(MagnetometerConfig(), np.random.default_rng(17))
     q = quat_from_euler(roll, pitch, yaw)
-    assert euler_zyx_from_quaternion(q) == pytest.approx((roll, pitch, yaw), abs=1e-12)
+    assert euler_zyx_from_quat(q) == pytest.approx((roll, pitch, yaw), abs=1e-12)
     readings = _mag_run(model, q)
     errors = wrap(model.yaw_from_field(readings, roll, pitch) - yaw)
     mean_error = math.atan2(np.sin(errors).mean(), np.cos(errors).mean())
@@ -348,7 +348,7 @@ def test_mag_noise_free_yaw_is_exact_for_any_attitude():
         q = quat_from_euler(roll, pitch, yaw)
         field_B = quiet.sample(k * 0.01, q).field_B
         assert np.linalg.norm(field_B) == pytest.approx(np.linalg.norm(quiet.field_W), rel=1e-12)
-        r, p, y = euler_zyx_from_quaternion(q)
+        r, p, y = euler_zyx_from_quat(q)
         assert float(quiet.yaw_from_field(field_B, r, p)) == pytest.approx(yaw, abs=1e-10)
 
 

@@ -45,12 +45,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quad_common.vehicle import VehicleParams, mixer_matrix
-from quad_sim.rotations import (
+from quad_common.rotations import (
     euler_zyx_from_quat_scalars,
     quat_from_euler_zyx,
     rotation_matrix,
 )
+from quad_common.vehicle import VehicleParams, mixer_matrix
 
 
 @dataclass(frozen=True)

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quad_common.rotations import rotation_matrix
 from quad_common.world import World
 
 #: How far a hit point is moved into its box before flooring it to a cell [m]: far above the
@@ -131,22 +132,6 @@ class LidarConfig:
         return d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
-def _rotation_matrix(q_WB: np.ndarray) -> np.ndarray:
-    """Rotation matrix ``R_WB`` (body to world) of a quaternion (x, y, z, w), normalized here;
-    ValueError if it is not four finite numbers with a non-zero norm."""
-    q = np.asarray(q_WB, dtype=float).reshape(-1)
-    norm = float(np.linalg.norm(q)) if q.shape == (4,) else 0.0
-    if not (math.isfinite(norm) and norm > 0.0):
-        raise ValueError(f'q_WB must be four finite numbers (x, y, z, w), not all zero, got '
-                         f'{np.asarray(q_WB).tolist()}')
-    x, y, z, w = q / norm
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-
-
 def _yaw_only(R_WB: np.ndarray) -> np.ndarray:
     """The rotation about world up with the same yaw as ``R_WB`` (roll and pitch removed): the
     heading of the body x axis; at pitch +-90 deg, where it has none, yaw 0."""
@@ -226,7 +211,7 @@ class Lidar:
         if p.shape != (3,) or not np.isfinite(p).all():
             raise ValueError(f'p_W must be three finite numbers [m], got '
                              f'{np.asarray(p_W).tolist()}')
-        R_WB = _rotation_matrix(q_WB)
+        R_WB = rotation_matrix(q_WB)
         if cfg.stabilized:
             R_WB = _yaw_only(R_WB)
         d = self.directions_B @ R_WB.T

@@ -33,6 +33,7 @@ import numpy as np
 import yaml
 
 from quad_common.geodesy import LocalFrame
+from quad_common.rotations import rotation_matrix
 
 #: Standard gravity [m/s^2] (CGPM 1901, ISO 80000-3): the "g" of the accelerometer's range.
 STANDARD_GRAVITY_MPS2 = 9.80665
@@ -345,36 +346,6 @@ def load_sensor_config(path: str | os.PathLike[str], node_name: str = 'sim') -> 
 
 # --- rotations --------------------------------------------------------------------------------
 
-def rotation_from_quaternion(q_WB: Iterable[float]) -> np.ndarray:
-    """Rotation matrix R_WB (3, 3) of a unit quaternion ``(x, y, z, w)`` (normalised here).
-
-    Raises ValueError for a non-finite or zero quaternion.
-    """
-    q = np.asarray(q_WB, dtype=float)
-    if q.shape != (4,) or not np.isfinite(q).all():
-        raise ValueError(f'q_WB must be 4 finite numbers (x, y, z, w), got {q_WB!r}')
-    norm = float(np.linalg.norm(q))
-    if norm < 1e-9:
-        raise ValueError(f'q_WB must not be zero, got {q_WB!r}')
-    x, y, z, w = q / norm
-    return np.array([
-        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],
-        [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)],
-        [2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)]])
-
-
-def euler_zyx_from_quaternion(q_WB: Iterable[float]) -> tuple[float, float, float]:
-    """(roll, pitch, yaw) [rad] with R_WB = Rz(yaw) Ry(pitch) Rx(roll) (REP 103, ENU/FLU).
-
-    Yaw is the heading of the body x axis from east, counter-clockwise, in [-pi, pi].
-    """
-    R = rotation_from_quaternion(q_WB)
-    roll = math.atan2(R[2, 1], R[2, 2])
-    pitch = math.asin(max(-1.0, min(1.0, -R[2, 0])))
-    yaw = math.atan2(R[1, 0], R[0, 0])
-    return roll, pitch, yaw
-
-
 def yaw_from_field(field_B: Iterable[float] | np.ndarray,
                    field_W: Iterable[float] | np.ndarray,
                    roll_rad: float | np.ndarray = 0.0,
@@ -667,7 +638,7 @@ class MagnetometerModel:
 
     def expected_field_B(self, q_WB: Iterable[float]) -> np.ndarray:
         """The noise-free reading R_WB^T field_W [T; base_link], (3,)."""
-        return rotation_from_quaternion(q_WB).T @ self._field_W
+        return rotation_matrix(q_WB).T @ self._field_W
 
     def yaw_from_field(self, field_B: Iterable[float] | np.ndarray,
                        roll_rad: float | np.ndarray = 0.0,
@@ -682,7 +653,7 @@ class MagnetometerModel:
 
     def sample(self, t_s: float, q_WB: Iterable[float]) -> MagSample:
         """Read the field at simulated time ``t_s`` [s] with attitude q_WB (x, y, z, w)."""
-        R_WB = rotation_from_quaternion(q_WB)
+        R_WB = rotation_matrix(q_WB)
         self._clock.advance(t_s)
         noise = self._sigma * self._rng.standard_normal(3)
         return MagSample(field_B=R_WB.T @ self._field_W + noise, field_covariance=self._sigma ** 2)

@@ -13,6 +13,8 @@ from builtin_interfaces.msg import Time
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu, PointCloud2, PointField
 
+from quad_common.rotations import rotation_matrix
+
 NS_PER_S = 1_000_000_000
 _XYZ_FIELDS = [PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1)
                for i, n in enumerate('xyz')]
@@ -29,11 +31,8 @@ def time_ns(stamp: Any) -> int:
 
 
 def rotate_W_to_B(q_WB: np.ndarray, v_W: np.ndarray) -> np.ndarray:
-    """``R_WB^T v_W``: a world vector in body axes, for a unit quaternion (x, y, z, w)."""
-    x, y, z, w = q_WB
-    u = np.array([-x, -y, -z])  # the inverse rotation
-    t = 2.0 * np.cross(u, v_W)
-    return v_W + w * t + np.cross(u, t)
+    """``R_WB^T v_W``: a world vector in body axes, for a quaternion (x, y, z, w)."""
+    return rotation_matrix(q_WB).T @ np.asarray(v_W, dtype=float)
 
 
 def odometry_msg(t_ns: int, p_W: np.ndarray, q_WB: np.ndarray, v_W: np.ndarray,
@@ -68,8 +67,10 @@ def odometry_arrays(msg: Odometry) -> dict[str, np.ndarray]:
     q = np.array([pose.orientation.x, pose.orientation.y, pose.orientation.z,
                   pose.orientation.w])
     v_B = np.array([twist.linear.x, twist.linear.y, twist.linear.z])
-    # v_W = R_WB v_B: rotate by the inverse of the inverse
-    v_W = rotate_W_to_B(np.array([-q[0], -q[1], -q[2], q[3]]), v_B)
+    try:
+        v_W = rotation_matrix(q) @ v_B
+    except ValueError:  # a malformed orientation: callers check all_finite
+        v_W = np.full(3, np.nan)
     return {
         'p_W': np.array([pose.position.x, pose.position.y, pose.position.z]),
         'q_WB': q, 'v_B': v_B, 'v_W': v_W,

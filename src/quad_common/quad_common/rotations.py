@@ -59,9 +59,16 @@ def quat_from_rotation_vector(rotvec: np.ndarray) -> np.ndarray:
     return np.array([*(scale * rotvec), math.cos(half)])
 
 
-def rotation_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion (x, y, z, w); for q_WB it is R_WB (body to world)."""
-    x, y, z, w = np.asarray(q, dtype=float).reshape(4)
+def rotation_matrix(q: np.ndarray, name: str = 'q_WB') -> np.ndarray:
+    """Rotation matrix of a quaternion (x, y, z, w), normalized here; for q_WB it is R_WB
+    (body to world). ValueError naming ``name`` if it is not four finite numbers with a
+    non-zero norm."""
+    q = np.asarray(q, dtype=float).reshape(-1)
+    norm = float(np.linalg.norm(q)) if q.shape == (4,) else 0.0
+    if not (math.isfinite(norm) and norm > 1e-12):
+        raise ValueError(f'{name} must be four finite numbers (x, y, z, w), not all zero, '
+                         f'got {q.tolist()}')
+    x, y, z, w = q / norm
     return np.array([
         [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
         [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
