@@ -21,6 +21,7 @@
   <exec_depend>quad_planning</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <!-- mcap is on PyPI (pip install mcap); rosdep key python3-mcap where available -->
   <exec_depend>python3-mcap</exec_depend>
 
