@@ -122,16 +122,22 @@ def test_two_lockstep_runs_with_the_same_seed_are_identical():
 
 
 def test_bad_commands_are_rejected_and_the_last_valid_one_held(ros):
-    node = sim_node(ros, start_position_m=[0.0, 0.0, 10.0])
+    # an integer for a float parameter is fine
+    node = sim_node(ros, start_position_m=[0.0, 0.0, 10.0], physics_rate_hz=1000)
     pub = ros.node('bad_pilot').create_publisher(JointState, 'motor_commands', SENSOR_QOS)
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'the sim to subscribe')
     pub.publish(motor_command_msg(0, [HOVER_N] * 4))
     ros.spin_until(lambda: node.sim.t_ns == 2_000_000, 10.0, 'one step')
-    for bad in ([np.nan, 1, 1, 1], [1, 1, 1, 99.0], [-1, 1, 1, 1]):
+    # each bad command answers its period: rejected, the last valid one held, time goes on
+    for k, bad in enumerate(([np.nan, 1, 1, 1], [1, 1, 1, 99.0], [-1, 1, 1, 1])):
         pub.publish(motor_command_msg(node.sim.t_ns, bad))
-    ros.spin_until(lambda: node.sim.rejected_commands == 3, 10.0, 'three rejections')
+        ros.spin_until(lambda k=k: node.sim.t_ns == 2_000_000 * (k + 2), 10.0, 'a step')
+    assert node.sim.rejected_commands == 3
     assert np.allclose(node.sim.command, HOVER_N)
-    assert node.sim.t_ns == 2_000_000  # rejected commands do not advance time
+    # a command for a time already past changes nothing
+    pub.publish(motor_command_msg(0, [0.2] * 4))
+    ros.spin_for(0.3)
+    assert node.sim.t_ns == 8_000_000 and np.allclose(node.sim.command, HOVER_N)
 
 
 def test_an_unknown_world_file_fails_at_start_up():
@@ -193,3 +199,14 @@ def test_the_arm_service_switches_the_rotors(ros):
     pilot.pub.publish(motor_command_msg(node.sim.t_ns, pilot.thrusts))
     ros.spin_until(lambda: pilot.clock_ns >= 400_000_000, 30.0, '0.2 s armed')
     assert node.sim.quad.p_W[2] > 0.05 and not node.sim.quad.landed
+
+
+@pytest.mark.parametrize('period, rate, message', [
+    (0.001, 3000.0, 'whole nanoseconds'),
+    (0.002, 1500.0, 'whole number of steps'),
+    (0.0, 1000.0, 'control_period_s must be > 0'),
+])
+def test_bad_timing_is_refused(period, rate, message):
+    from quad_sim.simulator import SimConfig
+    with pytest.raises(ValueError, match=message):
+        SimConfig(control_period_s=period, physics_rate_hz=rate)

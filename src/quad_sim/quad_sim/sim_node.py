@@ -128,6 +128,11 @@ class SimNode(Node):
 
     # -- inputs -------------------------------------------------------------------------------
     def _on_command(self, msg: JointState) -> None:
+        stamp = time_ns(msg.header.stamp)
+        if self.lockstep and stamp < self.sim.t_ns:
+            self.get_logger().warn(f'motor command for {stamp} ns ignored: time is already '
+                                   f'{self.sim.t_ns} ns', throttle_duration_sec=WARN_PERIOD_S)
+            return
         try:
             reason = self.sim.set_command(motor_command_arrays(msg))
         except ValueError as exc:
@@ -135,8 +140,7 @@ class SimNode(Node):
         if reason:
             self.get_logger().warn(f'motor command rejected, holding the last one: {reason}',
                                    throttle_duration_sec=WARN_PERIOD_S)
-            return
-        if self.lockstep and time_ns(msg.header.stamp) >= self.sim.t_ns:
+        if self.lockstep:  # the controller has answered for this period (held if rejected)
             self._command_ready = True
             self._advance_while_ready()
 

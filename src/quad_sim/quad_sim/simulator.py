@@ -45,6 +45,9 @@ class SimConfig:
         if not self.physics_rate_hz > 0 or abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
             raise ValueError(f'sim: physics_rate_hz ({self.physics_rate_hz}) must give a whole '
                              f'number of steps per control period ({self.control_period_s} s)')
+        if round(self.control_period_s * NS_PER_S) % round(steps) != 0:
+            raise ValueError(f'sim: the control period ({self.control_period_s} s) must split '
+                             f'into {round(steps)} physics steps of whole nanoseconds')
         if len(self.start_position_m) != 3 or not all(map(math.isfinite,
                                                            self.start_position_m)):
             raise ValueError(f'sim: start_position_m must be 3 finite numbers, got '

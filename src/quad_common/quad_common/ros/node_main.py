@@ -60,6 +60,7 @@ def run_node(node_factory: Callable[[], Any], description: str,
     created (its error is printed on stderr, naming what was wrong).
     """
     import rclpy
+    from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
     from rclpy.utilities import remove_ros_args
 
@@ -88,7 +89,7 @@ def run_node(node_factory: Callable[[], Any], description: str,
             rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, ParameterException) as exc:
         if node is not None:
             raise
         print(f'{prog or args[0]}: error: {exc}', file=sys.stderr)

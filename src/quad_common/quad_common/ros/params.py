@@ -16,28 +16,52 @@ def _ros_value(value: Any) -> Any:
     if isinstance(value, tuple | list):
         items = list(value)
         if items and all(isinstance(v, int | float) and not isinstance(v, bool) for v in items):
-            return [float(v) for v in items]
+            return [float(v) for v in items] if any(isinstance(v, float) for v in items) \
+                else [int(v) for v in items]
         return items
+    return value
+
+
+def _like(default: Any, value: Any, name: str) -> Any:
+    """``value`` in the type of ``default``: 500 for a float field is 500.0; ValueError naming
+    the parameter for a value of the wrong kind."""
+    try:
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise TypeError
+            return value
+        if isinstance(default, float):
+            return float(value)
+        if isinstance(default, int):
+            if float(value) != int(value):
+                raise TypeError
+            return int(value)
+        if isinstance(default, tuple):  # the elements like the default's first
+            return tuple(_like(default[0], v, name) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f'parameter {name}: {value!r} is not like its default '
+                         f'{default!r}') from None
     return value
 
 
 def declare_dataclass(node: Any, prefix: str, cls: type, **fixed: Any) -> Any:
     """Declare ``prefix.field`` for every field of ``cls`` (except those given in ``fixed``),
-    read them, and return ``cls(**values, **fixed)``."""
+    read them, and return ``cls(**values, **fixed)``. Values are converted to the type of the
+    field's default (an integer given for a float is fine)."""
     values: dict[str, Any] = {}
     defaults = cls()
     for field in dataclasses.fields(cls):
         if field.name in fixed or not field.init:
             continue
         default = getattr(defaults, field.name)
-        if default is None or dataclasses.is_dataclass(default):
-            continue  # optional or nested: keep the dataclass default
+        if default is None or default == () or dataclasses.is_dataclass(default):
+            continue  # optional, empty or nested: keep the dataclass default
         name = f'{prefix}.{field.name}' if prefix else field.name
         doc = field.metadata.get('doc')
         unit = field.metadata.get('unit')
         description = (f'{doc} [{unit}]' if doc and unit else doc) or \
             f'{cls.__name__}.{field.name} (see the config file\'s comment)'
         value = node.declare_parameter(name, _ros_value(default), ParameterDescriptor(
-            description=description)).value
-        values[field.name] = tuple(value) if isinstance(default, tuple) else value
+            description=description, dynamic_typing=True)).value
+        values[field.name] = _like(default, value, name)
     return cls(**values, **fixed)
