@@ -1,9 +1,12 @@
 """quad bag play: timing scaled by --rate, topic selection, /clock from bag time."""
 from __future__ import annotations
 
+import pytest
+
 from bag_helpers import PERIOD_NS, T0_NS, write_small_bag
 
 
+@pytest.mark.slow
 def test_play_selected_topics_at_half_speed_with_clock(tmp_path, processes, ros):
     from nav_msgs.msg import Path
     from rosgraph_msgs.msg import Clock

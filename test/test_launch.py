@@ -67,6 +67,7 @@ def test_a_dead_required_node_fails_the_launch_and_names_it(tmp_path, processes)
     assert not process_alive(pids['monitor'])
 
 
+@pytest.mark.slow
 def test_an_optional_node_may_die(tmp_path, processes):
     launcher = processes.quad('launch', str(_graph(tmp_path)), '--duration', '6')
     wait_until(lambda: _monitor_counts(launcher), 30.0, what='the monitor to count messages')
