@@ -76,3 +76,10 @@ def test_bad_input_raises(args, message):
 def test_bad_gains_are_refused(kwargs, message):
     with pytest.raises(ValueError, match=message):
         PidConfig(**kwargs)
+
+
+def test_integration_can_be_held():
+    pid = Pid(PidConfig(ki=1.0))
+    pid.update(1.0, 0.0, 0.1)
+    assert pid.update(1.0, 0.0, 0.1, integrate=False) == pytest.approx(0.1)
+    assert pid.update(1.0, 0.0, 0.1) == pytest.approx(0.2)

@@ -57,11 +57,13 @@ class Pid:
         self._last_measurement = None
 
     def update(self, setpoint: float, measurement: float, dt_s: float,
-               measurement_rate: float | None = None, feedforward: float = 0.0) -> float:
+               measurement_rate: float | None = None, feedforward: float = 0.0,
+               integrate: bool = True) -> float:
         """One step: the clamped output for this error.
 
         ``measurement_rate`` (e.g. a velocity from the estimator) is used for the derivative
-        when given; otherwise the measurement is differenced over ``dt_s``.
+        when given; otherwise the measurement is differenced over ``dt_s``. ``integrate=False``
+        holds the integral (a cascade does so while an outer command is saturated).
         """
         for name, value in (('setpoint', setpoint), ('measurement', measurement),
                             ('dt_s', dt_s), ('feedforward', feedforward)):
@@ -83,7 +85,7 @@ class Pid:
         # integrate unless the output is saturated and the error would push it further
         pushing_up = unclamped >= c.output_max and error > 0
         pushing_down = unclamped <= c.output_min and error < 0
-        if c.ki and not (pushing_up or pushing_down):
+        if integrate and c.ki and not (pushing_up or pushing_down):
             limit = c.integral_limit
             self.integral_term = min(max(self.integral_term + c.ki * error * dt_s, -limit),
                                      limit)
