@@ -6,6 +6,10 @@ Frames: ``map`` ENU for positions, velocities and accelerations, ``base_link`` F
 and moments, quaternions (x, y, z, w). Gains and limits come from ``CascadeConfig`` (the gain
 set REFERENCE_BARS reports to pass all five FCND scenarios, in FCND's parallel form). Every loop
 with an integrator uses the one :class:`quad_control.pid.Pid`.
+
+The thrusts are clipped per rotor for now: ``quad_control.mixer.allocate`` (attitude first) is
+not wired in yet; with it the closed-loop 2 m step test settles slightly slower (0.106 m at
+1.5 s), so gains and allocation are to be tuned together (issue 5).
 """
 from __future__ import annotations
 
