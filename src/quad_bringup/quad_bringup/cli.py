@@ -60,10 +60,12 @@ def _cmd_launch(args: argparse.Namespace) -> int:
 
 
 def _check_new_bag_dir(path: str) -> None:
-    from pathlib import Path
-    target = Path(path)
-    if target.exists() and (not target.is_dir() or any(target.iterdir())):
-        raise UsageError(f'output bag {target} already exists and is not empty')
+    from quad_bringup.bag.writer import check_new_bag_dir
+
+    try:
+        check_new_bag_dir(path)
+    except FileExistsError as exc:
+        raise UsageError(str(exc)) from exc
 
 
 # -- bag ------------------------------------------------------------------------------------

@@ -57,11 +57,10 @@ class TrafficNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         kwargs.setdefault('node_name', 'traffic')
         super().__init__(**kwargs)
-        positive = ParameterDescriptor(floating_point_range=[FloatingPointRange(
-            from_value=0.001, to_value=100000.0)])
         self.rate_hz = self.declare_parameter('rate_hz', 100.0, ParameterDescriptor(
             description='messages per second on each topic [Hz]',
-            floating_point_range=positive.floating_point_range)).value
+            floating_point_range=[FloatingPointRange(from_value=0.001,
+                                                     to_value=100000.0)])).value
         self.duration_s = self.declare_parameter('duration_s', 0.0, ParameterDescriptor(
             description='publish for this long, then exit [s]; 0 runs until stopped')).value
         self.min_subscribers = self.declare_parameter('min_subscribers', 0, ParameterDescriptor(

@@ -16,6 +16,15 @@ COMPRESSION = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD,
                'lz4': CompressionType.LZ4}
 
 
+def check_new_bag_dir(bag_dir: str | os.PathLike[str]) -> Path:
+    """The path of a bag about to be written; FileExistsError if something is already there
+    (a file, or a folder that is not empty)."""
+    path = Path(bag_dir)
+    if path.exists() and (not path.is_dir() or any(path.iterdir())):
+        raise FileExistsError(f'output bag {path} already exists and is not empty')
+    return path
+
+
 class BagWriter:
     """A bag being written: ``add_topic`` once per topic, ``write`` per message.
 
@@ -26,12 +35,10 @@ class BagWriter:
 
     def __init__(self, bag_dir: str | os.PathLike[str], compression: str = 'none',
                  chunk_size: int = 1024 * 1024) -> None:
-        self.bag_dir = Path(bag_dir)
         if compression not in COMPRESSION:
             raise ValueError(f'unknown compression {compression!r}; '
                              f'choose one of {", ".join(COMPRESSION)}')
-        if self.bag_dir.exists() and (not self.bag_dir.is_dir() or any(self.bag_dir.iterdir())):
-            raise FileExistsError(f'output bag {self.bag_dir} already exists and is not empty')
+        self.bag_dir = check_new_bag_dir(bag_dir)
         self.bag_dir.mkdir(parents=True, exist_ok=True)
         self.file_name = f'{self.bag_dir.resolve().name}_0.mcap'
         self._file = open(self.bag_dir / self.file_name, 'wb')
