@@ -41,3 +41,21 @@ def test_an_impossible_roll_pitch_torque_is_scaled_keeping_its_direction():
     wrench = wrench_from_thrusts(P, allocate(P, 4 * P.hover_thrust_n, torques))
     assert wrench[1] / wrench[2] == pytest.approx(2.0)
     assert wrench[3] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_a_bounded_shift_keeps_the_collective_and_scales_the_torque_instead():
+    # a hard roll from hover: unbounded, the mean would rise to mid-range (a 2 g climb)
+    torques = np.array([2.0, 0.0, 0.0])
+    free = wrench_from_thrusts(P, allocate(P, 4 * P.hover_thrust_n, torques))
+    assert free[0] == pytest.approx(2 * (P.thrust_min_n + P.thrust_max_n))
+    bounded = allocate(P, 4 * P.hover_thrust_n, torques, max_shift_n=0.25)
+    wrench = wrench_from_thrusts(P, bounded)
+    assert wrench[0] == pytest.approx(4 * (P.hover_thrust_n + 0.25))
+    assert bounded.min() == pytest.approx(P.thrust_min_n)
+    assert 0 < wrench[1] < 2.0 and wrench[2] == pytest.approx(0.0, abs=1e-12)
+    # a feasible wrench still moves the mean only as far as needed
+    small = allocate(P, 4 * P.hover_thrust_n, [0.05, 0.0, 0.0], max_shift_n=0.25)
+    np.testing.assert_allclose(small, thrusts_from_wrench(P, 4 * P.hover_thrust_n,
+                                                         [0.05, 0.0, 0.0]))
+    with pytest.raises(ValueError, match='max_shift_n'):
+        allocate(P, 4.0, torques, max_shift_n=-1.0)

@@ -20,7 +20,10 @@ command is held, so the thrust moves monotonically toward it and the lag is solv
 ``T(t) = T_cmd + (T0 - T_cmd) exp(-t/tau)``; the RK4 stages use that exact thrust at their
 times (start, middle, end). Armed, commands are clipped to ``[thrust_min_n, thrust_max_n]``;
 disarmed, every rotor is commanded 0 N (the idle thrust does not apply) and spins down with
-``motor_tau_down_s``. Rotor gyroscopic and rotor-drag effects are not modelled.
+``motor_tau_down_s``. Rotor gyroscopic and rotor-drag effects are not modelled. Motor noise
+(``QuadrotorConfig.motor_noise_n``, FCND's ``randomMotorForceMag``): while armed, each substep
+adds to each rotor's command an independent uniform draw from ``[-n, n]`` newtons (clipped to
+the rotor's range), seeded by the constructor's ``seed``, so a run is still reproducible.
 
 Integration: classical RK4 at ``physics_rate_hz``; ``step`` splits its interval into equal
 substeps no longer than ``1 / physics_rate_hz``, holding the thrust command and the wind.
@@ -52,6 +55,9 @@ from quad_common.rotations import (
 )
 from quad_common.vehicle import VehicleParams, mixer_matrix
 
+#: Substeps of motor noise drawn per numpy call.
+NOISE_BLOCK = 1000
+
 
 @dataclass(frozen=True)
 class QuadrotorConfig:
@@ -61,9 +67,12 @@ class QuadrotorConfig:
     """RK4 substep rate [Hz] (FCND: 1 kHz); a ``step`` is split into substeps of at most 1/rate."""
     ground_damping_tau_s: float = 0.05
     """Decay time of horizontal velocity and body rates while landed [s]; 0 stops them at once."""
+    motor_noise_n: float = 0.0
+    """Half-width of the uniform noise added to every rotor command each substep [N] (FCND's
+    scenarios: 0.25); 0 turns it off."""
 
     def __post_init__(self) -> None:
-        for name in ('physics_rate_hz', 'ground_damping_tau_s'):
+        for name in ('physics_rate_hz', 'ground_damping_tau_s', 'motor_noise_n'):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(
                     value):
@@ -74,6 +83,8 @@ class QuadrotorConfig:
         if self.ground_damping_tau_s < 0.0:
             raise ValueError(
                 f'ground_damping_tau_s: must be >= 0, got {self.ground_damping_tau_s!r}')
+        if self.motor_noise_n < 0.0:
+            raise ValueError(f'motor_noise_n: must be >= 0, got {self.motor_noise_n!r}')
 
 
 def _floats(name: str, value: object, size: int) -> list[float]:
@@ -173,9 +184,10 @@ class Quadrotor:
     def __init__(self, params: VehicleParams | None = None,
                  config: QuadrotorConfig | None = None, *,
                  p_W: tuple[float, float, float] | np.ndarray = (0.0, 0.0, 0.0),
-                 yaw_rad: float = 0.0) -> None:
+                 yaw_rad: float = 0.0, seed: int = 0) -> None:
         """A level vehicle at rest at ``p_W`` [m; map ENU], heading ``yaw_rad`` [rad, ENU],
         disarmed with its rotors stopped; ``p_W[2]`` must be >= 0 (the ground is z = 0).
+        ``seed``: of the motor noise (unused when it is off).
         """
         self.params = params if params is not None else VehicleParams()
         self.config = config if config is not None else QuadrotorConfig()
@@ -199,6 +211,8 @@ class Quadrotor:
         self._cmd = [0.0, 0.0, 0.0, 0.0]
         self._s: list[float] = []
         self._thrust = [0.0, 0.0, 0.0, 0.0]
+        self._noise_rng = np.random.default_rng(seed)
+        self._noise: list[list[float]] = []  # pre-drawn motor noise, one row per substep
         self.set_state(p_W=p_W, q_WB=quat_from_euler_zyx(0.0, 0.0, float(yaw_rad)),
                        v_W=(0.0, 0.0, 0.0), omega_B=(0.0, 0.0, 0.0),
                        thrusts_n=(0.0, 0.0, 0.0, 0.0))
@@ -386,9 +400,22 @@ class Quadrotor:
         self._wind = (wind[0], wind[1], wind[2])
         substeps = max(1, math.ceil(dt_s * self.config.physics_rate_hz - 1e-9))
         h = dt_s / substeps
+        noise = self.config.motor_noise_n if self._armed else 0.0
         for _ in range(substeps):
-            self._substep(h, cmd, self._wind)
+            if noise:
+                lo, hi = self._thrust_range
+                row = self._next_noise()
+                noisy = [min(max(c + n, lo), hi) for c, n in zip(cmd, row, strict=True)]
+                self._substep(h, noisy, self._wind)
+            else:
+                self._substep(h, cmd, self._wind)
         self._t_s = t_s + dt_s
+
+    def _next_noise(self) -> list[float]:
+        if not self._noise:  # draw in blocks: one numpy call per 1,000 substeps
+            n = self.config.motor_noise_n
+            self._noise = self._noise_rng.uniform(-n, n, (NOISE_BLOCK, 4)).tolist()[::-1]
+        return self._noise.pop()
 
     def _substep(self, h: float, cmd: list[float], wind: tuple[float, float, float]) -> None:
         up_half, up_full, down_half, down_full, ground = self._decay_factors(h)

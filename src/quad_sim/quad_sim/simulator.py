@@ -36,7 +36,9 @@ class SimConfig:
     start_yaw_rad: float = 0.0
     """Initial heading [rad, ENU: 0 faces east]."""
     seed: int = 0
-    """Seed of every random process (sensor noise, gusts)."""
+    """Seed of every random process (sensor noise, gusts, motor noise)."""
+    motor_noise_n: float = 0.0
+    """Uniform noise on every rotor command, half-width per physics step [N] (FCND: 0.25)."""
 
     def __post_init__(self) -> None:
         if not self.control_period_s > 0:
@@ -85,11 +87,13 @@ class Simulator:
     wind: WindConfig = field(default_factory=WindConfig)
 
     def __post_init__(self) -> None:
-        sensor_seed, wind_seed = np.random.SeedSequence(self.config.seed).generate_state(2)
+        sensor_seed, wind_seed, motor_seed = np.random.SeedSequence(
+            self.config.seed).generate_state(3)
         self.quad = Quadrotor(self.vehicle, QuadrotorConfig(
-            physics_rate_hz=self.config.physics_rate_hz),
+            physics_rate_hz=self.config.physics_rate_hz,
+            motor_noise_n=self.config.motor_noise_n),
             p_W=np.array(self.config.start_position_m, dtype=float),
-            yaw_rad=self.config.start_yaw_rad)
+            yaw_rad=self.config.start_yaw_rad, seed=int(motor_seed))
         models = make_sensor_models(self.sensors, LocalFrame(self.world.lat0_deg,
                                                              self.world.lon0_deg),
                                     int(sensor_seed))

@@ -11,6 +11,8 @@ from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
 
+from quad_common.param_file import coerce_like
+
 
 def _ros_value(value: Any) -> Any:
     if isinstance(value, tuple | list):
@@ -19,28 +21,6 @@ def _ros_value(value: Any) -> Any:
             return [float(v) for v in items] if any(isinstance(v, float) for v in items) \
                 else [int(v) for v in items]
         return items
-    return value
-
-
-def _like(default: Any, value: Any, name: str) -> Any:
-    """``value`` in the type of ``default``: 500 for a float field is 500.0; ValueError naming
-    the parameter for a value of the wrong kind."""
-    try:
-        if isinstance(default, bool):
-            if not isinstance(value, bool):
-                raise TypeError
-            return value
-        if isinstance(default, float):
-            return float(value)
-        if isinstance(default, int):
-            if float(value) != int(value):
-                raise TypeError
-            return int(value)
-        if isinstance(default, tuple):  # the elements like the default's first
-            return tuple(_like(default[0], v, name) for v in value)
-    except (TypeError, ValueError):
-        raise ValueError(f'parameter {name}: {value!r} is not like its default '
-                         f'{default!r}') from None
     return value
 
 
@@ -63,5 +43,5 @@ def declare_dataclass(node: Any, prefix: str, cls: type, **fixed: Any) -> Any:
             f'{cls.__name__}.{field.name} (see the config file\'s comment)'
         value = node.declare_parameter(name, _ros_value(default), ParameterDescriptor(
             description=description, dynamic_typing=True)).value
-        values[field.name] = _like(default, value, name)
+        values[field.name] = coerce_like(default, value, f'parameter {name}')
     return cls(**values, **fixed)

@@ -1,0 +1,109 @@
+"""Frozen config dataclasses from a ROS 2 parameter file, without ROS (ROS-free).
+
+The same YAML a node takes with ``--params-file`` (``node: ros__parameters: section: {...}``)
+is read here for the cores, scenarios and tests, so a tuning number lives in one file. Every
+key must be a field of its section's dataclass (a typo is an error, not a silently ignored
+value), and values are converted to the type of the field's default (``500`` for a float is
+``500.0``; lists become tuples).
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+
+class ParameterFileError(ValueError):
+    """A parameter file that cannot be read as asked; the message names the file and key."""
+
+
+def coerce_like(default: Any, value: Any, name: str) -> Any:
+    """``value`` in the type of ``default`` (bool, float, int, tuple of those, str); ValueError
+    naming ``name`` for a value of the wrong kind."""
+    try:
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise TypeError
+            return value
+        if isinstance(default, float):
+            if isinstance(value, bool):
+                raise TypeError
+            return float(value)
+        if isinstance(default, int):
+            if isinstance(value, bool) or float(value) != int(value):
+                raise TypeError
+            return int(value)
+        if isinstance(default, tuple):  # the elements like the default's first
+            if isinstance(value, str | bytes) or not hasattr(value, '__iter__'):
+                raise TypeError
+            items = tuple(value)
+            return tuple(coerce_like(default[0], v, name) for v in items) if default else items
+        if isinstance(default, str) and not isinstance(value, str):
+            raise TypeError
+    except (TypeError, ValueError):
+        raise ValueError(f'{name}: {value!r} is not like its default {default!r}') from None
+    return value
+
+
+def dataclass_from_mapping(cls: type, values: Mapping[str, Any], where: str) -> Any:
+    """``cls(**values)`` with every value coerced like the field's default; ValueError naming
+    ``where.key`` for an unknown key or a bad value (the dataclass's own check included)."""
+    if not isinstance(values, Mapping):
+        raise ValueError(f'{where}: expected a mapping of parameters, got {values!r}')
+    defaults = cls()
+    known = {f.name for f in dataclasses.fields(cls) if f.init}
+    kwargs = {}
+    for key, value in values.items():
+        if key not in known:
+            raise ValueError(f'{where}.{key}: unknown parameter (known: '
+                             f'{", ".join(sorted(known))})')
+        kwargs[key] = coerce_like(getattr(defaults, key), value, f'{where}.{key}')
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f'{where}: {exc}') from None
+
+
+def load_sections(path: str | os.PathLike[str], node: str,
+                  sections: Mapping[str, type]) -> dict[str, Any]:
+    """Read ``{node: {ros__parameters: {section: {...}}}}`` from ``path`` and build each
+    section's dataclass (a missing section takes its defaults).
+
+    Raises FileNotFoundError for a missing file and :class:`ParameterFileError` naming the
+    file and the key for bad YAML, a wrong layout, unknown keys or bad values.
+    """
+    import yaml
+
+    path = Path(path)
+    try:
+        document = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except FileNotFoundError:
+        raise FileNotFoundError(f'{path}: no such parameter file') from None
+    except yaml.YAMLError as exc:
+        raise ParameterFileError(f'{path}: not valid YAML: {exc}') from None
+    where = ''
+    tree: Any = document
+    for key in (node, 'ros__parameters'):
+        if not isinstance(tree, Mapping) or key not in tree:
+            raise ParameterFileError(f'{path}: expected the key {where + "." if where else ""}'
+                                     f'{key} (layout {node}: ros__parameters: ...)')
+        others = [k for k in tree if k != key]
+        if others:
+            raise ParameterFileError(f'{path}: {where + "." if where else ""}{others[0]}: '
+                                     f'unknown key (expected only {key!r})')
+        tree = tree[key]
+        where = f'{where}.{key}' if where else key
+    tree = tree or {}
+    if not isinstance(tree, Mapping):
+        raise ParameterFileError(f'{path}: {where} must be a mapping of sections')
+    unknown = [k for k in tree if k not in sections]
+    if unknown:
+        raise ParameterFileError(f'{path}: {where}.{unknown[0]}: unknown section (known: '
+                                 f'{", ".join(sorted(sections))})')
+    try:
+        return {name: dataclass_from_mapping(cls, tree.get(name) or {}, f'{path}: {name}')
+                for name, cls in sections.items()}
+    except ValueError as exc:
+        raise ParameterFileError(str(exc)) from None
