@@ -29,3 +29,21 @@
                                    # only while the gap is not closing (no climb wind-up)
       max_collective_shift_n: 0.25  # how far the mixer may move the mean rotor thrust to keep
                                    # the attitude torques when the rotors saturate [N per rotor]
+    mission:
+      cruise_speed_mps: 5.0        # speed along the path between waypoints [m/s]
+      max_accel_mps2: 3.0          # deceleration before corners and the final stop [m/s^2]
+      deadband_m: 1.0              # dead-band at intermediate waypoints at rest [m] (FCND 1.0)
+      deadband_per_speed_s: 0.3    # its growth with speed [m per m/s] (the thesis' future work)
+      safety_distance_m: 1.0       # safety distance at rest [m]
+      safety_distance_per_speed_s: 0.5  # its growth with speed [m per m/s]; the cruise speed is
+                                   # capped so that it stays within planner_margin_m
+      planner_margin_m: 5.0        # the planner's inflation margin [m] (quad_planning GridConfig)
+      arrival_radius_m: 0.2        # land once horizontally this close to the final waypoint [m]
+      land_speed_max_mps: 1.0      # ... and horizontally slower than this [m/s] (FCND 1.0)
+      takeoff_fraction: 0.95       # takeoff done above this fraction of the flight height (FCND)
+      descent_speed_mps: 1.0       # landing descent speed [m/s]
+      disarm_altitude_m: 0.1       # disarm below this height above the ground [m] (FCND 0.1)
+      arm_timeout_s: 5.0           # give up arming after this long [s]
+      plan_timeout_s: 10.0         # longest wait for a valid plan [s]: on the ground disarm,
+                                   # in flight hover, then land
+      corner_speed_fraction_at_90deg: 0.5  # speed through a 90-degree corner / cruise [1]

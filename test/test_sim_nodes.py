@@ -11,11 +11,11 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, MagneticField, NavSatFix, PointCloud2
 
 from harness import PYTHON
-from quad_common.ros.conversions import cloud_points, odometry_arrays, time_ns
+from quad_common.ros.conversions import cloud_points, motor_command_msg, odometry_arrays, time_ns
+from quad_common.ros.qos import SENSOR_QOS
 from quad_common.vehicle import VehicleParams
-from quad_sim.conversions import motor_command_msg
 from quad_sim.scan_node import ScanNode
-from quad_sim.sim_node import SENSOR_QOS, SimNode
+from quad_sim.sim_node import SimNode
 
 HOVER_N = VehicleParams().mass_kg * VehicleParams().gravity_mps2 / 4
 

@@ -19,6 +19,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'quad_controller = quad_control.controller_node:main',
+            'quad_mission = quad_control.mission_node:main',
         ],
     },
 )

@@ -6,6 +6,8 @@ the option and what was wrong.
 from __future__ import annotations
 
 import json
+import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -99,3 +101,17 @@ def split_world(world: Any, hide_ids: list[int], hide_fraction: float | None,
     except ValueError as exc:
         raise usage_error(str(exc)) from exc
     return world, np.zeros(0, dtype=np.int64)
+
+
+class Progress:
+    """Progress lines on stderr when it is a terminal and --json was not asked for."""
+
+    def __init__(self, quiet: bool) -> None:
+        self.enabled = not quiet and sys.stderr.isatty()
+        self.t0 = time.perf_counter()
+
+    def __call__(self, text: str) -> None:
+        """Print one progress line."""
+        if self.enabled:
+            print(f'[{time.perf_counter() - self.t0:7.1f} s] {text}', file=sys.stderr,
+                  flush=True)

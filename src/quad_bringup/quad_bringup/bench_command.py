@@ -5,14 +5,13 @@ from __future__ import annotations
 import argparse
 import resource
 import statistics
-import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from quad_bringup.arguments import (
+    Progress,
     dumps_json,
     load_map,
     parse_ids,
@@ -26,20 +25,6 @@ from quad_bringup.plan_command import add_planner_options, planner_config
 #: The default route across the built-in city: street crossings about 1.3 km of path apart.
 DEFAULT_START = '-400,-240,5'
 DEFAULT_GOAL = '400,560,5'
-
-
-class Progress:
-    """Progress lines on stderr when it is a terminal and --json was not asked for."""
-
-    def __init__(self, quiet: bool) -> None:
-        self.enabled = not quiet and sys.stderr.isatty()
-        self.t0 = time.perf_counter()
-
-    def __call__(self, text: str) -> None:
-        """Print one progress line."""
-        if self.enabled:
-            print(f'[{time.perf_counter() - self.t0:7.1f} s] {text}', file=sys.stderr,
-                  flush=True)
 
 
 def _crop(world: Any, lo: np.ndarray, hi: np.ndarray) -> Any:

@@ -103,7 +103,7 @@ class VehicleSpec:
     params: VehicleParams = field(default_factory=VehicleParams)
     """The true vehicle (the controller always uses the nominal one)."""
     cascade: CascadeConfig | None = None
-    """Gains and limits; None: config/control.yaml's."""
+    """Gains and limits; None: those given to ``run_scenario`` (default CascadeConfig())."""
     wind: WindProfile | None = None
 
 
@@ -137,7 +137,8 @@ class Scenario:
 
 @dataclass
 class Trace:
-    """A vehicle's run, one row per control period (after the step)."""
+    """A vehicle's run, one row per control period: at time t the true state, the setpoint
+    for t and the command computed for it."""
 
     name: str
     t: np.ndarray
@@ -231,9 +232,8 @@ def grade(metric: MetricSpec, trace: Trace) -> MetricResult:
     first_start = int(complete[0]) - n + 1 if passed else len(under)
     over = np.flatnonzero(~under)
     settle_index = int(over[-1]) + 1 if len(over) else 0
-    # t[i] is the end of control period i: it settled at the start of sample settle_index
-    settle_s = (float(t[settle_index] - CONTROL_PERIOD_S) if settle_index < len(t) else None)
-    latest = float(t[-1]) - metric.window_s
+    settle_s = float(t[settle_index]) if settle_index < len(t) else None
+    latest = float(t[-1]) + CONTROL_PERIOD_S - metric.window_s
     max_abs = float(values[-n:].max())
     return MetricResult(metric.name, metric.vehicle, metric.signal, metric.unit,
                         metric.threshold, metric.window_s, passed,
@@ -325,10 +325,11 @@ def run_scenario(scenario: Scenario, seed: int = 0, noise: NoiseConfig | None = 
             thrusts = controller.update(CONTROL_PERIOD_S, setpoint, p, v, q, w)
             if k == 0:  # FCND: the rotors start at the first command
                 quad.set_state(thrusts_n=thrusts)
+            # the row of time t: the true state, the setpoint and the command (as FCND
+            # grades it, before the step)
+            rows.append((t, quad.p_W, quad.q_WB, quad.v_W, quad.omega_B, setpoint, thrusts))
             wind = spec.wind(t) if spec.wind else (0.0, 0.0, 0.0)
             quad.step(t, CONTROL_PERIOD_S, thrusts, wind)
-            rows.append((t + CONTROL_PERIOD_S, quad.p_W, quad.q_WB, quad.v_W, quad.omega_B,
-                         setpoint, thrusts))
         if progress and k % 500 == 0:
             progress(f'{scenario.name}: {t:.1f} / {scenario.duration_s:g} s')
     traces = {spec.name: _trace(spec.name, rows) for spec, *_, rows in runs}
@@ -463,7 +464,9 @@ def build_scenarios(cascade: CascadeConfig | None = None) -> dict[str, Scenario]
                                  (0.0, 0.0, 5.0)),), (
             MetricSpec('position_error', 'quad', 'position_error', 0.15, 8.0, 'm'),)),
     ]
-    return {s.name: s for s in scenarios}
+    # every vehicle without its own gains flies with ``c``
+    return {s.name: replace(s, vehicles=tuple(v if v.cascade else replace(v, cascade=c)
+                                              for v in s.vehicles)) for s in scenarios}
 
 
 #: Every scenario's name, in order.

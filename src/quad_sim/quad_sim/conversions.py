@@ -1,17 +1,14 @@
-"""Messages of the simulator and the scanner, built from the cores' numpy outputs."""
+"""Messages of the simulator and the scanner, built from the cores' numpy outputs (motor
+commands, shared with the controller, are in ``quad_common.ros.conversions``)."""
 from __future__ import annotations
 
 import numpy as np
 from geometry_msgs.msg import TwistWithCovarianceStamped
-from sensor_msgs.msg import JointState, MagneticField, NavSatFix, NavSatStatus
+from sensor_msgs.msg import MagneticField, NavSatFix, NavSatStatus
 from visualization_msgs.msg import Marker, MarkerArray
 
 from quad_common.ros.conversions import time_msg
-from quad_common.vehicle import ROTOR_NAMES as VEHICLE_ROTORS
 from quad_common.world import World
-
-#: Rotor names in /motor_commands, in the rotor order of quad_common.vehicle.
-ROTOR_NAMES = tuple(f'rotor_{name}' for name in VEHICLE_ROTORS)
 
 
 def navsatfix_msg(t_ns: int, lat_deg: float, lon_deg: float, alt_m: float,
@@ -57,31 +54,6 @@ def magnetic_field_msg(t_ns: int, field_B: np.ndarray, variance: np.ndarray,
         cov[4 * i] = float(v)
     msg.magnetic_field_covariance = cov
     return msg
-
-
-def motor_command_msg(t_ns: int, thrusts_n: np.ndarray) -> JointState:
-    """sensor_msgs/JointState: one entry per rotor, ``effort`` = commanded thrust [N]."""
-    msg = JointState()
-    msg.header.stamp = time_msg(t_ns)
-    msg.name = list(ROTOR_NAMES)
-    msg.effort = [float(v) for v in thrusts_n]
-    return msg
-
-
-def motor_command_arrays(msg: JointState) -> np.ndarray:
-    """The four thrusts [N] of a motor command, in rotor order; ValueError naming what is wrong
-    (missing rotors, wrong lengths). Values are not range-checked here."""
-    if len(msg.effort) != len(msg.name) and msg.name:
-        raise ValueError(f'{len(msg.name)} names but {len(msg.effort)} efforts')
-    if msg.name:
-        index = {n: i for i, n in enumerate(msg.name)}
-        missing = [n for n in ROTOR_NAMES if n not in index]
-        if missing:
-            raise ValueError(f'missing rotors {", ".join(missing)}')
-        return np.array([msg.effort[index[n]] for n in ROTOR_NAMES], dtype=float)
-    if len(msg.effort) != len(ROTOR_NAMES):
-        raise ValueError(f'expected {len(ROTOR_NAMES)} efforts, got {len(msg.effort)}')
-    return np.array(msg.effort, dtype=float)
 
 
 def world_markers(world: World, frame_id: str = 'map', t_ns: int = 0,

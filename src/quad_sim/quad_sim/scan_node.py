@@ -21,9 +21,10 @@ from sensor_msgs.msg import PointCloud2
 from quad_common.ros.conversions import cloud_msg, odometry_arrays, time_msg, time_ns
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
+from quad_common.ros.qos import SENSOR_QOS
 from quad_common.world import grid_origin
 from quad_sim.lidar import CellMemory, Lidar, LidarConfig
-from quad_sim.sim_node import SENSOR_QOS, load_world
+from quad_sim.sim_node import load_world
 
 NS_PER_S = 1_000_000_000
 

@@ -23,22 +23,27 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, MagneticField, NavSatFix
 from std_srvs.srv import SetBool
 from visualization_msgs.msg import MarkerArray
 
 from quad_common.paths import ConfigNotFoundError, resolve_config_file
-from quad_common.ros.conversions import imu_msg, odometry_msg, time_msg, time_ns
+from quad_common.ros.conversions import (
+    imu_msg,
+    motor_command_arrays,
+    odometry_msg,
+    time_msg,
+    time_ns,
+)
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
+from quad_common.ros.qos import LATCHED_QOS, SENSOR_QOS
 from quad_common.vehicle import VehicleParams
 from quad_common.world_io import WorldFormatError, load_colliders
 from quad_sim.conversions import (
     gps_velocity_msg,
     magnetic_field_msg,
-    motor_command_arrays,
     navsatfix_msg,
     world_markers,
 )
@@ -52,8 +57,6 @@ from quad_sim.sensors import (
 from quad_sim.simulator import Output, SimConfig, Simulator
 from quad_sim.wind import WindConfig
 
-SENSOR_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 WARN_PERIOD_S = 1.0
 #: Wall period of the clock repeated while lockstep waits [s].
 HEARTBEAT_PERIOD_S = 0.2

@@ -1,7 +1,9 @@
 """Conversions between numpy arrays and the standard messages every package uses.
 
 One implementation of each: stamps, Odometry (pose in ``map``, twist in ``base_link`` as
-nav_msgs specifies), PointCloud2 of x, y, z float32 points, and finite-value checks. Quaternions
+nav_msgs specifies), PointCloud2 of x, y, z float32 points, poses and paths (positions, a
+heading), motor commands (JointState, one
+entry per rotor, effort = thrust [N]), and finite-value checks. Quaternions
 are (x, y, z, w) everywhere.
 """
 from __future__ import annotations
@@ -10,12 +12,16 @@ from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from nav_msgs.msg import Odometry
-from sensor_msgs.msg import Imu, PointCloud2, PointField
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
+from sensor_msgs.msg import Imu, JointState, PointCloud2, PointField
 
-from quad_common.rotations import rotation_matrix
+from quad_common.rotations import quat_from_euler_zyx, rotation_matrix
+from quad_common.vehicle import ROTOR_NAMES as VEHICLE_ROTORS
 
 NS_PER_S = 1_000_000_000
+#: Rotor names in /motor_commands, in the rotor order of quad_common.vehicle.
+ROTOR_NAMES = tuple(f'rotor_{name}' for name in VEHICLE_ROTORS)
 _XYZ_FIELDS = [PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1)
                for i, n in enumerate('xyz')]
 
@@ -143,3 +149,71 @@ def _diagonal(values: np.ndarray) -> list[float]:
 def all_finite(*values: Any) -> bool:
     """Whether every number in the given arrays or scalars is finite."""
     return all(np.isfinite(np.asarray(v, dtype=float)).all() for v in values)
+
+
+def motor_command_msg(t_ns: int, thrusts_n: np.ndarray) -> JointState:
+    """sensor_msgs/JointState: one entry per rotor, ``effort`` = commanded thrust [N]."""
+    msg = JointState()
+    msg.header.stamp = time_msg(t_ns)
+    msg.name = list(ROTOR_NAMES)
+    msg.effort = [float(v) for v in thrusts_n]
+    return msg
+
+
+def motor_command_arrays(msg: JointState) -> np.ndarray:
+    """The four thrusts [N] of a motor command, in rotor order; ValueError naming what is wrong
+    (missing rotors, wrong lengths). Values are not range-checked here."""
+    if len(msg.effort) != len(msg.name) and msg.name:
+        raise ValueError(f'{len(msg.name)} names but {len(msg.effort)} efforts')
+    if msg.name:
+        index = {n: i for i, n in enumerate(msg.name)}
+        missing = [n for n in ROTOR_NAMES if n not in index]
+        if missing:
+            raise ValueError(f'missing rotors {", ".join(missing)}')
+        return np.array([msg.effort[index[n]] for n in ROTOR_NAMES], dtype=float)
+    if len(msg.effort) != len(ROTOR_NAMES):
+        raise ValueError(f'expected {len(ROTOR_NAMES)} efforts, got {len(msg.effort)}')
+    return np.array(msg.effort, dtype=float)
+
+
+def pose_stamped_msg(t_ns: int, p_W: np.ndarray, yaw_rad: float = 0.0,
+                     frame_id: str = 'map') -> PoseStamped:
+    """geometry_msgs/PoseStamped at ``p_W`` [m] facing ``yaw_rad`` [rad, ENU]."""
+    msg = PoseStamped()
+    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), frame_id
+    _set_pose(msg, p_W, yaw_rad)
+    return msg
+
+
+def _set_pose(msg: PoseStamped, p_W: np.ndarray, yaw_rad: float) -> None:
+    position, orientation = msg.pose.position, msg.pose.orientation
+    position.x, position.y, position.z = (float(v) for v in p_W)
+    orientation.x, orientation.y, orientation.z, orientation.w = (
+        float(v) for v in quat_from_euler_zyx(0.0, 0.0, yaw_rad))
+
+
+def pose_point(msg: PoseStamped) -> np.ndarray:
+    """The position (3,) [m] of a PoseStamped."""
+    p = msg.pose.position
+    return np.array([p.x, p.y, p.z], dtype=float)
+
+
+def path_msg(t_ns: int, points_W: np.ndarray, frame_id: str = 'map') -> Path:
+    """nav_msgs/Path through ``points_W`` (N, 3) [m], every pose stamped ``t_ns`` and facing
+    along the next segment (the last along the one before)."""
+    msg = Path()
+    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), frame_id
+    points = np.asarray(points_W, dtype=float).reshape(-1, 3)
+    for i, p in enumerate(points):
+        j = min(i, len(points) - 2)
+        d = points[j + 1] - points[j] if len(points) > 1 else np.zeros(3)
+        pose = PoseStamped()
+        pose.header = msg.header
+        _set_pose(pose, p, float(np.arctan2(d[1], d[0])) if np.any(d[:2]) else 0.0)
+        msg.poses.append(pose)
+    return msg
+
+
+def path_points(msg: Path) -> np.ndarray:
+    """The positions (N, 3) [m] of a Path's poses (N may be 0)."""
+    return np.array([pose_point(pose) for pose in msg.poses], dtype=float).reshape(-1, 3)

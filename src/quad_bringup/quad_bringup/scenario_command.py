@@ -1,0 +1,175 @@
+"""``quad scenario``: the control scenarios (FCND 1-5 and ours), graded, as text or JSON, and
+recorded to bags on request."""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from quad_bringup.arguments import Progress, dumps_json, usage_error
+
+#: Topics of one vehicle in a scenario bag (under /<vehicle>/ when there are several).
+VEHICLE_TOPICS = {
+    'ground_truth/odom': 'nav_msgs/msg/Odometry',
+    'setpoint': 'trajectory_msgs/msg/MultiDOFJointTrajectory',
+    'motor_commands': 'sensor_msgs/msg/JointState',
+}
+#: The graded result, one std_msgs/String holding the JSON, at the end of the bag.
+RESULT_TOPIC = '/scenario/result'
+
+
+def register(sub: Any) -> None:
+    """Add ``quad scenario`` to the ``quad`` parser."""
+    from quad_bringup.scenarios import SCENARIO_NAMES
+
+    parser = sub.add_parser(
+        'scenario', help='fly a control scenario (FCND 1-5, masses, wind, figure8) and grade it',
+        description='Fly a control scenario headless and deterministically (the simulator\'s '
+                    'dynamics and the cascade at 500 Hz, FCND\'s motor noise and sensor noise '
+                    'on) and grade it as FCND does; a metric must also stay within its bar '
+                    'until the end of the run. Exit 0 when every metric passes, 3 otherwise.')
+    parser.add_argument('name', choices=[*SCENARIO_NAMES, 'all'],
+                        help='the scenario, or all of them')
+    parser.add_argument('--seed', type=int, default=0, help='noise seed (default 0)')
+    parser.add_argument('--seeds', type=int, default=1, metavar='N',
+                        help='fly seeds SEED .. SEED+N-1 (default 1)')
+    parser.add_argument('--no-noise', action='store_true', help='fly noise-free')
+    parser.add_argument('--config', metavar='YAML',
+                        help='control parameter file (default config/control.yaml)')
+    parser.add_argument('--record', metavar='DIR',
+                        help='record ground truth, setpoints and motor commands to a bag (one '
+                             'run), or one bag per run inside DIR')
+    parser.add_argument('--json', action='store_true', help='print one JSON document')
+    parser.set_defaults(handler=cmd_scenario)
+
+
+def cmd_scenario(args: argparse.Namespace) -> int:
+    """Run, grade, print; exit 3 when a metric fails."""
+    from quad_bringup.bag.writer import check_new_bag_dir
+    from quad_bringup.errors import EXIT_FAILED, EXIT_OK
+    from quad_bringup.scenarios import NoiseConfig, build_scenarios, run_scenario
+    from quad_control.config import load_control_config
+
+    if args.seeds < 1:
+        raise usage_error(f'--seeds must be >= 1, got {args.seeds}')
+    try:
+        control = load_control_config(args.config)
+    except (OSError, ValueError) as exc:
+        raise usage_error(f'--config: {exc}') from exc
+    scenarios = build_scenarios(control.cascade)
+    names = list(scenarios) if args.name == 'all' else [args.name]
+    seeds = list(range(args.seed, args.seed + args.seeds))
+    runs = [(name, seed) for name in names for seed in seeds]
+    record = Path(args.record) if args.record else None
+    if record is not None:
+        try:
+            check_new_bag_dir(record)
+        except (OSError, ValueError) as exc:
+            raise usage_error(f'--record: {exc}') from exc
+    progress = Progress(args.json)
+    noise = None if args.no_noise else NoiseConfig()
+    results = []
+    for i, (name, seed) in enumerate(runs):
+        progress(f'{name} seed {seed} ({i + 1}/{len(runs)})')
+        result = run_scenario(scenarios[name], seed, noise)
+        results.append(result)
+        if record is not None:
+            bag = record if len(runs) == 1 else record / f'{name}-seed{seed}'
+            write_bag(bag, result)
+    report = summarize(results)
+    if args.json:
+        print(dumps_json(report, indent=2))
+    else:
+        print_report(report, results, record)
+    return EXIT_OK if report['passed'] else EXIT_FAILED
+
+
+def summarize(results: list[Any]) -> dict[str, Any]:
+    """One document: per scenario, every run's metrics and the worst margins over seeds."""
+    scenarios: dict[str, dict[str, Any]] = {}
+    for r in results:
+        entry = scenarios.setdefault(r.scenario, {'scenario': r.scenario, 'runs': [],
+                                                  'metrics': {}})
+        entry['runs'].append(r.to_dict())
+        for m in r.metrics:
+            key = f'{m.vehicle}.{m.name}'
+            worst = entry['metrics'].setdefault(key, {
+                'vehicle': m.vehicle, 'name': m.name, 'signal': m.signal, 'unit': m.unit,
+                'threshold': m.threshold, 'window_s': m.window_s, 'ok_runs': 0, 'runs': 0,
+                'worst_margin': m.margin, 'worst_time_margin_s': m.time_margin_s})
+            worst['runs'] += 1
+            worst['ok_runs'] += int(m.ok)
+            worst['worst_margin'] = min(worst['worst_margin'], m.margin)
+            worst['worst_time_margin_s'] = _min_or_none(worst['worst_time_margin_s'],
+                                                        m.time_margin_s)
+    out = []
+    for entry in scenarios.values():
+        entry['metrics'] = list(entry['metrics'].values())
+        entry['passed'] = all(run['passed'] for run in entry['runs'])
+        entry['seeds'] = [run['seed'] for run in entry['runs']]
+        out.append(entry)
+    return {'passed': all(e['passed'] for e in out), 'noise': results[0].noise,
+            'scenarios': out}
+
+
+def _min_or_none(a: float | None, b: float | None) -> float | None:
+    return None if a is None or b is None else min(a, b)
+
+
+def print_report(report: dict[str, Any], results: list[Any], record: Path | None) -> None:
+    """The human-readable table."""
+    print('worst margin: how far under its bar a metric ends; +s: how much sooner than needed '
+          'it settled for good')
+    for entry in report['scenarios']:
+        ok = sum(run['passed'] for run in entry['runs'])
+        print(f'{entry["scenario"]}: {"PASS" if entry["passed"] else "FAIL"} '
+              f'({ok}/{len(entry["runs"])} runs)')
+        for m in entry['metrics']:
+            time_margin = m['worst_time_margin_s']
+            when = 'never settled' if time_margin is None else f'{time_margin:+.3f} s'
+            print(f'  {m["vehicle"]:>6} {m["name"]:<22} |{m["signal"]}| < {m["threshold"]:g} '
+                  f'{m["unit"]} for {m["window_s"]:g} s: {m["ok_runs"]}/{m["runs"]} ok, worst '
+                  f'margin {m["worst_margin"]:+.4f} {m["unit"]}, {when}')
+    if record is not None:
+        print(f'bag{"s" if len(results) > 1 else ""}: {record}')
+
+
+def write_bag(bag_dir: Path, result: Any) -> None:
+    """The run's traces as messages (stamped with simulated time) and the graded result."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+
+    from quad_bringup.bag.writer import BagWriter
+    from quad_bringup.ros_qos import qos_to_dict
+    from quad_common.ros.conversions import motor_command_msg, odometry_msg
+    from quad_common.ros.qos import LATCHED_QOS, SENSOR_QOS
+    from quad_control.cascade import Setpoint
+    from quad_control.conversions import setpoint_msg
+
+    writer = BagWriter(bag_dir)
+    sensor, latched = [qos_to_dict(SENSOR_QOS)], [qos_to_dict(LATCHED_QOS)]
+    several = len(result.traces) > 1
+    try:
+        for name, trace in result.traces.items():
+            prefix = f'/{name}/' if several else '/'
+            for topic, type_name in VEHICLE_TOPICS.items():
+                writer.add_topic(prefix + topic, type_name, sensor)
+            for i, t in enumerate(trace.t):
+                t_ns = round(t * 1e9)
+                messages = {
+                    'ground_truth/odom': odometry_msg(t_ns, trace.p_W[i], trace.q_WB[i],
+                                                      trace.v_W[i], trace.omega_B[i]),
+                    'setpoint': setpoint_msg(t_ns, Setpoint(
+                        trace.setpoint_p_W[i], trace.setpoint_v_W[i], trace.setpoint_a_W[i],
+                        float(trace.setpoint_yaw[i]))),
+                    'motor_commands': motor_command_msg(t_ns, trace.thrusts_n[i]),
+                }
+                for topic, msg in messages.items():
+                    writer.write(prefix + topic, serialize_message(msg), t_ns, t_ns)
+        writer.add_topic(RESULT_TOPIC, 'std_msgs/msg/String', latched)
+        end_ns = round(result.duration_s * 1e9)
+        writer.write(RESULT_TOPIC, serialize_message(String(data=json.dumps(result.to_dict()))),
+                     end_ns, end_ns)
+    finally:
+        writer.close()

@@ -1,0 +1,14 @@
+"""The QoS profiles of the graph's topics (one definition, every node uses these).
+
+``SENSOR_QOS``: reliable, keep last 100: every stream in lockstep (sensors, odometry,
+setpoints, motor commands) must lose nothing, and 100 messages cover a short stall.
+``LATCHED_QOS``: reliable, transient local, depth 1: state that a late joiner must still get
+(the plan, the mission state, the goal, the world markers).
+"""
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+SENSOR_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)

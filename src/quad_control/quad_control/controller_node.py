@@ -1,0 +1,132 @@
+"""Controller node: the cascade, from the state estimate and the setpoint to four rotor thrusts.
+
+For every ``odom`` message (nav_msgs/Odometry in ``map``, twist in ``base_link``) it runs
+``quad_control.cascade.Cascade`` once and publishes ``motor_commands`` (sensor_msgs/JointState,
+effort = thrust [N] per rotor) stamped with the odometry's time, so a lockstep simulator
+advances as soon as the command for its current time arrives: 500 Hz in simulated time when
+the simulator's ground truth (or the EKF at the IMU rate) drives it.
+
+Setpoints (``setpoint``, trajectory_msgs/MultiDOFJointTrajectory, see
+``quad_control.conversions``): with ``sync_setpoint`` (the default, for the mission node in
+lockstep) the command for time t waits for the setpoint stamped t, so the result does not
+depend on which message arrives first; a setpoint stamped later also releases it. Without it
+the latest setpoint is used. An idle setpoint (no points) or none yet: every rotor at its idle
+thrust and the integrators reset. Bad input is logged (throttled) and held: a setpoint with
+NaN keeps the last valid setpoint, odometry with NaN or a failing cascade repeats the last
+command for that time.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from quad_common.ros.conversions import (
+    all_finite,
+    motor_command_msg,
+    odometry_arrays,
+    time_ns,
+)
+from quad_common.ros.node_main import run_node
+from quad_common.ros.params import declare_dataclass
+from quad_common.ros.qos import SENSOR_QOS
+from quad_common.vehicle import VehicleParams
+from quad_control.cascade import Cascade, CascadeConfig, Setpoint
+from quad_control.conversions import setpoint_from_msg
+
+WARN_PERIOD_S = 1.0
+NS_PER_S = 1_000_000_000
+#: Time step assumed for the very first command [s] (the simulator's control period).
+FIRST_DT_S = 0.002
+
+
+class ControllerNode(Node):
+    """See the module docstring."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        kwargs.setdefault('node_name', 'controller')
+        super().__init__(**kwargs)
+        self.sync = self.declare_parameter('sync_setpoint', True, ParameterDescriptor(
+            description='wait for the setpoint stamped with the odometry\'s time')).value
+        self.vehicle = declare_dataclass(self, 'vehicle', VehicleParams)
+        self.cascade = Cascade(self.vehicle, declare_dataclass(self, 'cascade', CascadeConfig))
+        self.idle = np.full(4, self.vehicle.thrust_min_n)
+        self.setpoint: Setpoint | None = None
+        self.setpoint_ns = -1
+        self.pending: tuple[int, dict[str, np.ndarray]] | None = None
+        self.last_ns: int | None = None
+        self.last_command = self.idle
+        self.pub = self.create_publisher(JointState, 'motor_commands', SENSOR_QOS)
+        self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR_QOS)
+        self.create_subscription(MultiDOFJointTrajectory, 'setpoint', self._on_setpoint,
+                                 SENSOR_QOS)
+        self.commands = 0
+        self.get_logger().info(f'cascade at every odometry message, '
+                               f'{"synchronized with" if self.sync else "latest"} setpoint')
+
+    def _warn(self, text: str) -> None:
+        self.get_logger().warn(text, throttle_duration_sec=WARN_PERIOD_S)
+
+    def _on_setpoint(self, msg: MultiDOFJointTrajectory) -> None:
+        try:
+            stamp, setpoint = setpoint_from_msg(msg)
+        except ValueError as exc:
+            self._warn(f'setpoint rejected, holding the last one: {exc}')
+            stamp, setpoint = time_ns(msg.header.stamp), self.setpoint
+        self.setpoint, self.setpoint_ns = setpoint, max(self.setpoint_ns, stamp)
+        if self.pending and self.setpoint_ns >= self.pending[0]:
+            self._command(*self.pending)
+
+    def _on_odom(self, msg: Odometry) -> None:
+        t_ns = time_ns(msg.header.stamp)
+        state = odometry_arrays(msg)
+        if not all_finite(state['p_W'], state['q_WB'], state['v_W'], state['omega_B']):
+            self._warn(f'odometry at {t_ns / NS_PER_S:.3f} s has non-finite values: holding '
+                       'the last command')
+            self._publish(t_ns, self.last_command)
+            return
+        if self.sync and self.setpoint_ns < t_ns:
+            self.pending = (t_ns, state)  # released by the setpoint for this time
+            return
+        self._command(t_ns, state)
+
+    def _command(self, t_ns: int, state: dict[str, np.ndarray]) -> None:
+        self.pending = None
+        dt = (t_ns - self.last_ns) / NS_PER_S if self.last_ns is not None else FIRST_DT_S
+        if self.setpoint is None:
+            thrusts = self.idle
+            self.cascade.reset()
+        elif dt <= 0:  # the same time again (a heartbeat) or an older one: the same answer
+            thrusts = self.last_command
+        else:
+            try:
+                thrusts = self.cascade.update(dt, self.setpoint, state['p_W'], state['v_W'],
+                                              state['q_WB'], state['omega_B'])
+            except ValueError as exc:
+                self._warn(f'cascade failed, holding the last command: {exc}')
+                thrusts = self.last_command
+        if self.last_ns is None or t_ns > self.last_ns:
+            self.last_ns = t_ns
+        self.last_command = thrusts
+        self._publish(t_ns, thrusts)
+
+    def _publish(self, t_ns: int, thrusts: np.ndarray) -> None:
+        self.pub.publish(motor_command_msg(t_ns, thrusts))
+        self.commands += 1
+
+
+NODE_CLASS = ControllerNode
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``quad_controller``."""
+    return run_node(ControllerNode, __doc__.splitlines()[0], argv, prog='quad_controller')
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

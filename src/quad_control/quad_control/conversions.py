@@ -1,0 +1,73 @@
+"""Setpoint messages of the mission and the controller.
+
+``/setpoint`` is a trajectory_msgs/MultiDOFJointTrajectory (the type MAV stacks such as
+rotors_simulator use for a multicopter's reference): header stamp = the time the setpoint is
+for, ``frame_id`` ``map``, one joint ``base_link`` and one point whose transform holds the
+position [m] and the heading (a yaw-only quaternion, x, y, z, w), whose velocity the velocity
+feed-forward [m/s] and whose acceleration the acceleration feed-forward [m/s^2], all in
+``map`` ENU. A message with no points means "no setpoint": motors idle (on the ground).
+"""
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import Transform, Twist
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+from quad_common.ros.conversions import time_msg, time_ns
+from quad_common.rotations import euler_zyx_from_quat, quat_from_euler_zyx
+from quad_control.cascade import Setpoint
+
+#: The one joint of a setpoint message.
+JOINT = 'base_link'
+
+
+def setpoint_msg(t_ns: int, setpoint: Setpoint | None,
+                 frame_id: str = 'map') -> MultiDOFJointTrajectory:
+    """The message of a setpoint for time ``t_ns``; ``None`` gives the idle message."""
+    msg = MultiDOFJointTrajectory()
+    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), frame_id
+    msg.joint_names = [JOINT]
+    if setpoint is None:
+        return msg
+    transform, velocity, acceleration = Transform(), Twist(), Twist()
+    t = transform.translation
+    t.x, t.y, t.z = (float(v) for v in setpoint.p_W)
+    r = transform.rotation
+    r.x, r.y, r.z, r.w = (float(v) for v in quat_from_euler_zyx(0.0, 0.0, setpoint.yaw_rad))
+    v, a = velocity.linear, acceleration.linear
+    v.x, v.y, v.z = (float(x) for x in setpoint.v_W)
+    a.x, a.y, a.z = (float(x) for x in setpoint.a_W)
+    msg.points.append(MultiDOFJointTrajectoryPoint(
+        transforms=[transform], velocities=[velocity], accelerations=[acceleration]))
+    return msg
+
+
+def setpoint_from_msg(msg: MultiDOFJointTrajectory) -> tuple[int, Setpoint | None]:
+    """(stamp [ns], setpoint or None for idle); ValueError naming what is wrong (frame, shape,
+    non-finite values)."""
+    if msg.header.frame_id not in ('', 'map'):
+        raise ValueError(f'setpoint in frame {msg.header.frame_id!r}, expected map')
+    stamp = time_ns(msg.header.stamp)
+    if not msg.points:
+        return stamp, None
+    point = msg.points[0]
+    if len(point.transforms) != 1:
+        raise ValueError(f'setpoint needs one transform, got {len(point.transforms)}')
+    t, r = point.transforms[0].translation, point.transforms[0].rotation
+    p = np.array([t.x, t.y, t.z])
+    q = np.array([r.x, r.y, r.z, r.w])
+    v = np.zeros(3)
+    a = np.zeros(3)
+    if point.velocities:
+        lin = point.velocities[0].linear
+        v = np.array([lin.x, lin.y, lin.z])
+    if point.accelerations:
+        lin = point.accelerations[0].linear
+        a = np.array([lin.x, lin.y, lin.z])
+    if not (np.isfinite(p).all() and np.isfinite(q).all() and np.isfinite(v).all()
+            and np.isfinite(a).all()):
+        raise ValueError('setpoint has non-finite values')
+    if np.linalg.norm(q) < 1e-9:
+        raise ValueError('setpoint heading is a zero quaternion')
+    yaw = float(euler_zyx_from_quat(q / np.linalg.norm(q))[2])
+    return stamp, Setpoint(p, v, a, yaw)

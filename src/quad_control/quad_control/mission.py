@@ -1,0 +1,591 @@
+"""The mission state machine and waypoint follower of the quadcopter (ROS-free).
+
+After the Udacity FCND mission (arm, plan, take off, fly the waypoints, land, disarm) with the
+thesis' waypoints passed inside dead-bands, so that the vehicle does not stop at intermediate
+waypoints. Time is passed in as ``t_s`` [s]; nothing here reads a clock. Frames: ``map`` ENU,
+SI units. The node feeds the inputs (``start``, ``on_armed``, ``on_plan``, ``abort``) and calls
+``step`` with the state estimate at its control rate; ``step`` makes the transitions that depend
+on time or state and returns a :class:`MissionOutput` (setpoint for the cascade, arm or disarm
+request, goal for the planner, log line). Inputs change the state at once where they can; what
+needs the vehicle's state (arming, disarming) happens in the next ``step``.
+
+Transitions (the spec; "abort" marks the mission failed: the final ``success`` is False):
+
+=========  ==================================================  =========  =======================
+from       input, or condition checked in ``step``             to         on that step
+=========  ==================================================  =========  =======================
+MANUAL     ``start(goal)``                                     ARMING     arm_request True next
+                                                                          step, then every 1 s
+ARMING     vehicle armed (``on_armed(True)``)                  PLANNING   goal_request = goal;
+                                                                          home and yaw recorded
+ARMING     not armed within ``arm_timeout_s``                  MANUAL     success False
+ARMING     ``abort()``                                         DISARMING  abort
+PLANNING   valid plan (``on_plan``)                            TAKEOFF
+PLANNING   plan with no poses                                  PLANNING   keeps waiting
+PLANNING   no valid plan within ``plan_timeout_s``             DISARMING  abort
+PLANNING   ``abort()``                                         DISARMING  abort
+TAKEOFF    height > ``takeoff_fraction`` * flight height       WAYPOINT   joins the path
+TAKEOFF    valid plan                                          TAKEOFF    it replaces the plan
+WAYPOINT   valid plan                                          WAYPOINT   joins the new path
+WAYPOINT   on the last segment, final waypoint horizontally    LANDING    at the final waypoint
+           within ``arrival_radius_m`` and horizontal speed
+           below ``land_speed_max_mps``
+TAKEOFF,   plan with no poses: hold (hover, velocity 0, where  (same)     event 'holding: ...'
+WAYPOINT   the next step finds the vehicle)                               once
+holding    valid plan within ``plan_timeout_s``                (same)     resumes (WAYPOINT
+                                                                          joins, TAKEOFF climbs)
+holding    ``plan_timeout_s`` without a valid plan             LANDING    where it holds; abort
+TAKEOFF,   ``abort()``                                         LANDING    where the next step
+WAYPOINT,                                                                 finds it; abort
+LANDING
+LANDING    height < ``disarm_altitude_m``                      DISARMING  arm_request False,
+                                                                          every 1 s
+DISARMING  vehicle disarmed, after at least one request        MANUAL     success = not aborted
+PLANNING   vehicle disarmed though not asked to                MANUAL     success False
+..LANDING
+=========  ==================================================  =========  =======================
+
+``abort()`` in MANUAL or DISARMING does nothing. The planner is asked once per mission (no
+retries): ``goal_request`` is set only on the step that enters PLANNING.
+
+Heights are above the ground height, the vehicle's z when it armed. The published state stays
+TAKEOFF or WAYPOINT while holding (the mission topic has only the seven states). Rejected
+inputs change nothing and return an event text naming the problem: a plan of the wrong shape,
+with NaN or infinite values, with fewer than two distinct poses, or (in PLANNING and TAKEOFF)
+whose flight height is not above the ground; ``on_plan`` in ARMING, LANDING, DISARMING or
+MANUAL is ignored. ``start`` with a bad goal, outside MANUAL, and ``step`` with a non-finite
+state raise ValueError (the caller holds its last command).
+
+Setpoints (``quad_control.cascade.Setpoint``; None means motors idle, on the ground): TAKEOFF
+climbs to (home x, y, flight height), the flight height being the z of the path's first
+waypoint or, when that is at ground level (within ``disarm_altitude_m``), of the second.
+LANDING holds x, y (the final waypoint's, or where the abort happened) and ramps z down from the
+height where landing began at ``descent_speed_mps`` to the ground height, with -descent speed
+as vertical velocity feed-forward. The yaw is held at the yaw when armed throughout (the
+vehicle flies sideways as readily as forwards; turning it is left to a later heading mode).
+The acceleration feed-forward is zero.
+
+Waypoint follower (WAYPOINT). The path is the polyline W[0..n-1], the target index i the
+waypoint flown to. Dead-band: at an intermediate waypoint (i < n-1), once ``|p - W[i]| <= r``
+with ``r = deadband_m + deadband_per_speed_s * |v|`` (3D), (i, |v|) is appended to
+``passed_speeds`` and i advances (repeatedly while it holds). A vehicle that has gone past the
+end of its segment without entering the dead-band (cross-track error larger than r) also
+advances, so that it never flies back to a missed waypoint; those indices are also listed in
+``overshot_waypoints``. The final waypoint has no dead-band. The position setpoint is the point
+of the segment W[i-1]..W[i] closest to the vehicle (along-track error zero, the position loop
+corrects the cross-track error), the velocity feed-forward ``speed * unit(W[i] - W[i-1])``, and
+
+    speed = min(max_safe_speed, sqrt(V[i]^2 + 2 a d_i)),
+
+with d_i the distance left to W[i] and V the speed allowed at each waypoint: V[n-1] = 0 (the
+final stop), ``V[j] = min(v_c(j), sqrt(V[j+1]^2 + 2 a |W[j+1] - W[j]|))``, so every corner
+and the final stop ahead are respected with deceleration a = ``max_accel_mps2``. The corner
+speed v_c is ``max_safe_speed * f(theta)`` for the turn angle theta between the segments into
+and out of the waypoint, f piecewise linear in theta: 1 at 0, ``corner_speed_fraction_at_90deg``
+at 90 degrees, 0 at 180. On the last segment, once the closest point is the final waypoint, the
+setpoint is the final waypoint with zero velocity.
+
+A plan that replaces the path in flight (WAYPOINT or holding) is joined at the nearest point
+ahead: of the new path's segments the one with the closest point to the vehicle (its last
+estimate given to ``step``; the first of
+equals, so a path that comes back to the same place is flown in order), i set to its end
+index, and the dead-band rule applied at once; the old path and ``passed_speeds`` are dropped.
+Entering WAYPOINT from TAKEOFF joins the path the same way.
+"""
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from quad_control.cascade import Setpoint
+
+#: Period of the repeated arm and disarm requests [s].
+REQUEST_PERIOD_S = 1.0
+#: Slack on time comparisons [s], so that sums of control periods meet their deadlines.
+_TIME_EPS_S = 1e-6
+#: Consecutive poses closer than this are one waypoint [m].
+_DUPLICATE_M = 1e-6
+
+
+class MissionState(str, enum.Enum):
+    """The seven states of the mission (the values are the mission topic's strings)."""
+
+    MANUAL = 'MANUAL'
+    ARMING = 'ARMING'
+    PLANNING = 'PLANNING'
+    TAKEOFF = 'TAKEOFF'
+    WAYPOINT = 'WAYPOINT'
+    LANDING = 'LANDING'
+    DISARMING = 'DISARMING'
+
+
+_FLYING = (MissionState.TAKEOFF, MissionState.WAYPOINT, MissionState.LANDING)
+_ARMED = (MissionState.PLANNING, *_FLYING)
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    """Speeds, distances and timeouts of the mission; see the module docstring."""
+
+    cruise_speed_mps: float = 5.0
+    """Speed along the path between waypoints [m/s] (capped by ``max_safe_speed_mps``)."""
+    max_accel_mps2: float = 3.0
+    """Deceleration of the speed profile before corners and the final stop [m/s^2]."""
+    deadband_m: float = 1.0
+    """Dead-band radius at intermediate waypoints when hovering [m] (FCND: 1.0 m)."""
+    deadband_per_speed_s: float = 0.3
+    """Growth of the dead-band radius with speed [m per m/s = s]."""
+    safety_distance_m: float = 1.0
+    """Safety distance at rest [m]."""
+    safety_distance_per_speed_s: float = 0.5
+    """Growth of the safety distance with speed [m per m/s = s]."""
+    planner_margin_m: float = 5.0
+    """The planner's inflation margin [m]; the cruise speed is capped so that the safety
+    distance stays within it."""
+    arrival_radius_m: float = 0.2
+    """Final waypoint: land once horizontally this close [m] ..."""
+    land_speed_max_mps: float = 1.0
+    """... and horizontally slower than this [m/s] (FCND: 1.0 m/s)."""
+    takeoff_fraction: float = 0.95
+    """Takeoff is done above this fraction of the flight height above the ground [1]
+    (FCND: 0.95)."""
+    descent_speed_mps: float = 1.0
+    """Descent speed of the landing [m/s]."""
+    disarm_altitude_m: float = 0.1
+    """Disarm below this height above the ground [m] (FCND: 0.1 m)."""
+    arm_timeout_s: float = 5.0
+    """ARMING gives up (MANUAL, failed) when not armed within this time [s]."""
+    plan_timeout_s: float = 10.0
+    """Longest wait for a valid plan [s]: on the ground it then disarms, in flight it lands."""
+    corner_speed_fraction_at_90deg: float = 0.5
+    """Speed through a 90-degree corner as a fraction of the cruise speed [1] (straight: 1,
+    hairpin: 0, piecewise linear in the turn angle)."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(
+                    value, int | float | np.integer | np.floating) or not math.isfinite(value):
+                raise ValueError(f'mission: {f.name} must be a finite number, got {value!r}')
+            object.__setattr__(self, f.name, float(value))
+        for name in ('cruise_speed_mps', 'max_accel_mps2', 'planner_margin_m',
+                     'arrival_radius_m', 'land_speed_max_mps', 'descent_speed_mps',
+                     'disarm_altitude_m', 'arm_timeout_s', 'plan_timeout_s'):
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f'mission: {name} must be > 0, got {getattr(self, name)!r}')
+        for name in ('deadband_m', 'deadband_per_speed_s', 'safety_distance_m',
+                     'safety_distance_per_speed_s'):
+            if getattr(self, name) < 0.0:
+                raise ValueError(f'mission: {name} must be >= 0, got {getattr(self, name)!r}')
+        if not 0.0 < self.takeoff_fraction <= 1.0:
+            raise ValueError(f'mission: takeoff_fraction must be in (0, 1], got '
+                             f'{self.takeoff_fraction!r}')
+        if not 0.0 <= self.corner_speed_fraction_at_90deg <= 1.0:
+            raise ValueError(f'mission: corner_speed_fraction_at_90deg must be in [0, 1], got '
+                             f'{self.corner_speed_fraction_at_90deg!r}')
+        if self.planner_margin_m <= self.safety_distance_m:
+            raise ValueError(f'mission: planner_margin_m ({self.planner_margin_m!r}) must exceed '
+                             f'safety_distance_m ({self.safety_distance_m!r}): no speed would '
+                             'be safe')
+
+    def safety_distance(self, speed_mps: float) -> float:
+        """Safety distance at ``speed_mps`` [m]: ``safety_distance_m + per_speed * |speed|``."""
+        return self.safety_distance_m + self.safety_distance_per_speed_s * abs(speed_mps)
+
+    @property
+    def max_safe_speed_mps(self) -> float:
+        """The cruise speed capped so that ``safety_distance(speed) <= planner_margin_m``
+        [m/s]: ``min(cruise, (margin - base) / per_speed)`` (cruise when per_speed is 0)."""
+        if self.safety_distance_per_speed_s <= 0.0:
+            return self.cruise_speed_mps
+        return min(self.cruise_speed_mps, (self.planner_margin_m - self.safety_distance_m)
+                   / self.safety_distance_per_speed_s)
+
+    def deadband_radius(self, speed_mps: float) -> float:
+        """Dead-band radius at ``speed_mps`` [m]: ``deadband_m + per_speed * |speed|``."""
+        return self.deadband_m + self.deadband_per_speed_s * abs(speed_mps)
+
+    def corner_fraction(self, turn_rad: float) -> float:
+        """Corner speed over cruise speed for a turn of ``turn_rad`` [rad] (0: straight on,
+        pi: hairpin), piecewise linear through 1, ``corner_speed_fraction_at_90deg`` and 0."""
+        x = min(max(abs(turn_rad) / (math.pi / 2), 0.0), 2.0)
+        f90 = self.corner_speed_fraction_at_90deg
+        return 1.0 + (f90 - 1.0) * x if x <= 1.0 else f90 * (2.0 - x)
+
+
+@dataclass(frozen=True)
+class MissionOutput:
+    """What one ``Mission.step`` asks of the node."""
+
+    state: MissionState
+    """The state after this step's transitions (to publish)."""
+    setpoint: Setpoint | None
+    """For the cascade; None: motors idle (on the ground, not flying)."""
+    arm_request: bool | None
+    """True: ask the vehicle to arm, False: to disarm, None: nothing to ask this step."""
+    goal_request: np.ndarray | None
+    """The goal (E, N, U) [m] to send to the planner, on the step that enters PLANNING (the
+    only request: there are no retries)."""
+    event: str
+    """'' or a line for the node's log describing a transition or a hold."""
+    success: bool | None
+    """On the step that returns to MANUAL: True after a normal landing at the goal, False after
+    an abort or failure; otherwise None."""
+
+
+class Mission:
+    """The state machine and waypoint follower; see the module docstring."""
+
+    def __init__(self, config: MissionConfig | None = None) -> None:
+        self.config = config or MissionConfig()
+        self._state = MissionState.MANUAL
+        self._t_state = 0.0          # when the current state was entered [s]
+        self._goal = np.zeros(3)
+        self._armed = False          # the vehicle's arming state, as last reported
+        self._aborted = False
+        self._request_t: float | None = None  # last arm or disarm request [s]
+        self._p: np.ndarray | None = None     # last state estimate
+        self._v = np.zeros(3)
+        self._home = np.zeros(3)     # where it armed; z is the ground height
+        self._yaw = 0.0              # yaw when armed, held throughout
+        self._flight_z = 0.0         # takeoff target height [m; map z]
+        self._holding = False
+        self._hold_p: np.ndarray | None = None  # hover point, set by the first step of a hold
+        self._hold_t = 0.0
+        self._landing_xy: np.ndarray | None = None  # None: set by the next step (abort)
+        self._landing_z0 = 0.0
+        self._landing_t0 = 0.0
+        self._set_path(np.zeros((0, 3)))
+
+    # -- read-only views ------------------------------------------------------------------------
+    @property
+    def state(self) -> MissionState:
+        """The current state."""
+        return self._state
+
+    @property
+    def waypoints(self) -> np.ndarray:
+        """The current path [m; map ENU], shape (N, 3) (empty while holding or before a plan)."""
+        return self._W.copy()
+
+    @property
+    def target_index(self) -> int:
+        """Index of the waypoint being flown to (0 before WAYPOINT)."""
+        return self._i
+
+    @property
+    def passed_speeds(self) -> list[tuple[int, float]]:
+        """(index, speed [m/s]) at each intermediate waypoint of the current path passed."""
+        return list(self._passed)
+
+    @property
+    def overshot_waypoints(self) -> list[int]:
+        """Intermediate waypoints passed beyond their segment's end, outside the dead-band."""
+        return list(self._overshot)
+
+    @property
+    def holding(self) -> bool:
+        """True while hovering for want of a plan (TAKEOFF or WAYPOINT)."""
+        return self._holding
+
+    @property
+    def goal(self) -> np.ndarray:
+        """The goal of the current or last mission [m; map ENU]."""
+        return self._goal.copy()
+
+    # -- inputs ---------------------------------------------------------------------------------
+    def start(self, goal_W: np.ndarray, t_s: float) -> str:
+        """MANUAL -> ARMING for ``goal_W`` (E, N, U) [m]; returns the event text.
+
+        ValueError for a goal that is not three finite numbers, or outside MANUAL.
+        """
+        t_s = _time(t_s)
+        goal = np.asarray(goal_W, dtype=float)
+        if goal.shape != (3,) or not np.isfinite(goal).all():
+            raise ValueError(f'mission: the goal must be 3 finite numbers, got {goal_W!r}')
+        if self._state is not MissionState.MANUAL:
+            raise ValueError(f'mission: start() is only possible in MANUAL, not in '
+                             f'{self._state.value}')
+        self._goal = goal.copy()
+        self._aborted = False
+        self._end_hold()
+        self._set_path(np.zeros((0, 3)))
+        return self._goto(MissionState.ARMING, t_s, f'goal {_fmt(goal)}')
+
+    def on_armed(self, armed: bool, t_s: float) -> None:
+        """The vehicle's arming state (from the arm service's reply or the vehicle's status);
+        the transitions it causes happen in the next ``step``."""
+        _time(t_s)
+        self._armed = bool(armed)
+
+    def on_plan(self, waypoints_W: np.ndarray, t_s: float) -> str:
+        """A path (N, 3) [m; map ENU] from the planner; returns '' or an event text.
+
+        No poses (the planner found no path): PLANNING keeps waiting, TAKEOFF and WAYPOINT
+        hold. A bad plan is rejected and changes nothing.
+        """
+        t_s = _time(t_s)
+        try:
+            W = np.array(waypoints_W, dtype=float)
+        except (TypeError, ValueError):
+            return 'plan rejected: not an array of numbers'
+        state = self._state
+        if W.size == 0:
+            return self._no_path(t_s)
+        if W.ndim != 2 or W.shape[1] != 3:
+            return f'plan rejected: expected shape (N, 3), got {W.shape}'
+        bad = int(np.count_nonzero(~np.isfinite(W)))
+        if bad:
+            return f'plan rejected: {bad} values are not finite (NaN or inf)'
+        keep = np.ones(len(W), dtype=bool)
+        keep[1:] = np.linalg.norm(np.diff(W, axis=0), axis=1) > _DUPLICATE_M
+        W = W[keep]
+        if len(W) < 2:
+            return 'plan rejected: fewer than 2 distinct poses'
+        if state not in (MissionState.PLANNING, MissionState.TAKEOFF, MissionState.WAYPOINT):
+            return f'plan ignored in {state.value}'
+        resumed = ' (hold ended)' if self.holding else ''
+        if state is MissionState.WAYPOINT:
+            self._set_path(W)
+            self._end_hold()
+            self._join()
+            return (f'plan replaced{resumed}: {len(W)} waypoints, joined at waypoint '
+                    f'{self._i}')
+        flight_z = W[0, 2] if W[0, 2] - self._home[2] > self.config.disarm_altitude_m \
+            else W[1, 2]
+        if flight_z - self._home[2] <= self.config.disarm_altitude_m:
+            return (f'plan rejected: flight height {flight_z - self._home[2]:.2f} m is not '
+                    'above the ground')
+        self._set_path(W)
+        self._end_hold()
+        self._flight_z = float(flight_z)
+        if state is MissionState.TAKEOFF:
+            return f'plan replaced during takeoff{resumed}: {len(W)} waypoints'
+        return self._goto(MissionState.TAKEOFF, t_s, f'plan of {len(W)} waypoints, flight '
+                          f'height {flight_z - self._home[2]:.2f} m')
+
+    def abort(self, t_s: float) -> str:
+        """User abort: in flight land where it is, on the ground disarm; returns the event."""
+        t_s = _time(t_s)
+        state = self._state
+        if state in (MissionState.MANUAL, MissionState.DISARMING):
+            return f'abort: nothing to abort in {state.value}'
+        self._aborted = True
+        self._end_hold()
+        if state in (MissionState.ARMING, MissionState.PLANNING):
+            return self._goto(MissionState.DISARMING, t_s, 'aborted on the ground')
+        self._landing_xy = None  # where the next step finds it, also when it was holding
+        return self._goto(MissionState.LANDING, t_s, 'aborted, landing where it is',
+                          force=True)
+
+    # -- the step -------------------------------------------------------------------------------
+    def step(self, t_s: float, p_W: np.ndarray, v_W: np.ndarray,
+             yaw_rad: float) -> MissionOutput:
+        """One period with the state estimate at ``t_s``: position [m] and velocity [m/s] in
+        map ENU, yaw [rad]. ValueError for non-finite or wrongly sized input (nothing changes).
+        """
+        t_s = _time(t_s)
+        p = np.array(p_W, dtype=float)
+        v = np.array(v_W, dtype=float)
+        if p.shape != (3,) or v.shape != (3,):
+            raise ValueError(f'mission: p_W and v_W must have 3 values, got {p.shape} and '
+                             f'{v.shape}')
+        if not (np.isfinite(p).all() and np.isfinite(v).all() and math.isfinite(yaw_rad)):
+            raise ValueError('mission: a state value is not finite')
+        self._p, self._v = p, v
+        events: list[str] = []
+        goal_request: np.ndarray | None = None
+        success: bool | None = None
+        c, S = self.config, MissionState
+        state, age = self._state, t_s - self._t_state
+        height = p[2] - self._home[2]
+
+        if state in _ARMED and not self._armed:
+            events.append(self._goto(S.MANUAL, t_s, 'the vehicle disarmed unexpectedly'))
+            success = False
+        elif state is S.ARMING:
+            if self._armed:
+                self._home = p.copy()
+                self._yaw = float(yaw_rad)
+                events.append(self._goto(S.PLANNING, t_s, f'armed at {_fmt(p)}'))
+                goal_request = self._goal.copy()
+            elif age >= c.arm_timeout_s - _TIME_EPS_S:
+                events.append(self._goto(S.MANUAL, t_s,
+                                         f'not armed within {c.arm_timeout_s:g} s'))
+                success = False
+        elif state is S.PLANNING:
+            if age >= c.plan_timeout_s - _TIME_EPS_S:
+                self._aborted = True
+                events.append(self._goto(S.DISARMING, t_s,
+                                         f'no valid plan within {c.plan_timeout_s:g} s'))
+        elif self._holding and state in (S.TAKEOFF, S.WAYPOINT):
+            if self._hold_p is None:  # where it was when the plan went away
+                self._hold_p = p.copy()
+                events.append(f'holding: no path, hovering at {_fmt(p)} for up to '
+                              f'{c.plan_timeout_s:g} s, then landing')
+            if t_s - self._hold_t >= c.plan_timeout_s - _TIME_EPS_S:
+                self._aborted = True
+                self._begin_landing(self._hold_p[:2], t_s)
+                self._end_hold()
+                events.append(self._goto(S.LANDING, t_s, f'no valid plan within '
+                                         f'{c.plan_timeout_s:g} s, landing where it holds'))
+        elif state is S.TAKEOFF:
+            if height > c.takeoff_fraction * (self._flight_z - self._home[2]):
+                self._join()
+                events.append(self._goto(S.WAYPOINT, t_s, f'at {height:.2f} m, joined at '
+                                         f'waypoint {self._i} of {len(self._W)}'))
+        elif state is S.WAYPOINT:
+            self._advance(p, v)
+            final = self._W[-1]
+            if (self._i == len(self._W) - 1
+                    and math.hypot(*(final[:2] - p[:2])) < c.arrival_radius_m
+                    and math.hypot(*v[:2]) < c.land_speed_max_mps):
+                self._begin_landing(final[:2], t_s)
+                events.append(self._goto(S.LANDING, t_s, 'at the final waypoint'))
+        elif state is S.LANDING:
+            if self._landing_xy is None:
+                self._begin_landing(p[:2], t_s)
+            if height < c.disarm_altitude_m:
+                events.append(self._goto(S.DISARMING, t_s, f'landed ({height:.2f} m)'))
+        elif state is S.DISARMING:
+            if not self._armed and self._request_t is not None:
+                success = not self._aborted
+                events.append(self._goto(S.MANUAL, t_s, 'disarmed, mission '
+                                         + ('succeeded' if success else 'failed')))
+
+        arm_request: bool | None = None
+        if self._state in (S.ARMING, S.DISARMING) and (
+                self._request_t is None or t_s - self._request_t >= REQUEST_PERIOD_S
+                - _TIME_EPS_S):
+            arm_request = self._state is S.ARMING
+            self._request_t = t_s
+        return MissionOutput(self._state, self._setpoint(t_s), arm_request, goal_request,
+                             '; '.join(e for e in events if e), success)
+
+    # -- internals ------------------------------------------------------------------------------
+    def _goto(self, state: MissionState, t_s: float, why: str, force: bool = False) -> str:
+        old = self._state
+        if state is old and not force:
+            return ''
+        self._state = state
+        self._t_state = t_s
+        self._request_t = None
+        return f'{old.value} -> {state.value}: {why}'
+
+    def _no_path(self, t_s: float) -> str:
+        state = self._state
+        if state is MissionState.PLANNING:
+            left = self.config.plan_timeout_s - (t_s - self._t_state)
+            return f'planner found no path: still waiting ({max(left, 0.0):.1f} s left)'
+        if state not in (MissionState.TAKEOFF, MissionState.WAYPOINT):
+            return f'plan with no poses ignored in {state.value}'
+        if self.holding:
+            return 'planner found no path: still holding'
+        self._holding = True
+        self._hold_p = None
+        self._hold_t = t_s
+        self._set_path(np.zeros((0, 3)))
+        return 'planner found no path: holding'
+
+    def _end_hold(self) -> None:
+        self._holding = False
+        self._hold_p = None
+
+    def _begin_landing(self, xy: np.ndarray, t_s: float) -> None:
+        assert self._p is not None
+        self._landing_xy = np.array(xy, dtype=float)
+        self._landing_z0 = float(max(self._p[2], self._home[2]))
+        self._landing_t0 = t_s
+
+    def _set_path(self, W: np.ndarray) -> None:
+        """Take a path and precompute its segments and the speed allowed at each waypoint."""
+        self._W = W
+        self._i = 0
+        self._passed: list[tuple[int, float]] = []
+        self._overshot: list[int] = []
+        n = len(W)
+        seg = np.diff(W, axis=0)
+        self._seg_len = np.linalg.norm(seg, axis=1)
+        self._unit = seg / self._seg_len[:, None] if n >= 2 else seg
+        c = self.config
+        cruise, a = c.max_safe_speed_mps, c.max_accel_mps2
+        limits = np.zeros(n)
+        for j in range(n - 2, 0, -1):
+            turn = math.acos(min(max(float(self._unit[j - 1] @ self._unit[j]), -1.0), 1.0))
+            limits[j] = min(cruise * c.corner_fraction(turn),
+                            math.sqrt(limits[j + 1] ** 2 + 2 * a * self._seg_len[j]))
+        self._limits = limits
+
+    def _join(self) -> None:
+        """Target the end of the segment nearest to the vehicle (the first of equals), then
+        pass what lies within the dead-band."""
+        assert self._p is not None
+        W, p = self._W, self._p
+        a, seg = W[:-1], W[1:] - W[:-1]
+        s = np.clip(((p - a) * seg).sum(axis=1) / (self._seg_len ** 2), 0.0, 1.0)
+        d = np.linalg.norm(a + s[:, None] * seg - p, axis=1)
+        self._i = int(np.nonzero(d <= d.min() + 1e-9)[0][0]) + 1
+        self._passed, self._overshot = [], []
+        self._advance(p, self._v)
+
+    def _advance(self, p: np.ndarray, v: np.ndarray) -> None:
+        """Pass intermediate waypoints inside their dead-band (or already behind)."""
+        speed = float(np.linalg.norm(v))
+        r = self.config.deadband_radius(speed)
+        W, n = self._W, len(self._W)
+        while self._i < n - 1:
+            i = self._i
+            if np.linalg.norm(p - W[i]) <= r:
+                self._passed.append((i, speed))
+            elif (p - W[i - 1]) @ self._unit[i - 1] >= self._seg_len[i - 1]:
+                self._passed.append((i, speed))
+                self._overshot.append(i)
+            else:
+                break
+            self._i += 1
+
+    def _setpoint(self, t_s: float) -> Setpoint | None:
+        S = MissionState
+        if self._state in (S.TAKEOFF, S.WAYPOINT) and self._hold_p is not None:
+            return Setpoint(self._hold_p.copy(), yaw_rad=self._yaw)
+        if self._state is S.TAKEOFF:
+            return Setpoint(np.array([self._home[0], self._home[1], self._flight_z]),
+                            yaw_rad=self._yaw)
+        if self._state is S.WAYPOINT:
+            return self._follow()
+        if self._state is S.LANDING:
+            descent = self.config.descent_speed_mps
+            z = self._landing_z0 - descent * (t_s - self._landing_t0)
+            ground = float(self._home[2])
+            vz = -descent if z > ground else 0.0
+            assert self._landing_xy is not None
+            return Setpoint(np.array([*self._landing_xy, max(z, ground)]),
+                            np.array([0.0, 0.0, vz]), yaw_rad=self._yaw)
+        return None
+
+    def _follow(self) -> Setpoint:
+        """The closest point of the current segment and the profile's speed along it."""
+        assert self._p is not None
+        i, W = self._i, self._W
+        length, u = float(self._seg_len[i - 1]), self._unit[i - 1]
+        s = min(max(float((self._p - W[i - 1]) @ u), 0.0), length)
+        if i == len(W) - 1 and s >= length:
+            return Setpoint(W[i].copy(), yaw_rad=self._yaw)
+        c = self.config
+        speed = min(c.max_safe_speed_mps,
+                    math.sqrt(self._limits[i] ** 2 + 2.0 * c.max_accel_mps2 * (length - s)))
+        return Setpoint(W[i - 1] + s * u, speed * u, yaw_rad=self._yaw)
+
+
+def _time(t_s: float) -> float:
+    t = float(t_s)
+    if not math.isfinite(t):
+        raise ValueError(f'mission: t_s must be finite, got {t_s!r}')
+    return t
+
+
+def _fmt(p: np.ndarray) -> str:
+    return '(' + ', '.join(f'{x:.2f}' for x in p) + ')'

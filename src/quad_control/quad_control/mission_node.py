@@ -1,0 +1,203 @@
+"""Mission node: arms, asks the planner for a path, takes off, follows it, lands, disarms.
+
+It runs ``quad_control.mission.Mission`` once per ``odom`` message (nav_msgs/Odometry) with
+that message's time and publishes, stamped with it, the ``setpoint`` for the controller
+(trajectory_msgs/MultiDOFJointTrajectory, idle when no point; see ``quad_control.conversions``),
+so the controller can pair each estimate with the setpoint for the same time. It publishes
+``goal_pose`` (geometry_msgs/PoseStamped, transient local) when it enters PLANNING,
+``mission/state`` (std_msgs/String, transient local) on every change, and calls the vehicle's
+``arm`` service (std_srvs/SetBool) to arm and disarm. Plans arrive on ``plan`` (nav_msgs/Path,
+transient local): the first starts the takeoff, later ones are joined mid-flight, an empty one
+makes the vehicle hold (and land if no plan follows within ``mission.plan_timeout_s``).
+
+The mission starts at the first odometry when ``goal`` (E, N, U [m]) is set, or on a pose
+received on ``mission/goal``. With ``exit_on_complete`` the node exits when the mission has
+ended: 0 after a landing at the goal, 3 (mission failed) otherwise. Bad input (NaN in the
+odometry, a malformed plan, a goal outside ``goal_bounds``) is logged and changes nothing:
+the vehicle holds.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.task import Future
+from std_msgs.msg import String
+from std_srvs.srv import SetBool
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from quad_common.ros.conversions import (
+    all_finite,
+    odometry_arrays,
+    path_points,
+    pose_point,
+    pose_stamped_msg,
+    time_ns,
+)
+from quad_common.ros.node_main import run_node
+from quad_common.ros.params import declare_dataclass
+from quad_common.ros.qos import LATCHED_QOS, SENSOR_QOS
+from quad_common.rotations import euler_zyx_from_quat
+from quad_control.conversions import setpoint_msg
+from quad_control.mission import Mission, MissionConfig, MissionState
+
+WARN_PERIOD_S = 1.0
+NS_PER_S = 1_000_000_000
+#: Exit code of a mission that ended without landing at its goal (the `quad` convention).
+EXIT_MISSION_FAILED = 3
+
+
+class MissionNode(Node):
+    """See the module docstring."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        kwargs.setdefault('node_name', 'mission')
+        super().__init__(**kwargs)
+        goal = self.declare_parameter('goal', Parameter.Type.DOUBLE_ARRAY, ParameterDescriptor(
+            description='goal E, N, U [m; map]: the mission starts at the first odometry '
+                        '(empty: wait for mission/goal)')).value
+        bounds = self.declare_parameter('goal_bounds', Parameter.Type.DOUBLE_ARRAY,
+                                        ParameterDescriptor(
+            description='accepted goals: [e_min, e_max, n_min, n_max] [m] (empty: any)')
+        ).value
+        self.exit_on_complete = self.declare_parameter('exit_on_complete', False,
+                                                       ParameterDescriptor(
+            description='exit when the mission ends (0 landed at the goal, 3 failed)')).value
+        self.mission = Mission(declare_dataclass(self, 'mission', MissionConfig))
+        self.bounds = list(bounds or [])
+        if self.bounds and len(self.bounds) != 4:
+            raise ValueError(f'goal_bounds: expected 4 numbers, got {self.bounds}')
+        self.goal = None
+        if goal:
+            self.goal = self._checked_goal(np.asarray(goal, dtype=float))
+            if self.goal is None:
+                raise ValueError(f'goal {list(goal)}: not 3 finite numbers inside goal_bounds')
+        self.finished = Future() if self.exit_on_complete else None
+        self.t_ns = 0
+        self.arm_pending = False
+        self.result: bool | None = None
+        self.pub_setpoint = self.create_publisher(MultiDOFJointTrajectory, 'setpoint',
+                                                  SENSOR_QOS)
+        self.pub_goal = self.create_publisher(PoseStamped, 'goal_pose', LATCHED_QOS)
+        self.pub_state = self.create_publisher(String, 'mission/state', LATCHED_QOS)
+        self.arm_client = self.create_client(SetBool, 'arm')
+        self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR_QOS)
+        self.create_subscription(Path, 'plan', self._on_plan, LATCHED_QOS)
+        self.create_subscription(PoseStamped, 'mission/goal', self._on_goal, SENSOR_QOS)
+        self.state = None
+        self._publish_state(self.mission.state)
+
+    # -- inputs ---------------------------------------------------------------------------------
+    def _checked_goal(self, goal: np.ndarray) -> np.ndarray | None:
+        if goal.shape != (3,) or not np.isfinite(goal).all():
+            return None
+        if self.bounds:
+            e0, e1, n0, n1 = self.bounds
+            if not (e0 <= goal[0] <= e1 and n0 <= goal[1] <= n1):
+                return None
+        return goal
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        goal = self._checked_goal(pose_point(msg))
+        if goal is None:
+            self.get_logger().error(f'goal {pose_point(msg).tolist()} rejected: not finite or '
+                                    f'outside the map bounds {self.bounds}')
+        elif self.mission.state is not MissionState.MANUAL:
+            self.get_logger().warn(f'goal ignored: a mission is under way '
+                                   f'({self.mission.state.value})')
+        else:
+            self.goal = goal
+            self._log(self.mission.start(goal, self.t_ns / NS_PER_S))
+
+    def _on_plan(self, msg: Path) -> None:
+        if msg.header.frame_id not in ('', 'map'):
+            self.get_logger().error(f'plan in frame {msg.header.frame_id!r} ignored: expected '
+                                    'map')
+            return
+        points = path_points(msg)
+        if len(points) == 0:
+            self.get_logger().warn('the planner sent an empty plan (no path): holding')
+        self._log(self.mission.on_plan(points, self.t_ns / NS_PER_S))
+
+    def _on_odom(self, msg: Odometry) -> None:
+        t_ns = time_ns(msg.header.stamp)
+        state = odometry_arrays(msg)
+        if not all_finite(state['p_W'], state['v_W'], state['q_WB']):
+            self.get_logger().warn(f'odometry at {t_ns / NS_PER_S:.3f} s has non-finite '
+                                   'values: ignored', throttle_duration_sec=WARN_PERIOD_S)
+            return
+        self.t_ns = max(self.t_ns, t_ns)
+        t_s = t_ns / NS_PER_S
+        if self.goal is not None and self.mission.state is MissionState.MANUAL and \
+                self.result is None:
+            self._log(self.mission.start(self.goal, t_s))
+        yaw = euler_zyx_from_quat(state['q_WB'])[2]
+        try:
+            out = self.mission.step(t_s, state['p_W'], state['v_W'], yaw)
+        except ValueError as exc:
+            self.get_logger().warn(f'mission step failed: {exc}',
+                                   throttle_duration_sec=WARN_PERIOD_S)
+            return
+        self.pub_setpoint.publish(setpoint_msg(t_ns, out.setpoint))
+        self._log(out.event)
+        if out.goal_request is not None:
+            self.pub_goal.publish(pose_stamped_msg(t_ns, out.goal_request))
+        if out.arm_request is not None:
+            self._request_arm(out.arm_request)
+        self._publish_state(out.state)
+        if out.success is not None:
+            self._finish(out.success)
+
+    # -- outputs --------------------------------------------------------------------------------
+    def _request_arm(self, arm: bool) -> None:
+        if self.arm_pending:
+            return
+        if not self.arm_client.service_is_ready():
+            self.get_logger().warn('the arm service is not available yet',
+                                   throttle_duration_sec=WARN_PERIOD_S)
+            return
+        self.arm_pending = True
+        future = self.arm_client.call_async(SetBool.Request(data=arm))
+        future.add_done_callback(lambda f, a=arm: self._on_arm_reply(f, a))
+
+    def _on_arm_reply(self, future: Future, arm: bool) -> None:
+        self.arm_pending = False
+        reply = future.result()
+        if reply is None or not reply.success:
+            self.get_logger().warn(f'{"arming" if arm else "disarming"} refused: '
+                                   f'{getattr(reply, "message", "no reply")}')
+            return
+        self.mission.on_armed(arm, self.t_ns / NS_PER_S)
+
+    def _publish_state(self, state: MissionState) -> None:
+        if state is not self.state:
+            self.state = state
+            self.pub_state.publish(String(data=state.value))
+
+    def _log(self, event: str) -> None:
+        if event:
+            self.get_logger().info(event)
+
+    def _finish(self, success: bool) -> None:
+        self.result = success
+        self.get_logger().info(f'mission {"succeeded" if success else "failed"} at '
+                               f'{self.t_ns / NS_PER_S:.2f} s')
+        if self.finished is not None and not self.finished.done():
+            self.finished.set_result(0 if success else EXIT_MISSION_FAILED)
+
+
+NODE_CLASS = MissionNode
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``quad_mission``."""
+    return run_node(MissionNode, __doc__.splitlines()[0], argv, prog='quad_mission')
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,558 @@
+"""The mission state machine and waypoint follower: every transition on an ideal kinematic
+vehicle, and the dead-band flight closed around the cascade and the simulator's dynamics."""
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from quad_common.rotations import euler_zyx_from_quat
+from quad_common.vehicle import VehicleParams
+from quad_control.cascade import Cascade
+from quad_control.mission import Mission, MissionConfig, MissionOutput, MissionState
+from quad_sim.dynamics import Quadrotor
+
+S = MissionState
+M, A, P, T, W, L, D = (S.MANUAL, S.ARMING, S.PLANNING, S.TAKEOFF, S.WAYPOINT, S.LANDING,
+                       S.DISARMING)
+NOMINAL = [M, A, P, T, W, L, D, M]
+#: A short path at 5 m from above the start (the origin); a 90-degree and a -90-degree corner.
+PATH = np.array([[0.0, 0.0, 5.0], [20.0, 0.0, 5.0], [20.0, 20.0, 5.0], [40.0, 20.0, 5.0]])
+GOAL = PATH[-1]
+NO_POSES = np.zeros((0, 3))
+DT = 0.002  # 500 Hz control
+
+
+# -- an ideal vehicle, an arming service and a script of inputs ---------------------------------
+class Kinematic:
+    """Drives a Mission at 50 Hz. The vehicle moves to the setpoint advanced by its velocity
+    feed-forward, at most ``max_speed`` [m/s]; without a setpoint it sits on the ground. It arms
+    ``arm_delay_s`` after an arm request (None: never) and disarms when asked. ``triggers``:
+    (state, seconds in that state, action(sim)), each fired once."""
+
+    dt = 0.02
+
+    def __init__(self, mission: Mission | None = None, *, arm_delay_s: float | None = 0.1,
+                 triggers: tuple = (), max_speed: float = 6.0) -> None:
+        self.mission = mission or Mission()
+        self.arm_delay_s = arm_delay_s
+        self.triggers = list(triggers)
+        self.max_speed = max_speed
+        self.p = np.zeros(3)
+        self.v = np.zeros(3)
+        self.t = 0.0
+        self.armed = False
+        self.arm_at: float | None = None
+        self.log: list[tuple[float, np.ndarray, MissionOutput]] = []
+        self.states = [self.mission.state]
+        self.entered = 0.0
+        self.fired: set[int] = set()
+        self.notes: dict[str, object] = {}
+
+    def observe(self) -> None:
+        if self.mission.state is not self.states[-1]:
+            self.states.append(self.mission.state)
+            self.entered = self.t
+
+    def run(self, until_s: float = 120.0) -> Kinematic:
+        if self.mission.state is M:
+            self.mission.start(GOAL, self.t)
+            self.observe()
+        while self.t < until_s:
+            if self.arm_at is not None and self.t >= self.arm_at - 1e-9:
+                self.armed, self.arm_at = True, None
+            self.mission.on_armed(self.armed, self.t)
+            for k, (state, after_s, action) in enumerate(self.triggers):
+                if (k not in self.fired and self.mission.state is state
+                        and self.t - self.entered >= after_s - 1e-9):
+                    self.fired.add(k)
+                    action(self)
+                    self.observe()
+            out = self.mission.step(self.t, self.p, self.v, 0.0)
+            self.log.append((self.t, self.p.copy(), out))
+            self.observe()
+            if out.arm_request is True and self.arm_delay_s is not None and self.arm_at is None:
+                self.arm_at = self.t + self.arm_delay_s
+            elif out.arm_request is False:
+                self.armed = False
+            self.move(out)
+            self.t = round(self.t + self.dt, 9)
+            if out.success is not None:
+                break
+        return self
+
+    def move(self, out: MissionOutput) -> None:
+        if out.setpoint is None:
+            self.p[2], self.v = 0.0, np.zeros(3)
+            return
+        step = out.setpoint.p_W + out.setpoint.v_W * self.dt - self.p
+        step *= min(1.0, self.max_speed * self.dt / max(np.linalg.norm(step), 1e-12))
+        self.p = self.p + step
+        self.v = step / self.dt
+
+    @property
+    def outputs(self) -> list[MissionOutput]:
+        return [out for *_, out in self.log]
+
+    def first(self, state: MissionState) -> tuple[float, np.ndarray, MissionOutput]:
+        return next(entry for entry in self.log if entry[2].state is state)
+
+
+def give(waypoints: np.ndarray = PATH) -> Callable[[Kinematic], None]:
+    def action(sim: Kinematic) -> None:
+        sim.notes.setdefault('plan events', []).append(sim.mission.on_plan(waypoints, sim.t))
+    return action
+
+
+def abort(sim: Kinematic) -> None:
+    sim.notes['abort at'] = sim.p.copy()
+    sim.notes['abort event'] = sim.mission.abort(sim.t)
+
+
+def no_path(sim: Kinematic) -> None:
+    sim.notes['hold at'] = sim.p.copy()
+    sim.notes['hold t'] = sim.t
+    sim.notes.setdefault('plan events', []).append(sim.mission.on_plan(NO_POSES, sim.t))
+
+
+def vehicle_disarms(sim: Kinematic) -> None:
+    sim.armed = False
+
+
+def horizontal(a, b) -> float:
+    return math.hypot(a[0] - b[0], a[1] - b[1])
+
+
+# -- checks of single rows ----------------------------------------------------------------------
+def check_nominal(sim: Kinematic) -> None:
+    requests = [out.goal_request for out in sim.outputs if out.goal_request is not None]
+    assert len(requests) == 1 and np.array_equal(requests[0], GOAL)
+    assert [i for i, _ in sim.mission.passed_speeds] == [1, 2]
+    assert sim.mission.overshot_waypoints == []
+    assert horizontal(sim.p, GOAL) < 0.2 and sim.p[2] == 0.0
+    arm = [t for t, _, out in sim.log if out.arm_request is True]
+    disarm = [t for t, _, out in sim.log if out.arm_request is False]
+    assert arm == [0.0] and len(disarm) == 1
+    t_takeoff, _, out = sim.first(T)
+    assert out.setpoint is not None and np.allclose(out.setpoint.p_W, [0, 0, 5])
+
+
+def check_arm_timeout(sim: Kinematic) -> None:
+    # asked once a second, given up after 5 s
+    assert [t for t, _, out in sim.log if out.arm_request] == pytest.approx([0, 1, 2, 3, 4])
+    t_end, _, out = sim.log[-1]
+    assert t_end == pytest.approx(5.0) and out.state is M and 'not armed' in out.event
+    assert all(out.setpoint is None for out in sim.outputs)
+
+
+def check_plan_timeout(sim: Kinematic) -> None:
+    t_planning, *_ = sim.first(P)
+    t_disarming, _, out = sim.first(D)
+    assert t_disarming - t_planning == pytest.approx(10.0)
+    assert out.arm_request is False and 'no valid plan' in out.event
+    assert all(out.setpoint is None for out in sim.outputs)
+
+
+def check_waits_for_a_path(sim: Kinematic) -> None:
+    assert sim.notes['plan events'][0].startswith('planner found no path: still waiting')
+    t_planning, *_ = sim.first(P)
+    t_takeoff, *_ = sim.first(T)
+    assert t_takeoff - t_planning == pytest.approx(3.0)
+
+
+def hold_outputs(sim: Kinematic) -> list[MissionOutput]:
+    """The outputs from the empty plan on that hover where the vehicle was, velocity 0."""
+    held = []
+    for t, _, out in sim.log:
+        if t >= sim.notes['hold t']:
+            if not (out.state is W and np.array_equal(out.setpoint.p_W, sim.notes['hold at'])
+                    and not out.setpoint.v_W.any()):
+                break
+            held.append(out)
+    return held
+
+
+def check_hold_then_resume(sim: Kinematic) -> None:
+    events = [out.event for out in sim.outputs if out.event.startswith('holding:')]
+    assert len(events) == 1
+    # held from the empty plan (2 s into WAYPOINT) to the new plan (5 s into WAYPOINT)
+    assert len(hold_outputs(sim)) == round(3.0 / Kinematic.dt)
+    assert sim.notes['plan events'][-1].startswith('plan replaced (hold ended)')
+    assert horizontal(sim.p, GOAL) < 0.2
+
+
+def check_hold_then_land(sim: Kinematic) -> None:
+    assert len(hold_outputs(sim)) == round(10.0 / Kinematic.dt)
+    t_landing, _, out = sim.first(L)
+    assert t_landing - sim.notes['hold t'] == pytest.approx(10.0)
+    assert out.setpoint is not None
+    assert np.allclose(out.setpoint.p_W[:2], sim.notes['hold at'][:2])
+    assert horizontal(sim.p, sim.notes['hold at']) < 1e-9
+
+
+def check_abort_in_flight(sim: Kinematic) -> None:
+    check_abort_in_takeoff(sim, 'WAYPOINT')
+    # the descent: 1 m/s from 5 m, disarmed below 0.1 m
+    t_landing, *_ = sim.first(L)
+    t_disarming, *_ = sim.first(D)
+    assert t_disarming - t_landing == pytest.approx(4.9 + Kinematic.dt, abs=0.03)
+
+
+def check_abort_in_takeoff(sim: Kinematic, state: str = 'TAKEOFF') -> None:
+    assert sim.notes['abort event'] == f'{state} -> LANDING: aborted, landing where it is'
+    assert horizontal(sim.p, sim.notes['abort at']) < 1e-9
+
+
+def check_disarm_requested(sim: Kinematic) -> None:
+    assert sim.notes['abort event'].endswith('-> DISARMING: aborted on the ground')
+    assert [out.arm_request for out in sim.outputs if out.state is D] == [False]
+
+
+def check_disarmed_in_flight(sim: Kinematic) -> None:
+    assert sim.outputs[-1].event == 'WAYPOINT -> MANUAL: the vehicle disarmed unexpectedly'
+
+
+ROWS = [
+    # (name, arm delay [s] (None: never), triggers, expected states, success, check)
+    ('nominal', 0.1, [(P, 0.5, give())], NOMINAL, True, check_nominal),
+    ('arm timeout', None, [], [M, A, M], False, check_arm_timeout),
+    ('plan timeout on the ground', 0.1, [], [M, A, P, D, M], False, check_plan_timeout),
+    ('no path while planning: keeps waiting', 0.1, [(P, 0.5, no_path), (P, 3.0, give())],
+     NOMINAL, True, check_waits_for_a_path),
+    ('no path in flight: hold, a plan resumes', 0.1,
+     [(P, 0.5, give()), (W, 2.0, no_path), (W, 5.0, give())], NOMINAL, True,
+     check_hold_then_resume),
+    ('no path in flight: hold, timeout, land', 0.1, [(P, 0.5, give()), (W, 2.0, no_path)],
+     NOMINAL, False, check_hold_then_land),
+    ('user abort in flight', 0.1, [(P, 0.5, give()), (W, 2.0, abort)], NOMINAL, False,
+     check_abort_in_flight),
+    ('user abort during takeoff', 0.1, [(P, 0.5, give()), (T, 0.2, abort)],
+     [M, A, P, T, L, D, M], False, check_abort_in_takeoff),
+    ('user abort on the ground', 0.1, [(P, 0.2, abort)], [M, A, P, D, M], False,
+     check_disarm_requested),
+    ('user abort while arming', None, [(A, 0.5, abort)], [M, A, D, M], False,
+     check_disarm_requested),
+    ('vehicle disarmed in flight', 0.1, [(P, 0.5, give()), (W, 1.0, vehicle_disarms)],
+     [M, A, P, T, W, M], False, check_disarmed_in_flight),
+]
+
+
+@pytest.mark.parametrize('name, arm_delay_s, triggers, states, success, check', ROWS,
+                         ids=[row[0] for row in ROWS])
+def test_transitions(name, arm_delay_s, triggers, states, success, check):
+    sim = Kinematic(arm_delay_s=arm_delay_s, triggers=triggers).run()
+    assert sim.states == states
+    assert sim.outputs[-1].success is success
+    # success is only reported on the step that returns to MANUAL
+    assert [out.success for out in sim.outputs[:-1]] == [None] * (len(sim.log) - 1)
+    assert len(sim.fired) == len(triggers)
+    # the yaw is held (0 when armed) and setpoints are None exactly on the ground
+    for out in sim.outputs:
+        assert (out.setpoint is None) == (out.state in (M, A, P, D))
+        assert out.setpoint is None or out.setpoint.yaw_rad == 0.0
+    check(sim)
+
+
+def test_yaw_and_ground_height_are_the_ones_when_armed():
+    mission = Mission()
+    mission.start([10.0, 0.0, 7.0], 0.0)
+    mission.step(0.0, [1.0, 2.0, 3.0], np.zeros(3), 0.4)
+    mission.on_armed(True, 0.1)
+    out = mission.step(0.1, [1.0, 2.0, 3.0], np.zeros(3), 0.4)
+    assert out.state is P and np.array_equal(out.goal_request, [10.0, 0.0, 7.0])
+    # the first waypoint is at ground level (3 m, where it armed): fly at the second's height
+    assert mission.on_plan([[1.0, 2.0, 3.0], [1.0, 2.0, 7.0], [10.0, 0.0, 7.0]], 0.2) \
+        .startswith('PLANNING -> TAKEOFF')
+    out = mission.step(0.2, [1.0, 2.0, 3.0], np.zeros(3), -1.0)
+    assert np.array_equal(out.setpoint.p_W, [1.0, 2.0, 7.0]) and out.setpoint.yaw_rad == 0.4
+    out = mission.step(0.3, [1.0, 2.0, 6.7], np.zeros(3), -1.0)  # 3.7 m of 4 m: not yet
+    assert out.state is T
+    out = mission.step(0.4, [1.0, 2.0, 6.9], np.zeros(3), -1.0)  # 3.9 m > 0.95 * 4 m
+    assert out.state is W and out.event == 'TAKEOFF -> WAYPOINT: at 3.90 m, joined at ' \
+        'waypoint 2 of 3'
+    assert mission.target_index == 2  # the vertical first segment is passed within 1 m
+
+
+# -- the dead-band flight, closed loop ----------------------------------------------------------
+def zigzag(rng: np.random.Generator, n: int = 20) -> np.ndarray:
+    """n waypoints at 5 m from above the origin: segments of 8-15 m, turns of 20-45 degrees
+    alternating left and right."""
+    points, heading = [np.array([0.0, 0.0, 5.0])], rng.uniform(0, 2 * math.pi)
+    for k in range(n - 1):
+        if k:
+            heading += (-1) ** k * math.radians(rng.uniform(20, 45))
+        length = rng.uniform(8, 15)
+        points.append(points[-1] + [length * math.cos(heading), length * math.sin(heading), 0])
+    return np.array(points)
+
+
+def fly_mission(mission: Mission, path: np.ndarray, seconds: float = 200.0,
+                replans: tuple = ()) -> dict:
+    """Start on the ground below path[0]; the planner answers 0.2 s after the request. Runs
+    the mission and the cascade at 500 Hz until back in MANUAL, then 1 s more on the ground.
+    replans: (time after entering WAYPOINT [s], path) handed to on_plan."""
+    params = VehicleParams()
+    quad = Quadrotor(params, p_W=[path[0, 0], path[0, 1], 0.0])
+    cascade = Cascade(params)
+    states, out = [mission.state], None
+    mission.start(path[-1], 0.0)
+    states.append(mission.state)
+    plan_at, t, t_waypoint = None, 0.0, None
+    replans = list(replans)
+    joined = []
+    for k in range(round(seconds / DT)):
+        t = k * DT
+        mission.on_armed(quad.armed, t)
+        if plan_at is not None and t >= plan_at:
+            mission.on_plan(path, t)
+            plan_at = None
+        if replans and t_waypoint is not None and t - t_waypoint >= replans[0][0]:
+            _, new_path = replans.pop(0)
+            joined.append((quad.p_W, mission.on_plan(new_path, t), mission.target_index))
+        out = mission.step(t, quad.p_W, quad.v_W, euler_zyx_from_quat(quad.q_WB)[2])
+        if out.state is not states[-1]:
+            states.append(out.state)
+            if out.state is W:
+                t_waypoint = t
+        if out.arm_request is True:
+            quad.arm()
+        elif out.arm_request is False:
+            quad.disarm()
+        if out.goal_request is not None:
+            plan_at = t + 0.2
+        if out.setpoint is None:
+            cascade.reset()
+            thrusts = np.full(4, params.thrust_min_n)
+        else:
+            thrusts = cascade.update(DT, out.setpoint, quad.p_W, quad.v_W, quad.q_WB,
+                                     quad.omega_B)
+        quad.step(t, DT, thrusts, np.zeros(3))
+        if out.success is not None:
+            break
+    for k in range(round(1.0 / DT)):
+        quad.step(t + (k + 1) * DT, DT, np.zeros(4), np.zeros(3))
+    return {'states': states, 'success': out.success, 'quad': quad, 't': t, 'joined': joined}
+
+
+def test_waypoints_are_passed_at_speed_and_the_flight_lands_at_the_goal():
+    path = zigzag(np.random.default_rng(5))
+    mission = Mission()
+    result = fly_mission(mission, path)
+    assert result['states'] == NOMINAL and result['success'] is True
+    passed = mission.passed_speeds
+    assert [i for i, _ in passed] == list(range(1, len(path) - 1))
+    assert mission.overshot_waypoints == []
+    slowest = min(speed for _, speed in passed)
+    assert slowest >= 0.5 * mission.config.cruise_speed_mps, passed
+    quad = result['quad']
+    assert not quad.armed and quad.landed
+    assert horizontal(quad.p_W, path[-1]) < 0.2
+
+
+# -- dead-band, speed profile, safety distance, configuration -----------------------------------
+def flying(path: np.ndarray, config: MissionConfig | None = None) -> Mission:
+    """A mission in WAYPOINT at path[0], armed on the ground below it."""
+    mission = Mission(config)
+    mission.start(path[-1], 0.0)
+    mission.on_armed(True, 0.0)
+    mission.step(0.0, [path[0, 0], path[0, 1], 0.0], np.zeros(3), 0.0)
+    mission.on_plan(path, 0.0)
+    assert mission.step(0.0, path[0], np.zeros(3), 0.0).state is W
+    return mission
+
+
+def test_the_deadband_grows_with_speed():
+    config = MissionConfig()
+    assert config.deadband_radius(0.0) == 1.0
+    assert config.deadband_radius(5.0) == pytest.approx(2.5)
+    straight = np.array([[0.0, 0, 5], [10, 0, 5], [20, 0, 5]])
+    # 1.5 m before waypoint 1: hovering it is outside the 1 m dead-band ...
+    mission = flying(straight)
+    mission.step(1.0, [8.5, 0, 5], np.zeros(3), 0.0)
+    assert mission.target_index == 1 and mission.passed_speeds == []
+    # ... at 4 m/s inside the 2.2 m one
+    mission.step(1.1, [8.5, 0, 5], [4.0, 0, 0], 0.0)
+    assert mission.target_index == 2 and mission.passed_speeds == [(1, 4.0)]
+    # the final waypoint has no dead-band: 0.5 m before it the setpoint still leads there
+    out = mission.step(1.2, [19.5, 0, 5], [1.0, 0, 0], 0.0)
+    assert out.state is W and np.allclose(out.setpoint.p_W, [19.5, 0, 5])
+    assert out.setpoint.v_W[0] == pytest.approx(math.sqrt(2 * 3.0 * 0.5))
+
+
+@pytest.mark.parametrize('turn_deg, fraction', [(0, 1.0), (45, 0.75), (90, 0.5), (135, 0.25),
+                                                (180, 0.0)])
+def test_the_speed_profile_slows_for_corners_and_the_final_stop(turn_deg, fraction):
+    config = MissionConfig()
+    assert config.corner_fraction(math.radians(turn_deg)) == pytest.approx(fraction)
+    turn = math.radians(turn_deg)
+    corner = np.array([30.0, 0, 5])
+    path = np.array([[0.0, 0, 5], corner, corner + 30 * np.array([math.cos(turn),
+                                                                    math.sin(turn), 0])])
+    mission = flying(path)
+    for d in (20.0, 2.0, 1.2):  # distance before the corner, hovering (dead-band 1 m)
+        out = mission.step(1.0, corner - [d, 0, 0], np.zeros(3), 0.0)
+        v_c = 5.0 * fraction
+        expected = min(5.0, math.sqrt(v_c ** 2 + 2 * 3.0 * d))
+        if turn_deg == 0:  # not a corner: only the final stop 30 m after it
+            expected = min(5.0, math.sqrt(2 * 3.0 * (d + 30)))
+        assert np.allclose(out.setpoint.p_W, corner - [d, 0, 0])
+        assert np.allclose(out.setpoint.v_W, [expected, 0, 0])
+    # inside the dead-band, then past the final waypoint: hold it with zero velocity
+    mission.step(1.5, corner - [0.5, 0, 0], np.zeros(3), 0.0)
+    out = mission.step(2.0, path[-1] + 0.5 * (path[-1] - path[1]) / 30, np.zeros(3), 0.0)
+    assert mission.target_index == 2
+    assert np.array_equal(out.setpoint.p_W, path[-1]) and not out.setpoint.v_W.any()
+
+
+def test_the_cruise_speed_is_capped_by_the_safety_distance():
+    config = MissionConfig(planner_margin_m=3.0)
+    assert config.safety_distance(0.0) == 1.0
+    assert config.safety_distance(4.0) == pytest.approx(3.0)
+    assert config.max_safe_speed_mps == pytest.approx(4.0)  # (3 - 1) / 0.5 < 5
+    assert MissionConfig().max_safe_speed_mps == 5.0          # (5 - 1) / 0.5 = 8 > 5
+    assert MissionConfig(safety_distance_per_speed_s=0.0).max_safe_speed_mps == 5.0
+    # and the follower flies no faster, also on a long straight
+    mission = flying(np.array([[0.0, 0, 5], [100, 0, 5]]), config)
+    out = mission.step(1.0, [50.0, 0, 5], np.zeros(3), 0.0)
+    assert np.allclose(out.setpoint.v_W, [4.0, 0, 0])
+    sim = Kinematic(Mission(config), triggers=[(P, 0.5, give())]).run()
+    assert sim.states == NOMINAL
+    assert max(np.linalg.norm(out.setpoint.v_W) for out in sim.outputs if out.state is W) \
+        == pytest.approx(4.0)
+
+
+@pytest.mark.parametrize('field, value', [
+    ('cruise_speed_mps', 0.0), ('max_accel_mps2', -1.0), ('deadband_m', -0.1),
+    ('deadband_per_speed_s', math.nan), ('arrival_radius_m', math.inf),
+    ('takeoff_fraction', 1.5), ('takeoff_fraction', 0.0), ('descent_speed_mps', 0.0),
+    ('arm_timeout_s', 0.0), ('plan_timeout_s', -5.0), ('corner_speed_fraction_at_90deg', 1.2),
+    ('planner_margin_m', 1.0), ('land_speed_max_mps', True), ('disarm_altitude_m', '0.1'),
+])
+def test_the_configuration_is_validated(field, value):
+    with pytest.raises(ValueError, match=field):
+        MissionConfig(**{field: value})
+
+
+def test_integers_are_accepted_as_floats():
+    config = MissionConfig(cruise_speed_mps=4, plan_timeout_s=np.int64(3))
+    assert config.cruise_speed_mps == 4.0 and isinstance(config.plan_timeout_s, float)
+
+
+# -- replanning ---------------------------------------------------------------------------------
+#: After PATH's first 10 m: a parallel path 5 m to the north, 4 waypoints behind the vehicle.
+NEW_PATH = np.array([[-10.0, 5, 5], [0, 5, 5], [4, 5, 5], [16, 5, 5], [16, 25, 5],
+                     [30, 25, 5]])
+
+
+def test_a_new_path_is_joined_at_the_nearest_point_ahead():
+    mission = flying(PATH)
+    mission.step(1.0, [10.0, 0.3, 5], [5.0, 0, 0], 0.0)
+    event = mission.on_plan(NEW_PATH, 1.0)
+    # nearest: the segment (4, 5) - (16, 5), 4.7 m away; (0, 5) - (4, 5) is 7.6 m away
+    assert mission.target_index == 3 and event == 'plan replaced: 6 waypoints, joined at ' \
+        'waypoint 3'
+    assert np.array_equal(mission.waypoints, NEW_PATH) and mission.passed_speeds == []
+    out = mission.step(1.02, [10.1, 0.3, 5], [5.0, 0, 0], 0.0)
+    assert np.allclose(out.setpoint.p_W, [10.1, 5, 5]) and out.setpoint.v_W[0] > 0
+    # a tie goes to the earlier segment: a path that comes back is flown in order (and the
+    # vehicle on a shared vertex passes it within the dead-band)
+    mission.step(1.04, [10.1, 0, 5], [5.0, 0, 0], 0.0)
+    loop = np.array([[0.0, 0, 5], [20, 0, 5], [20, 10, 5], [10.1, 10, 5], [10.1, -10, 5]])
+    mission.on_plan(loop, 1.1)
+    assert mission.target_index == 1
+    mission.on_plan(np.array([[0.0, 0, 5], [10.1, 0, 5], [20, 0.3, 5], [30, 0.3, 5]]), 1.1)
+    assert mission.target_index == 2 and mission.passed_speeds == [(1, 5.0)]
+
+
+def test_a_new_path_in_takeoff_replaces_the_old_one():
+    mission = Mission()
+    mission.start(GOAL, 0.0)
+    mission.on_armed(True, 0.0)
+    mission.step(0.0, np.zeros(3), np.zeros(3), 0.0)
+    mission.on_plan(PATH, 0.1)
+    assert mission.step(0.1, [0, 0, 1.0], np.zeros(3), 0.0).setpoint.p_W[2] == 5.0
+    higher = PATH + [0, 0, 3.0]
+    assert mission.on_plan(higher, 0.2) == 'plan replaced during takeoff: 4 waypoints'
+    out = mission.step(0.2, [0, 0, 4.9], np.zeros(3), 0.0)  # above 0.95 * 5 m, not 0.95 * 8
+    assert out.state is T and np.array_equal(out.setpoint.p_W, [0, 0, 8.0])
+    assert np.array_equal(mission.waypoints, higher)
+
+
+def test_a_replanned_flight_ends_at_the_new_goal():
+    # closed loop: PATH, replaced 2 s into WAYPOINT by NEW_PATH
+    mission = Mission()
+    result = fly_mission(mission, PATH, replans=[(2.0, NEW_PATH)])
+    (p_at_replan, event, index), = result['joined']
+    assert 6.0 < p_at_replan[0] < 14.0 and abs(p_at_replan[1]) < 0.3
+    assert event.startswith('plan replaced') and index == 3
+    assert result['states'] == NOMINAL and result['success'] is True
+    assert [i for i, _ in mission.passed_speeds] == [3, 4]
+    assert horizontal(result['quad'].p_W, NEW_PATH[-1]) < 0.2
+
+
+# -- bad input ----------------------------------------------------------------------------------
+def test_a_bad_plan_is_rejected_and_changes_nothing():
+    mission = flying(PATH)
+    before = mission.step(1.0, [10.0, 0.5, 5], [5.0, 0, 0], 0.0)
+    bad = PATH.copy()
+    bad[2, 1] = math.nan
+    assert mission.on_plan(bad, 1.0) == 'plan rejected: 1 values are not finite (NaN or inf)'
+    assert mission.on_plan(PATH[:, :2], 1.0) == 'plan rejected: expected shape (N, 3), got ' \
+        '(4, 2)'
+    assert mission.on_plan([[1.0, 2, 3], [1, 2, 3]], 1.0) == \
+        'plan rejected: fewer than 2 distinct poses'
+    assert mission.on_plan([['a', 'b', 'c']], 1.0) == 'plan rejected: not an array of numbers'
+    assert mission.state is W and np.array_equal(mission.waypoints, PATH)
+    assert mission.target_index == 1 and not mission.holding
+    after = mission.step(1.0, [10.0, 0.5, 5], [5.0, 0, 0], 0.0)
+    assert np.array_equal(after.setpoint.p_W, before.setpoint.p_W)
+    assert np.array_equal(after.setpoint.v_W, before.setpoint.v_W)
+    # in PLANNING a plan at ground level is refused too
+    sim = Kinematic(triggers=[(P, 0.2, give(PATH * [1, 1, 0]))], arm_delay_s=0.0).run(3.0)
+    assert sim.notes['plan events'] == ['plan rejected: flight height 0.00 m is not above the '
+                                        'ground']
+    assert sim.mission.state is P
+
+
+def test_a_plan_with_no_poses_holds_in_flight():
+    mission = flying(PATH)
+    mission.step(1.0, [10.0, 0.5, 5], [5.0, 0, 0], 0.0)
+    assert mission.on_plan(NO_POSES, 1.0) == 'planner found no path: holding'
+    assert mission.holding and len(mission.waypoints) == 0
+    # the hover point: where the next step finds the vehicle
+    out = mission.step(1.02, [10.1, 0.5, 5], [5.0, 0, 0], 0.0)
+    assert out.state is W and out.event.startswith('holding: no path, hovering at (10.10, '
+                                                   '0.50, 5.00)')
+    assert np.array_equal(out.setpoint.p_W, [10.1, 0.5, 5]) and not out.setpoint.v_W.any()
+    assert mission.on_plan(np.zeros(0), 2.0) == 'planner found no path: still holding'
+    out = mission.step(1.04, [10.2, 0.5, 5], [4.0, 0, 0], 0.0)
+    assert out.event == '' and np.array_equal(out.setpoint.p_W, [10.1, 0.5, 5])
+    # the hold times out 10 s after it began, not after the second empty plan
+    assert mission.step(10.98, [10.0, 0.5, 5], np.zeros(3), 0.0).state is W
+    out = mission.step(11.0, [10.0, 0.5, 5], np.zeros(3), 0.0)
+    assert out.state is L and np.array_equal(out.setpoint.p_W, [10.1, 0.5, 5.0])
+    assert np.array_equal(out.setpoint.v_W, [0, 0, -1.0])
+
+
+def test_bad_goals_and_states_raise():
+    mission = Mission()
+    for goal in ([math.nan, 0, 5], [0, math.inf, 5], [1.0, 2.0]):
+        with pytest.raises(ValueError, match='goal'):
+            mission.start(goal, 0.0)
+    assert mission.state is M
+    mission.start(GOAL, 0.0)
+    with pytest.raises(ValueError, match='only possible in MANUAL'):
+        mission.start(GOAL, 0.1)
+    for p, v, yaw in (([math.nan, 0, 0], [0, 0, 0], 0.0), ([0, 0, 0], [0, math.inf, 0], 0.0),
+                      ([0, 0, 0], [0, 0, 0], math.nan)):
+        with pytest.raises(ValueError, match='not finite'):
+            mission.step(0.1, p, v, yaw)
+    with pytest.raises(ValueError, match='3 values'):
+        mission.step(0.1, [0, 0], [0, 0, 0], 0.0)
+    with pytest.raises(ValueError, match='t_s'):
+        mission.step(math.nan, [0, 0, 0], [0, 0, 0], 0.0)
+    assert mission.state is A
+    # nothing was asked yet: the first good step asks to arm
+    assert mission.step(0.1, [0, 0, 0], [0, 0, 0], 0.0).arm_request is True

@@ -1,0 +1,232 @@
+"""Controller and mission nodes, for real: with the sim node in lockstep, a stand-in planner,
+bad input (NaN setpoints and odometry, an empty plan, a goal outside the map)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from quad_common.ros.conversions import (
+    motor_command_arrays,
+    odometry_arrays,
+    odometry_msg,
+    path_msg,
+    pose_point,
+    pose_stamped_msg,
+    time_ns,
+)
+from quad_common.ros.qos import LATCHED_QOS, SENSOR_QOS
+from quad_control.cascade import Setpoint
+from quad_control.controller_node import ControllerNode
+from quad_control.conversions import setpoint_from_msg, setpoint_msg
+from quad_control.mission_node import EXIT_MISSION_FAILED, MissionNode
+from quad_sim.sim_node import SimNode
+
+TO_TRUTH = ['--ros-args', '-r', 'odom:=ground_truth/odom']
+
+
+def params(**values):
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+class Recorder:
+    """Keeps every message of some topics."""
+
+    def __init__(self, ros, topics: dict[str, tuple[type, object]]) -> None:
+        self.node = ros.node('recorder')
+        self.got: dict[str, list] = {t: [] for t in topics}
+        for topic, (cls, qos) in topics.items():
+            self.node.create_subscription(cls, topic, lambda m, t=topic: self.got[t].append(m),
+                                          qos)
+
+    def truth(self) -> list[dict]:
+        return [odometry_arrays(m) | {'t': time_ns(m.header.stamp) / 1e9}
+                for m in self.got['ground_truth/odom']]
+
+
+class StandInPlanner:
+    """Answers every goal with a straight path at ``altitude`` from the vehicle's start."""
+
+    def __init__(self, ros, start, altitude: float, empty: bool = False) -> None:
+        self.node = ros.node('planner')
+        self.start = np.asarray(start, dtype=float)
+        self.altitude = altitude
+        self.empty = empty
+        self.goals: list[np.ndarray] = []
+        self.pub = self.node.create_publisher(Path, 'plan', LATCHED_QOS)
+        self.node.create_subscription(PoseStamped, 'goal_pose', self._on_goal, LATCHED_QOS)
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        goal = pose_point(msg)
+        self.goals.append(goal)
+        a, b = self.start.copy(), goal.copy()
+        a[2] = b[2] = self.altitude
+        points = np.zeros((0, 3)) if self.empty else np.array([a, (a + b) / 2, b])
+        self.pub.publish(path_msg(time_ns(msg.header.stamp), points))
+
+
+def test_setpoint_messages_round_trip_and_bad_ones_are_refused():
+    sp = Setpoint(np.array([1.0, -2.0, 3.0]), np.array([0.5, 0.0, -0.1]),
+                  np.array([0.0, 0.2, 0.0]), yaw_rad=2.5)
+    stamp, back = setpoint_from_msg(setpoint_msg(1_234_000_000, sp))
+    assert stamp == 1_234_000_000
+    np.testing.assert_allclose(back.p_W, sp.p_W)
+    np.testing.assert_allclose(back.v_W, sp.v_W)
+    np.testing.assert_allclose(back.a_W, sp.a_W)
+    assert back.yaw_rad == sp.yaw_rad or abs(back.yaw_rad - 2.5) < 1e-12
+    assert setpoint_from_msg(setpoint_msg(5, None)) == (5, None)
+    bad = setpoint_msg(0, sp)
+    bad.points[0].transforms[0].translation.x = math.nan
+    try:
+        setpoint_from_msg(bad)
+    except ValueError as exc:
+        assert 'non-finite' in str(exc)
+    else:
+        raise AssertionError('a NaN setpoint was accepted')
+    bad = setpoint_msg(0, sp)
+    bad.header.frame_id = 'base_link'
+    try:
+        setpoint_from_msg(bad)
+    except ValueError as exc:
+        assert 'frame' in str(exc)
+    else:
+        raise AssertionError('a setpoint in base_link was accepted')
+
+
+def test_the_controller_holds_a_setpoint_with_the_sim_in_lockstep_and_holds_on_nan(ros):
+    rec = Recorder(ros, {'ground_truth/odom': (Odometry, SENSOR_QOS),
+                         'motor_commands': (JointState, SENSOR_QOS)})
+    ros.node('sim', SimNode, parameter_overrides=params(
+        armed_at_start=True, start_position_m=[0.0, 0.0, 2.0]))
+    controller = ros.node('controller', ControllerNode, cli_args=TO_TRUTH,
+                          parameter_overrides=params(sync_setpoint=False))
+    commander = ros.node('commander')
+    pub = commander.create_publisher(MultiDOFJointTrajectory, 'setpoint', SENSOR_QOS)
+    target = np.array([1.0, 0.5, 3.0])
+    ros.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'the controller')
+    pub.publish(setpoint_msg(0, Setpoint(target)))
+    ros.spin_until(lambda: len(rec.got['ground_truth/odom']) > 1500, 120.0, '3 s of flight')
+    truth = rec.truth()
+    final = truth[-1]
+    assert np.linalg.norm(final['p_W'] - target) < 0.05, final['p_W']
+    # one command per control period, every one for a time the sim asked for
+    stamps = [time_ns(m.header.stamp) for m in rec.got['motor_commands']]
+    assert np.all(np.diff(stamps) == 2_000_000)
+    # a NaN setpoint is refused and the last one held: the vehicle stays put
+    nan_sp = setpoint_msg(0, Setpoint(target))
+    nan_sp.points[0].transforms[0].translation.z = math.nan
+    pub.publish(nan_sp)
+    count = len(truth)
+    ros.spin_until(lambda: len(rec.got['ground_truth/odom']) > count + 500, 60.0, '1 s more')
+
+    late = rec.truth()[count:]
+    assert max(np.linalg.norm(s['p_W'] - target) for s in late) < 0.05
+    assert np.isfinite(motor_command_arrays(rec.got['motor_commands'][-1])).all()
+    assert controller.setpoint is not None and np.allclose(controller.setpoint.p_W, target)
+
+
+def test_the_controller_answers_nan_odometry_with_its_last_command(ros):
+    controller = ros.node('controller', ControllerNode, parameter_overrides=params(
+        sync_setpoint=False))
+    got = []
+    probe = ros.node('probe')
+    probe.create_subscription(JointState, 'motor_commands', got.append, SENSOR_QOS)
+    odom = probe.create_publisher(Odometry, 'odom', SENSOR_QOS)
+    ros.spin_until(lambda: odom.get_subscription_count() > 0, 10.0, 'the controller')
+    odom.publish(odometry_msg(2_000_000, [0, 0, 0], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0]))
+    bad = odometry_msg(4_000_000, [math.nan, 0, 0], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0])
+    odom.publish(bad)
+    ros.spin_until(lambda: len(got) >= 2, 10.0, 'two commands')
+    assert [time_ns(m.header.stamp) for m in got] == [2_000_000, 4_000_000]
+    idle = controller.vehicle.thrust_min_n
+    for msg in got:  # no setpoint yet: idle, also for the NaN odometry
+        np.testing.assert_allclose(motor_command_arrays(msg), [idle] * 4)
+
+
+def mission_graph(ros, start, goal, altitude=3.0, empty_plan=False, **mission_params):
+    rec = Recorder(ros, {'ground_truth/odom': (Odometry, SENSOR_QOS),
+                         'mission/state': (String, LATCHED_QOS)})
+    ros.node('sim', SimNode, parameter_overrides=params(start_position_m=list(start)))
+    ros.node('controller', ControllerNode, cli_args=TO_TRUTH)
+    mission = ros.node('mission', MissionNode, cli_args=TO_TRUTH, parameter_overrides=params(
+        goal=list(goal), exit_on_complete=True, goal_bounds=[-100.0, 100.0, -100.0, 100.0],
+        **mission_params))
+    planner = StandInPlanner(ros, start, altitude, empty=empty_plan)
+    return rec, mission, planner
+
+
+def test_a_mission_arms_plans_flies_lands_and_disarms_in_the_graph(ros):
+    start, goal = (0.0, 0.0, 0.0), (12.0, 5.0, 0.0)
+    rec, mission, planner = mission_graph(ros, start, goal)
+    ros.spin_until(lambda: mission.finished.done(), 240.0, 'the end of the mission')
+    ros.spin_for(0.2)  # the last state message to the recorder
+    assert mission.finished.result() == 0
+    states = [m.data for m in rec.got['mission/state']]
+    assert states == ['MANUAL', 'ARMING', 'PLANNING', 'TAKEOFF', 'WAYPOINT', 'LANDING',
+                      'DISARMING', 'MANUAL']
+    np.testing.assert_allclose(planner.goals[0], goal)
+    truth = rec.truth()
+    final = truth[-1]['p_W']
+    assert math.hypot(final[0] - goal[0], final[1] - goal[1]) < 0.2
+    assert final[2] < 0.05
+    assert max(s['p_W'][2] for s in truth) < 3.0 + 0.5  # no big overshoot of the flight height
+
+
+def test_an_empty_plan_holds_then_lands_and_the_mission_fails(ros):
+    start, goal = (0.0, 0.0, 0.0), (10.0, 0.0, 0.0)
+    rec, mission, planner = mission_graph(ros, start, goal, empty_plan=True,
+                                          **{'mission.plan_timeout_s': 2.0})
+    ros.spin_until(lambda: mission.finished.done(), 120.0, 'the end of the mission')
+    ros.spin_for(0.2)
+    assert mission.finished.result() == EXIT_MISSION_FAILED
+    states = [m.data for m in rec.got['mission/state']]
+    assert states == ['MANUAL', 'ARMING', 'PLANNING', 'DISARMING', 'MANUAL']
+    truth = rec.truth()
+    assert max(s['p_W'][2] for s in truth) < 0.01  # it never took off
+
+
+def test_a_goal_outside_the_map_is_rejected_and_nothing_starts(ros):
+    mission = ros.node('mission', MissionNode, parameter_overrides=params(
+        goal_bounds=[-10.0, 10.0, -10.0, 10.0]))
+    probe = ros.node('probe')
+    pub = probe.create_publisher(PoseStamped, 'mission/goal', SENSOR_QOS)
+    ros.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'the mission')
+    pub.publish(pose_stamped_msg(0, [50.0, 0.0, 0.0]))
+    ros.spin_for(0.3)
+    assert mission.goal is None and mission.mission.state.value == 'MANUAL'
+    try:
+        ros.node('mission2', MissionNode, parameter_overrides=params(
+            goal=[math.nan, 0.0, 0.0]))
+    except ValueError as exc:
+        assert 'goal' in str(exc)
+    else:
+        raise AssertionError('a NaN goal was accepted')
+
+
+def test_an_empty_plan_in_flight_holds_then_lands_where_it_held(ros):
+    start, goal = (0.0, 0.0, 0.0), (30.0, 0.0, 0.0)
+    rec, mission, planner = mission_graph(ros, start, goal, **{'mission.plan_timeout_s': 3.0})
+    def under_way():
+        odom = rec.got['ground_truth/odom']
+        return mission.mission.state.value == 'WAYPOINT' and odom and \
+            odom[-1].pose.pose.position.x > 8.0
+
+    ros.spin_until(under_way, 120.0, 'the vehicle under way')
+    planner.pub.publish(path_msg(0, np.zeros((0, 3))))  # the planner lost its path
+    ros.spin_until(lambda: mission.finished.done(), 120.0, 'the end of the mission')
+    ros.spin_for(0.2)
+    assert mission.finished.result() == EXIT_MISSION_FAILED
+    states = [m.data for m in rec.got['mission/state']]
+    assert states[-4:] == ['WAYPOINT', 'LANDING', 'DISARMING', 'MANUAL']
+    truth = rec.truth()
+    landing_start = next(i for i, s in enumerate(truth) if s['p_W'][0] > 8.0)
+    held = np.array([s['p_W'] for s in truth[landing_start:]])
+    assert held[:, 0].max() < 8.0 + 6.0  # it stopped instead of flying on to x = 30
+    final = truth[-1]['p_W']
+    assert final[2] < 0.05 and abs(final[0] - held[:, 0].max()) < 3.0
