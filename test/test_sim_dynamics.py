@@ -523,3 +523,44 @@ def test_rotation_helpers_agree_with_scipy():
     # FLU body x (forward) at yaw 90 degrees points north (ENU +y)
     np.testing.assert_allclose(rotation_matrix(quat_from_euler_zyx(0, 0, math.pi / 2)) @ [1, 0, 0],
                                [0, 1, 0], atol=1e-15)
+
+
+# -- motor noise -----------------------------------------------------------------------------
+def _hover_with_noise(seed: int, noise: float, seconds: float = 1.0, armed: bool = True,
+                      params: VehicleParams | None = None):
+    params = params or VehicleParams()
+    quad = Quadrotor(params, QuadrotorConfig(motor_noise_n=noise), p_W=(0.0, 0.0, 10.0),
+                     seed=seed)
+    if armed:
+        quad.arm()
+        quad.set_state(thrusts_n=[params.hover_thrust_n] * 4)
+    thrusts = []
+    for _ in range(round(seconds / DT)):
+        quad.step(quad.time_s, DT, [params.hover_thrust_n] * 4)
+        thrusts.append(quad.thrusts_n.copy())
+    return quad, np.array(thrusts)
+
+
+def test_motor_noise_is_fcnd_uniform_seeded_and_unbiased_through_a_symmetric_lag():
+    hover = VehicleParams().hover_thrust_n
+    quad_a, a = _hover_with_noise(3, 0.25, 5.0)
+    _, b = _hover_with_noise(3, 0.25, 5.0)
+    _, c = _hover_with_noise(4, 0.25, 5.0)
+    np.testing.assert_array_equal(a, b)  # the same seed, the same run
+    assert not np.array_equal(a, c)
+    deviation = a - hover
+    # uniform +-0.25 N per 1 ms step through the 10/20 ms rotor lag: a few hundredths of a
+    # newton; the lag rises faster than it falls, so the mean thrust is a little higher (as in
+    # FCND, whose rotors have the same lag): a disturbance the altitude integral takes out
+    assert 0.01 < deviation.std() < 0.06
+    assert 0.02 < deviation.mean() < 0.06
+    assert np.abs(deviation).max() < 0.25
+    symmetric = VehicleParams(motor_tau_down_s=0.01)
+    _, f = _hover_with_noise(3, 0.25, 5.0, params=symmetric)
+    assert abs((f - symmetric.hover_thrust_n).mean()) < 0.005  # no bias from the noise itself
+    quiet, d = _hover_with_noise(3, 0.0)
+    np.testing.assert_allclose(d, hover, atol=1e-12)
+    disarmed, e = _hover_with_noise(3, 0.25, armed=False)
+    assert np.abs(e).max() == 0.0  # a disarmed vehicle's rotors make no noise
+    with pytest.raises(ValueError, match='motor_noise_n'):
+        QuadrotorConfig(motor_noise_n=-0.1)

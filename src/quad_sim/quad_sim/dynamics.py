@@ -24,6 +24,8 @@ disarmed, every rotor is commanded 0 N (the idle thrust does not apply) and spin
 (``QuadrotorConfig.motor_noise_n``, FCND's ``randomMotorForceMag``): while armed, each substep
 adds to each rotor's command an independent uniform draw from ``[-n, n]`` newtons (clipped to
 the rotor's range), seeded by the constructor's ``seed``, so a run is still reproducible.
+Through the asymmetric lag (faster up than down) zero-mean noise raises the mean thrust a
+little (0.04 N per rotor at FCND's values), as it does in FCND.
 
 Integration: classical RK4 at ``physics_rate_hz``; ``step`` splits its interval into equal
 substeps no longer than ``1 / physics_rate_hz``, holding the thrust command and the wind.
