@@ -19,6 +19,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'quad_planner = quad_planning.planner_node:main',
         ],
     },
 )

@@ -15,9 +15,6 @@ import numpy as np
 
 from quad_bringup.errors import UsageError
 
-#: The built-in city (config/worlds/default_city.csv).
-DEFAULT_MAP = 'default_city'
-
 
 def usage_error(message: str) -> Exception:
     """A UsageError (exit code 2) with this message."""
@@ -71,15 +68,9 @@ def parse_ids(option: str, text: str | None) -> list[int]:
 
 def load_map(name: str | None) -> tuple[Path, Any]:
     """(path, World) of a map given as a path or a name in ``config/worlds/``."""
-    from quad_common.paths import ConfigNotFoundError, resolve_config_file
-    from quad_common.world_io import WorldFormatError, load_colliders
+    from quad_common.world_io import WorldFormatError, load_colliders, world_path
 
-    path = Path(name or DEFAULT_MAP)
-    if not path.exists() and path.parent == Path('.'):
-        try:
-            path = resolve_config_file(path.name, 'worlds', suffix='.csv')
-        except ConfigNotFoundError:
-            pass  # the loader names the missing file
+    path = world_path(name)
     try:
         return path, load_colliders(path)
     except (WorldFormatError, OSError) as exc:

@@ -163,6 +163,37 @@ def load_colliders(path: str | os.PathLike[str]) -> World:
     return parse_colliders(text, str(path))
 
 
+#: The built-in city (config/worlds/default_city.csv).
+DEFAULT_WORLD = 'default_city'
+
+
+def world_path(name: str | os.PathLike[str] | None) -> Path:
+    """A map given as a path or as a name in ``config/worlds/`` (default: the built-in city);
+    a name that matches nothing comes back as given, for the loader to report."""
+    from quad_common.paths import ConfigNotFoundError, resolve_config_file
+
+    path = Path(name or DEFAULT_WORLD)
+    if not path.exists() and path.parent == Path('.'):
+        try:
+            return resolve_config_file(path.name, 'worlds', suffix='.csv')
+        except ConfigNotFoundError:
+            pass
+    return path
+
+
+def load_world(name: str | os.PathLike[str] | None) -> World:
+    """:func:`load_colliders` of :func:`world_path`; WorldFormatError (a ValueError) naming
+    the file for a missing or malformed one."""
+    path = world_path(name)
+    try:
+        return load_colliders(path)
+    except WorldFormatError:
+        raise
+    except OSError as exc:
+        raise WorldFileNotFoundError(f'{path}: cannot read the map: {exc.strerror or exc}') \
+            from None
+
+
 def _number(value: float) -> str:
     """Shortest text that reads back as exactly ``value``; ``5`` rather than ``5.0``."""
     text = repr(float(value))

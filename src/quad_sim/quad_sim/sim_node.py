@@ -28,7 +28,6 @@ from sensor_msgs.msg import Imu, JointState, MagneticField, NavSatFix
 from std_srvs.srv import SetBool
 from visualization_msgs.msg import MarkerArray
 
-from quad_common.paths import ConfigNotFoundError, resolve_config_file
 from quad_common.ros.conversions import (
     imu_msg,
     motor_command_arrays,
@@ -40,7 +39,8 @@ from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
 from quad_common.ros.qos import LATCHED_QOS, SENSOR_QOS
 from quad_common.vehicle import VehicleParams
-from quad_common.world_io import WorldFormatError, load_colliders
+from quad_common.world_io import WorldFormatError
+from quad_common.world_io import load_world as load_named_world
 from quad_sim.conversions import (
     gps_velocity_msg,
     magnetic_field_msg,
@@ -65,9 +65,8 @@ HEARTBEAT_PERIOD_S = 0.2
 def load_world(name: str) -> Any:
     """The true world from a path or a name in config/worlds/; ValueError saying what failed."""
     try:
-        path = resolve_config_file(name or 'default_city', 'worlds', suffix='.csv')
-        return load_colliders(path)
-    except (ConfigNotFoundError, WorldFormatError, OSError) as exc:
+        return load_named_world(name)
+    except (WorldFormatError, OSError) as exc:
         raise ValueError(f'world_file {name!r}: {exc}') from exc
 
 

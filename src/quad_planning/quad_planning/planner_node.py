@@ -1,0 +1,273 @@
+"""Planner node: plans on a goal, repairs on discovered obstacles, republishes nav_msgs/Path.
+
+The planner's map is the world file minus ``hidden_ids`` (the buildings the vehicle does not
+know about); ``quad_planning.planner.CityPlanner`` plans on it with ``algorithm`` (D* Lite or
+A*) in ``mode``. On ``goal_pose`` (geometry_msgs/PoseStamped) it plans from the vehicle's
+position (the latest ``odom``) and publishes ``plan`` (nav_msgs/Path in ``map``, transient
+local: the pruned waypoints, the first at the vehicle, the last at the goal). Each
+``obstacles/detected`` cloud (centres of newly found occupied voxels) is added to the map; only
+when a new cell touches the rest of the current path (within one cell of it, so a blocked
+diagonal counts) does it plan again from the vehicle's position, D* Lite repairing its search,
+A* starting over, and publish the new plan. Every search and repair is reported on
+``planner/stats`` (diagnostic_msgs/DiagnosticArray, one status named ``planner`` whose values
+are algorithm, mode, event, status, expansions, allocations, time_ms, cost, length_m,
+waypoints, changed_cells, replans) and logged. Each callback runs at most one search, so the
+executor is never held for longer than that.
+
+Bad input: a goal outside the map or inside a building (or its margin) is refused with an
+error log and a stats status ``rejected``, and an empty plan is published (no poses: the mission
+holds and gives up); no path likewise (status ``no_path``). A vehicle that drifted into the
+inflated margin plans from the nearest free cell (status ``start_moved``, a warning). NaN in a
+message is ignored with a throttled warning.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import PointCloud2
+
+from quad_common.ros.conversions import (
+    all_finite,
+    cloud_points,
+    odometry_arrays,
+    path_msg,
+    pose_point,
+    time_msg,
+    time_ns,
+)
+from quad_common.ros.node_main import run_node
+from quad_common.ros.qos import LATCHED_QOS, SENSOR_QOS
+from quad_common.world_io import load_world
+from quad_planning.grid import GridConfig
+from quad_planning.planner import CityPlanner, PlannerConfig, PlanningError, PlanResult
+
+WARN_PERIOD_S = 1.0
+NS_PER_S = 1_000_000_000
+#: Statuses in planner/stats and their diagnostic levels.
+LEVELS = {'ok': DiagnosticStatus.OK, 'start_moved': DiagnosticStatus.WARN,
+          'rejected': DiagnosticStatus.ERROR, 'no_path': DiagnosticStatus.ERROR}
+
+
+class PlannerNode(Node):
+    """See the module docstring."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        kwargs.setdefault('node_name', 'planner')
+        super().__init__(**kwargs)
+        grid_defaults = GridConfig()
+
+        def param(name: str, default: Any, description: str) -> Any:
+            return self.declare_parameter(name, default, ParameterDescriptor(
+                description=description)).value
+
+        world_file = param('world_file', '', 'the map: a colliders.csv path or a name in '
+                                              'config/worlds/ (default default_city)')
+        hidden = self.declare_parameter('hidden_ids', Parameter.Type.INTEGER_ARRAY,
+                                        ParameterDescriptor(
+            description='ids of buildings missing from the planner\'s map')).value or []
+        config = PlannerConfig(
+            algorithm=param('algorithm', 'dstar_lite', 'dstar_lite or astar'),
+            mode=param('mode', 'grid2d', 'grid2d, grid3d, prm or medial'),
+            grid=GridConfig(
+                resolution_m=float(param('resolution_m', grid_defaults.resolution_m,
+                                         'grid cell size [m]')),
+                margin_m=float(param('margin_m', grid_defaults.margin_m,
+                                     'safety distance around buildings [m]')),
+                altitude_m=float(param('altitude_m', grid_defaults.altitude_m,
+                                       'flight altitude of the planar modes [m]')),
+                ceiling_m=float(param('ceiling_m', grid_defaults.ceiling_m,
+                                      'top of the 3D grid [m]'))),
+            seed=int(param('seed', 0, 'roadmap sampling seed')))
+        world = load_world(world_file)
+        unknown = sorted(set(hidden) - {int(i) for i in world.ids})
+        if unknown:
+            raise ValueError(f'hidden_ids: no building with id {unknown[0]} in the map')
+        self.planner = CityPlanner(world.without(list(hidden)) if hidden else world, config)
+        self.config = config
+        self.position: np.ndarray | None = None
+        self.pending_goal: np.ndarray | None = None
+        self.goal: np.ndarray | None = None
+        self.result: PlanResult | None = None
+        self.path_cells: np.ndarray | None = None
+        self.replans = 0
+        self.t_ns = 0
+        self.pub_plan = self.create_publisher(Path, 'plan', LATCHED_QOS)
+        self.pub_stats = self.create_publisher(DiagnosticArray, 'planner/stats', SENSOR_QOS)
+        self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, LATCHED_QOS)
+        self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR_QOS)
+        self.create_subscription(PointCloud2, 'obstacles/detected', self._on_detected,
+                                 SENSOR_QOS)
+        self.get_logger().info(
+            f'{config.algorithm} in {config.mode} on {len(self.planner.world)} buildings '
+            f'({len(hidden)} hidden), map built in {self.planner.build_time_s:.2f} s')
+
+    # -- inputs ---------------------------------------------------------------------------------
+    def _warn(self, text: str) -> None:
+        self.get_logger().warn(text, throttle_duration_sec=WARN_PERIOD_S)
+
+    def _on_odom(self, msg: Odometry) -> None:
+        p = odometry_arrays(msg)['p_W']
+        if not all_finite(p):
+            self._warn('odometry with non-finite position ignored')
+            return
+        self.position = p
+        self.t_ns = max(self.t_ns, time_ns(msg.header.stamp))
+        if self.pending_goal is not None:  # a goal that came before the first odometry
+            goal, self.pending_goal = self.pending_goal, None
+            self._plan(goal)
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        goal = pose_point(msg)
+        if msg.header.frame_id not in ('', 'map'):
+            self._report('plan', 'rejected', f'goal in frame {msg.header.frame_id!r}, '
+                                             'expected map')
+            return
+        if self.position is None:
+            self.pending_goal = goal
+            self.get_logger().info('goal received; planning at the first odometry')
+            return
+        self._plan(goal)
+
+    def _on_detected(self, msg: PointCloud2) -> None:
+        points = cloud_points(msg)
+        points = points[np.isfinite(points).all(axis=1)]
+        if not len(points):
+            return
+        changed = self.planner.add_points(points)
+        if self.goal is None or self.result is None or not self.result.found:
+            return
+        if self._touches_path(points, changed):
+            self.replans += 1
+            self._replan()
+
+    # -- planning -------------------------------------------------------------------------------
+    def _start(self) -> tuple[np.ndarray, str]:
+        """The vehicle's position, or the nearest free cell when it is in the margin."""
+        try:
+            return self.planner.check_point(self.position, 'start'), 'ok'
+        except PlanningError as exc:
+            if 'outside' in str(exc) or self.planner.grid is None:
+                raise
+            moved = self.planner.nearest_free(self.position)
+            self._warn(f'{exc}: planning from the nearest free cell {np.round(moved, 2)}')
+            return moved, 'start_moved'
+
+    def _plan(self, goal: np.ndarray) -> None:
+        try:
+            start, status = self._start()
+            result = self.planner.plan(start, goal)
+        except PlanningError as exc:
+            self.goal = self.result = None
+            self._publish_path(np.zeros((0, 3)))
+            self._report('plan', 'rejected', str(exc))
+            return
+        self.goal = goal
+        self._publish(result, 'plan', status)
+
+    def _replan(self) -> None:
+        event = 'repair' if self.config.algorithm == 'dstar_lite' and \
+            self.planner.grid is not None else 'replan'
+        try:
+            start, status = self._start()
+            result = self.planner.replan(start)
+        except PlanningError as exc:
+            self._publish_path(np.zeros((0, 3)))
+            self._report(event, 'rejected', str(exc))
+            return
+        self._publish(result, event, status)
+
+    def _publish(self, result: PlanResult, event: str, status: str) -> None:
+        self.result = result
+        if not result.found:
+            self.path_cells = None
+            self._publish_path(np.zeros((0, 3)))
+            self._report(event, 'no_path', result.reason or 'no path', result)
+            return
+        grid = self.planner.grid
+        self.path_cells = (np.array([grid.world_to_cell(p) for p in result.path])
+                           if grid is not None else None)
+        self._publish_path(result.waypoints)
+        self._report(event, status, '', result)
+
+    def _touches_path(self, points: np.ndarray, changed: np.ndarray) -> bool:
+        """Whether new obstacles touch the rest of the current path (see the docstring)."""
+        rest = self._remaining(self.result.path)
+        if self.path_cells is not None:
+            if not len(changed):
+                return False
+            cells = self.path_cells[len(self.result.path) - len(rest):]
+            gap = np.abs(changed[:, None, :] - cells[None, :, :]).max(axis=2)
+            return bool((gap <= 1).any())
+        # roadmaps: any new point closer to the rest of the path than the margin
+        return bool((_distance_to_polyline(points, rest)
+                     < self.config.grid.margin_m + self.config.grid.resolution_m).any())
+
+    def _remaining(self, path: np.ndarray) -> np.ndarray:
+        """The path from its point nearest to the vehicle on."""
+        if self.position is None or len(path) < 2:
+            return path
+        nearest = int(np.argmin(np.linalg.norm(path - self.position, axis=1)))
+        return path[nearest:]
+
+    # -- outputs --------------------------------------------------------------------------------
+    def _publish_path(self, waypoints: np.ndarray) -> None:
+        self.pub_plan.publish(path_msg(self.t_ns, waypoints))
+
+    def _report(self, event: str, status: str, reason: str,
+                result: PlanResult | None = None) -> None:
+        values = {'algorithm': self.config.algorithm, 'mode': self.config.mode,
+                  'event': event, 'status': status, 'replans': self.replans}
+        if result is not None:
+            values.update({
+                'expansions': result.expansions, 'allocations': result.allocations,
+                'time_ms': round(result.total_time_s * 1e3, 3),
+                'cost': round(result.cost_m, 3) if math.isfinite(result.cost_m) else 'inf',
+                'length_m': round(result.length_m, 3), 'waypoints': len(result.waypoints),
+                'changed_cells': result.changed_cells})
+        message = reason or f'{event}: {values.get("waypoints", 0)} waypoints, ' \
+                            f'{values.get("length_m", 0)} m in {values.get("time_ms", 0)} ms'
+        array = DiagnosticArray()
+        array.header.stamp = time_msg(self.t_ns)
+        array.status.append(DiagnosticStatus(
+            level=LEVELS[status], name='planner', message=message, hardware_id='',
+            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()]))
+        self.pub_stats.publish(array)
+        log = self.get_logger()
+        text = f'{event} ({status}): {message}'
+        if status == 'ok':
+            log.info(text)
+        elif status == 'start_moved':
+            log.warn(text)
+        else:
+            log.error(text)
+
+
+def _distance_to_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
+    """Horizontal distance of each point to a polyline (N, 3) [m]."""
+    if len(polyline) < 2:
+        return np.linalg.norm(points[:, :2] - polyline[:1, :2], axis=1)
+    a, b = polyline[:-1, None, :2], polyline[1:, None, :2]
+    p = points[None, :, :2]
+    ab = b - a
+    t = np.clip(((p - a) * ab).sum(axis=2) / np.maximum((ab * ab).sum(axis=2), 1e-12), 0, 1)
+    return np.linalg.norm(a + t[..., None] * ab - p, axis=2).min(axis=0)
+
+
+NODE_CLASS = PlannerNode
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``quad_planner``."""
+    return run_node(PlannerNode, __doc__.splitlines()[0], argv, prog='quad_planner')
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
