@@ -11,7 +11,9 @@ Setpoints (``setpoint``, trajectory_msgs/MultiDOFJointTrajectory, see
 lockstep) the command for time t waits for the setpoint stamped t, so the result does not
 depend on which message arrives first; a setpoint stamped later also releases it. Without it
 the latest setpoint is used. An idle setpoint (no points) or none yet: every rotor at its idle
-thrust and the integrators reset. Bad input is logged (throttled) and held: a setpoint with
+thrust and the integrators reset. Until the first odometry arrives (an estimator still
+initializing), ``idle_until_odom`` answers every ``/clock`` with idle thrusts, so a lockstep
+simulator is not stalled by it. Bad input is logged (throttled) and held: a setpoint with
 NaN keeps the last valid setpoint, odometry with NaN or a failing cascade repeats the last
 command for that time.
 """
@@ -23,6 +25,7 @@ import numpy as np
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -53,6 +56,9 @@ class ControllerNode(Node):
         super().__init__(**kwargs)
         self.sync = self.declare_parameter('sync_setpoint', True, ParameterDescriptor(
             description='wait for the setpoint stamped with the odometry\'s time')).value
+        idle_until_odom = self.declare_parameter('idle_until_odom', True, ParameterDescriptor(
+            description='answer /clock with idle commands until the first odometry (an '
+                        'estimator warming up must not stall a lockstep simulator)')).value
         self.vehicle = declare_dataclass(self, 'vehicle', VehicleParams)
         self.cascade = Cascade(self.vehicle, declare_dataclass(self, 'cascade', CascadeConfig))
         self.idle = np.full(4, self.vehicle.thrust_min_n)
@@ -65,6 +71,9 @@ class ControllerNode(Node):
         self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR_QOS)
         self.create_subscription(MultiDOFJointTrajectory, 'setpoint', self._on_setpoint,
                                  SENSOR_QOS)
+        self.odom_seen = False
+        if idle_until_odom:
+            self.create_subscription(Clock, '/clock', self._on_clock, SENSOR_QOS)
         self.commands = 0
         self.get_logger().info(f'cascade at every odometry message, '
                                f'{"synchronized with" if self.sync else "latest"} setpoint')
@@ -82,7 +91,12 @@ class ControllerNode(Node):
         if self.pending and self.setpoint_ns >= self.pending[0]:
             self._command(*self.pending)
 
+    def _on_clock(self, msg: Clock) -> None:
+        if not self.odom_seen:  # no estimate yet: motors idle for this time
+            self._publish(time_ns(msg.clock), self.idle)
+
     def _on_odom(self, msg: Odometry) -> None:
+        self.odom_seen = True
         t_ns = time_ns(msg.header.stamp)
         state = odometry_arrays(msg)
         if not all_finite(state['p_W'], state['q_WB'], state['v_W'], state['omega_B']):
