@@ -19,6 +19,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'quad_ekf = quad_estimation.ekf_node:main',
         ],
     },
 )

@@ -1,0 +1,191 @@
+"""EKF node: IMU, GPS and magnetometer in, the state estimate as nav_msgs/Odometry out.
+
+Inputs: ``imu/data`` (sensor_msgs/Imu: specific force and rates in ``base_link``), ``gps/fix``
+(sensor_msgs/NavSatFix), ``gps/vel`` (geometry_msgs/TwistWithCovarianceStamped, ENU),
+``magnetic_field`` (sensor_msgs/MagneticField). They drive ``quad_estimation.ekf.Ekf`` with
+their own stamps. Output after every IMU sample, stamped with it, once the filter is
+initialized: ``odom`` (nav_msgs/Odometry, ``map`` -> ``base_link``, twist in ``base_link``, the
+filter's covariance; orientation covariance about map's fixed axes). On every GPS fix:
+``ekf/diagnostics`` (diagnostic_msgs/DiagnosticArray, status ``ekf``: innovations' NIS, gating
+decisions and reasons per sensor, resets, the ``degraded`` flag after 5 s without GPS; level
+WARN while degraded or not initialized).
+
+Ordering (``sync_clock``, the default): messages are buffered and, when ``/clock`` reaches
+their stamps, applied in stamp order (IMU before the other sensors of the same stamp), so the
+result does not depend on which topic's message arrived first: a lockstep run is repeatable.
+A message that arrives after the clock passed its stamp is applied at once. Without
+``sync_clock`` messages are applied as they arrive. The map origin comes from ``world_file``'s first
+line (the sim's world). Bad input (NaN, covariance -1 for unknown, stamps going backwards, a
+fix with status NO_FIX) is rejected or handled by the core and logged, throttled; it never
+produces a NaN estimate.
+"""
+from __future__ import annotations
+
+import heapq
+import itertools
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TwistWithCovarianceStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, MagneticField, NavSatFix, NavSatStatus
+
+from quad_common.geodesy import LocalFrame
+from quad_common.ros.conversions import odometry_msg, time_msg, time_ns
+from quad_common.ros.node_main import run_node
+from quad_common.ros.params import declare_dataclass
+from quad_common.ros.qos import SENSOR_QOS
+from quad_common.vehicle import VehicleParams
+from quad_common.world_io import load_world
+from quad_estimation.config import EkfConfig
+
+WARN_PERIOD_S = 1.0
+#: Order of sensors with the same stamp: the IMU first (it moves the filter to that time).
+_ORDER = {'imu': 0, 'gps': 1, 'gps_vel': 2, 'mag': 3}
+
+
+def _covariance(values: Any) -> Any:
+    """A message's 3x3 covariance, or None when it says unknown (-1 first, or all zero)."""
+    cov = np.asarray(values, dtype=float).reshape(3, 3)
+    if cov[0, 0] == -1.0 or not cov.any():
+        return None
+    return cov
+
+
+class EkfNode(Node):
+    """See the module docstring."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        kwargs.setdefault('node_name', 'ekf')
+        super().__init__(**kwargs)
+        from quad_estimation.ekf import Ekf
+
+        world_file = self.declare_parameter('world_file', '', ParameterDescriptor(
+            description='the map whose origin (lat0, lon0) is the map frame\'s (default '
+                        'default_city)')).value
+        self.sync = self.declare_parameter('sync_clock', True, ParameterDescriptor(
+            description='apply messages in stamp order when /clock reaches them')).value
+        world = load_world(world_file or None)
+        self.ekf = Ekf(declare_dataclass(self, 'ekf', EkfConfig),
+                       LocalFrame(world.lat0_deg, world.lon0_deg),
+                       declare_dataclass(self, 'vehicle', VehicleParams))
+        self.queue: list[tuple[int, int, int, str, Any]] = []
+        self.clock_ns = -1
+        self.count = itertools.count()
+        self.pub_odom = self.create_publisher(Odometry, 'odom', SENSOR_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, 'ekf/diagnostics', SENSOR_QOS)
+        for topic, cls, kind in (('imu/data', Imu, 'imu'), ('gps/fix', NavSatFix, 'gps'),
+                                 ('gps/vel', TwistWithCovarianceStamped, 'gps_vel'),
+                                 ('magnetic_field', MagneticField, 'mag')):
+            self.create_subscription(cls, topic, lambda m, k=kind: self._on_message(k, m),
+                                     SENSOR_QOS)
+        if self.sync:
+            self.create_subscription(Clock, '/clock', self._on_clock, SENSOR_QOS)
+        self.published = 0
+        self.last_gps: Any = None
+        self.get_logger().info(f'{self.ekf.dim} error states, map origin '
+                               f'{world.lat0_deg:.6f}, {world.lon0_deg:.6f}, '
+                               f'{"clock-ordered" if self.sync else "as received"}')
+
+    # -- inputs ---------------------------------------------------------------------------------
+    def _warn(self, text: str) -> None:
+        self.get_logger().warn(text, throttle_duration_sec=WARN_PERIOD_S)
+
+    def _on_message(self, kind: str, msg: Any) -> None:
+        t_ns = time_ns(msg.header.stamp)
+        heapq.heappush(self.queue, (t_ns, _ORDER[kind], next(self.count), kind, msg))
+        if not self.sync or t_ns <= self.clock_ns:  # a late message: no reason to wait
+            self._release(self.clock_ns if self.sync else t_ns)
+
+    def _on_clock(self, msg: Clock) -> None:
+        self.clock_ns = max(self.clock_ns, time_ns(msg.clock))
+        self._release(self.clock_ns)
+
+    def _release(self, now: int) -> None:
+        while self.queue and self.queue[0][0] <= now:
+            t_ns, _, _, kind, message = heapq.heappop(self.queue)
+            self._apply(kind, t_ns, message)
+
+    def _apply(self, kind: str, t_ns: int, msg: Any) -> None:
+        ekf = self.ekf
+        if kind == 'imu':
+            a, w = msg.linear_acceleration, msg.angular_velocity
+            applied = ekf.stats['imu'].accepted
+            reason = ekf.predict_imu(t_ns, [a.x, a.y, a.z], [w.x, w.y, w.z])
+            applied = ekf.stats['imu'].accepted > applied
+            if reason:
+                self._warn(f'IMU sample at {t_ns / 1e9:.3f} s: {reason}')
+            if ekf.initialized and applied:
+                self._publish_odom()
+        elif kind == 'gps':
+            status = NavSatStatus.STATUS_NO_FIX if msg.status.status < 0 else 0
+            cov = (None if msg.position_covariance_type == NavSatFix.COVARIANCE_TYPE_UNKNOWN
+                   else _covariance(msg.position_covariance))
+            result = ekf.update_gps(t_ns, msg.latitude, msg.longitude, msg.altitude,
+                                    position_covariance=cov, status=status)
+            if not result.position.accepted:
+                self._warn(f'GPS fix at {t_ns / 1e9:.3f} s: {result.reason}')
+            self.last_gps = result
+            self._publish_diagnostics(t_ns)
+        elif kind == 'gps_vel':
+            v = msg.twist.twist.linear
+            cov = np.asarray(msg.twist.covariance, dtype=float).reshape(6, 6)[:3, :3]
+            result = ekf.update_gps_velocity(t_ns, [v.x, v.y, v.z],
+                                             None if cov[0, 0] == -1 or not cov.any() else cov)
+            if not result.accepted and ekf.initialized:
+                self._warn(f'GPS velocity at {t_ns / 1e9:.3f} s: {result.reason}')
+        else:
+            f = msg.magnetic_field
+            result = ekf.update_mag(t_ns, [f.x, f.y, f.z],
+                                    _covariance(msg.magnetic_field_covariance))
+            if not result.accepted and ekf.initialized:
+                self._warn(f'magnetometer at {t_ns / 1e9:.3f} s: {result.reason}')
+
+    # -- outputs --------------------------------------------------------------------------------
+    def _publish_odom(self) -> None:
+        state = self.ekf.state
+        pose_cov, twist_cov = self.ekf.odometry_covariances()
+        self.pub_odom.publish(odometry_msg(state.t_ns, state.p_W, state.q_WB, state.v_W,
+                                           state.omega_B, pose_cov, twist_cov))
+        self.published += 1
+
+    def _publish_diagnostics(self, t_ns: int) -> None:
+        ekf = self.ekf
+        diag = ekf.diagnostics
+        values = {'initialized': diag['initialized'], 'degraded': diag['degraded'],
+                  'gps_drift_alarm': diag['gps_drift_alarm']}
+        for sensor in ('gps_position', 'gps_velocity', 'magnetometer', 'drag', 'imu'):
+            stats = diag[sensor]
+            for key in ('accepted', 'rejected', 'last_nis', 'resets'):
+                values[f'{sensor}.{key}'] = stats[key]
+            values[f'{sensor}.last_reason'] = stats['last_reason']
+        if self.last_gps is not None:
+            values['gps.accepted'] = self.last_gps.position.accepted
+            values['gps.nis'] = self.last_gps.position.nis
+            values['gps.reason'] = self.last_gps.reason
+        level = DiagnosticStatus.WARN if diag['degraded'] or not diag['initialized'] \
+            else DiagnosticStatus.OK
+        message = ('not initialized' if not diag['initialized'] else
+                   'degraded: no GPS' if diag['degraded'] else 'ok')
+        array = DiagnosticArray()
+        array.header.stamp = time_msg(t_ns)
+        array.status.append(DiagnosticStatus(
+            level=level, name='ekf', message=message, hardware_id='',
+            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()]))
+        self.pub_diag.publish(array)
+
+
+NODE_CLASS = EkfNode
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``quad_ekf``."""
+    return run_node(EkfNode, __doc__.splitlines()[0], argv, prog='quad_ekf')
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
