@@ -6,10 +6,18 @@ the thrusts are split into a common part (the collective) and the differential p
 torques, and saturation gives way in this order:
 
 1. the collective moves (the vehicle climbs or sinks less than asked) so the differential part
-   fits, but by at most ``max_shift_n`` per rotor from the asked value: the collective keeps
-   its authority too (an unbounded shift turns a hard roll from hover into a climb at 2 g);
-2. if that is not enough, the yaw torque shrinks;
+   of roll and pitch fits, but up by at most ``max_shift_n`` per rotor from the asked value
+   and down by at most ``max_drop_n`` (default: the same): the collective keeps its authority
+   too (an unbounded rise turns a hard roll from hover into a climb at 2 g), while giving way
+   downwards only costs height (PX4's allocation without air mode reduces the thrust freely
+   for the same reason);
+2. yaw then fits in what is left, with the mean free to go down (within ``max_drop_n``) but
+   not up beyond what roll and pitch needed (no climb for a heading change, as in PX4), and
+   its torque shrinks if it does not fit;
 3. only then roll and pitch are scaled down together (their ratio, so the tilt direction, kept).
+
+``largest_torque`` tells how much torque about an axis those rules leave room for, which is
+what a controller may plan to brake with.
 """
 from __future__ import annotations
 
@@ -23,45 +31,78 @@ from quad_common.vehicle import VehicleParams, thrusts_from_wrench
 BISECTION_STEPS = 40
 
 
+def _mean_band(params: VehicleParams, collective_n: float, max_shift_n: float,
+               max_drop_n: float | None, caller: str) -> tuple[float, float, float]:
+    """The asked mean rotor thrust and the band the mean may move in [N]."""
+    drop = max_shift_n if max_drop_n is None else max_drop_n
+    for name, value in (('max_shift_n', max_shift_n), ('max_drop_n', drop)):
+        if not value >= 0:
+            raise ValueError(f'{caller}: {name} must be >= 0, got {value}')
+    lo, hi = params.thrust_min_n, params.thrust_max_n
+    asked = min(max(collective_n / 4.0, lo), hi)
+    return asked, max(lo, asked - drop), min(hi, asked + max_shift_n)
+
+
 def allocate(params: VehicleParams, collective_n: float, torques_nm: np.ndarray,
-             max_shift_n: float = math.inf) -> np.ndarray:
+             max_shift_n: float = math.inf, max_drop_n: float | None = None) -> np.ndarray:
     """Four thrusts [N] within the rotors' range for a collective [N] and torques [N m; FLU];
     see the module docstring for what gives way when they cannot all be met. ``max_shift_n``:
-    how far the mean rotor thrust may move from ``collective_n / 4`` to make room [N]."""
-    if not max_shift_n >= 0:
-        raise ValueError(f'allocate: max_shift_n must be >= 0, got {max_shift_n}')
+    how far the mean rotor thrust may rise above ``collective_n / 4`` to make room [N];
+    ``max_drop_n``: how far it may fall below (None: ``max_shift_n``)."""
+    asked, *band = _mean_band(params, collective_n, max_shift_n, max_drop_n, 'allocate')
     lo, hi = params.thrust_min_n, params.thrust_max_n
     torques = np.asarray(torques_nm, dtype=float).reshape(3)
     roll_pitch = thrusts_from_wrench(params, 0.0, [torques[0], torques[1], 0.0])
     yaw = thrusts_from_wrench(params, 0.0, [0.0, 0.0, torques[2]])
-    asked = min(max(collective_n / 4.0, lo), hi)
-    band = (max(lo, asked - max_shift_n), min(hi, asked + max_shift_n))
 
-    def means(delta: np.ndarray) -> tuple[float, float]:
-        """The mean thrusts that fit ``delta`` in the rotors' range and the allowed band."""
+    def means(delta: np.ndarray, band: tuple[float, float]) -> tuple[float, float]:
+        """The mean thrusts that fit ``delta`` in the rotors' range and ``band``."""
         return max(lo - delta.min(), band[0]), min(hi - delta.max(), band[1])
 
-    def fits(delta: np.ndarray) -> bool:
-        low, high = means(delta)
+    def fits(delta: np.ndarray, band: tuple[float, float]) -> bool:
+        low, high = means(delta, band)
         return low <= high + 1e-12
 
-    def largest_scale(fixed: np.ndarray, part: np.ndarray) -> float:
+    def largest_scale(fixed: np.ndarray, part: np.ndarray, band: tuple[float, float]) -> float:
         """The largest k in [0, 1] with ``fixed + k * part`` fitting."""
-        if fits(fixed + part):
+        if fits(fixed + part, band):
             return 1.0
         low, high = 0.0, 1.0
         for _ in range(BISECTION_STEPS):
             mid = 0.5 * (low + high)
-            low, high = (mid, high) if fits(fixed + mid * part) else (low, mid)
+            low, high = (mid, high) if fits(fixed + mid * part, band) else (low, mid)
         return low
 
-    if not fits(roll_pitch + yaw):
-        if fits(roll_pitch):
-            yaw *= largest_scale(roll_pitch, yaw)
-        else:
-            yaw[:] = 0.0
-            roll_pitch *= largest_scale(np.zeros(4), roll_pitch)
+    if not fits(roll_pitch, band):
+        yaw[:] = 0.0
+        roll_pitch *= largest_scale(np.zeros(4), roll_pitch, band)
+    # yaw may lower the mean but not raise it beyond what roll and pitch needed
+    low, high = means(roll_pitch, band)
+    yaw_band = (band[0], max(asked, min(max(asked, low), high)))
+    if not fits(roll_pitch + yaw, yaw_band):
+        yaw *= largest_scale(roll_pitch, yaw, yaw_band)
     delta = roll_pitch + yaw
-    low, high = means(delta)
+    low, high = means(delta, yaw_band)
     mean = min(max(asked, low), max(low, high))
     return np.clip(mean + delta, lo, hi)  # the clip only removes rounding
+
+
+def largest_torque(params: VehicleParams, collective_n: float, axis: np.ndarray,
+                   max_shift_n: float = math.inf, max_drop_n: float | None = None) -> float:
+    """The largest torque [N m] about the unit ``axis`` (FLU) that ``allocate`` delivers in
+    full with this collective [N] and these shift limits (as ``allocate``'s), yaw aside."""
+    _, low, high = _mean_band(params, collective_n, max_shift_n, max_drop_n,
+                              'largest_torque')
+    lo, hi = params.thrust_min_n, params.thrust_max_n
+    delta = thrusts_from_wrench(params, 0.0, np.asarray(axis, dtype=float).reshape(3))
+    d_max, d_min = float(delta.max()), float(delta.min())
+    if d_max - d_min <= 0.0:
+        raise ValueError(f'largest_torque: axis {np.asarray(axis).tolist()} is not a torque')
+    # k delta must fit around some mean in [low, high]: lo <= mean + k d_min, mean + k d_max
+    # <= hi, so k (d_max - d_min) <= hi - lo, k d_max <= hi - low and -k d_min <= high - lo
+    limits = [(hi - lo) / (d_max - d_min)]
+    if d_max > 0.0:
+        limits.append((hi - low) / d_max)
+    if d_min < 0.0:
+        limits.append((high - lo) / -d_min)
+    return max(0.0, min(limits))

@@ -14,8 +14,8 @@ Ordering (``sync_clock``, the default): messages are buffered and, when ``/clock
 their stamps, applied in stamp order (IMU before the other sensors of the same stamp), so the
 result does not depend on which topic's message arrived first: a lockstep run is repeatable.
 A message that arrives after the clock passed its stamp is applied at once. Without
-``sync_clock`` messages are applied as they arrive. The map origin comes from ``world_file``'s first
-line (the sim's world). Bad input (NaN, covariance -1 for unknown, stamps going backwards, a
+``sync_clock`` messages are applied as they arrive. The map origin comes from ``world_file``'s
+first line (the sim's world). Bad input (NaN, covariance -1 for unknown, stamps going backwards, a
 fix with status NO_FIX) is rejected or handled by the core and logged, throttled; it never
 produces a NaN estimate.
 """
