@@ -1,5 +1,6 @@
 """``quad bench``: the planning benchmarks (``replan``: the thesis' Fig. VIII.12 and IV.4;
-``planners``: the speed and memory targets), as JSON and PNG plots."""
+``planners``: the speed and memory targets), the simulator's (``sim``) and the EKF's step times
+(``ekf``), as JSON and PNG plots."""
 from __future__ import annotations
 
 import argparse
@@ -188,9 +189,25 @@ def cmd_sim(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_ekf(args: argparse.Namespace) -> int:
+    """``quad bench ekf``: the EKF's prediction and update times (issue 6: <= 100 us per IMU
+    prediction step)."""
+    from quad_bringup.errors import EXIT_OK
+    from quad_estimation.benchmarks import ekf_benchmarks
+
+    progress = Progress(args.json)
+    if not args.seconds > 0:
+        raise usage_error(f'--seconds must be > 0, got {args.seconds}')
+    progress(f'EKF: {args.seconds:g} s of hover, IMU 500 Hz, magnetometer 100 Hz, GPS 10 Hz')
+    report = ekf_benchmarks(args.seconds)
+    print(dumps_json(report, indent=None if args.json else 2))
+    return EXIT_OK
+
+
 def register(subparsers: Any) -> None:
     """Add ``quad bench`` to the parser."""
-    bench = subparsers.add_parser('bench', help='planning benchmarks (JSON and plots)',
+    bench = subparsers.add_parser('bench', help='benchmarks of the planners, the simulator '
+                                  'and the EKF (JSON and plots)',
                                   description='Benchmarks that print JSON with --json.')
     verbs = bench.add_subparsers(dest='bench_command', metavar='VERB', required=True)
 
@@ -232,3 +249,15 @@ def register(subparsers: Any) -> None:
                      help='simulated seconds of the dynamics run (default 20)')
     sim.add_argument('--json', action='store_true', help='print one JSON document')
     sim.set_defaults(handler=cmd_sim)
+
+    ekf = verbs.add_parser('ekf', help='speed of the EKF: IMU prediction, GPS and magnetometer '
+                                       'updates',
+                           description='Times every call of the EKF on a simulated hover with '
+                                       'FCND sensor noise at the simulator\'s rates (IMU 500 Hz, '
+                                       'magnetometer 100 Hz, GPS 10 Hz): median, p95 and mean '
+                                       'per step [us] against the 100 us target per IMU '
+                                       'prediction.')
+    ekf.add_argument('--seconds', type=float, default=10.0, metavar='S',
+                     help='simulated seconds (default 10: 5,000 IMU steps)')
+    ekf.add_argument('--json', action='store_true', help='print one JSON document')
+    ekf.set_defaults(handler=cmd_ekf)

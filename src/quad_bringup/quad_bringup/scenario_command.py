@@ -1,5 +1,6 @@
-"""``quad scenario``: the control scenarios (FCND 1-5 and ours), graded, as text or JSON, and
-recorded to bags on request."""
+"""``quad scenario``: the control scenarios (FCND 1-5 and ours) and the estimator's (issue 6:
+``ekf-hover``, ``ekf-circle``, ``gps-outage``, ``gps-glitch``, ``accel-bias``), graded, as text
+or JSON, and recorded to bags on request."""
 from __future__ import annotations
 
 import argparse
@@ -11,32 +12,56 @@ from quad_bringup.arguments import Progress, dumps_json, usage_error
 
 def register(sub: Any) -> None:
     """Add ``quad scenario`` to the ``quad`` parser."""
+    from quad_bringup.ekf_scenarios import EKF_SCENARIO_NAMES
     from quad_bringup.scenarios import SCENARIO_NAMES
 
     parser = sub.add_parser(
-        'scenario', help='fly a control scenario (FCND 1-5, masses, wind, figure8) and grade it',
+        'scenario', help='fly a control scenario (FCND 1-5, masses, wind, figure8) or an '
+                         'estimator scenario (ekf-hover, ekf-circle, gps-outage, gps-glitch, '
+                         'accel-bias) and grade it',
         description='Fly a control scenario headless and deterministically (the simulator\'s '
                     'dynamics and the cascade at 500 Hz, FCND\'s motor noise and sensor noise '
                     'on) and grade it as FCND does; a metric must also stay within its bar '
-                    'until the end of the run. Exit 0 when every metric passes, 3 otherwise.')
-    parser.add_argument('name', choices=[*SCENARIO_NAMES, 'all'],
-                        help='the scenario, or all of them')
+                    'until the end of the run. The estimator scenarios (ekf-*, gps-*, '
+                    'accel-bias) fly a path on the true state and feed the EKF the '
+                    'simulator\'s sensor models (FCND noise) with the seed\'s noise; each run is '
+                    'graded against issue 6\'s bars (attitude, yaw, position, NEES and NIS '
+                    'bands, glitch rejection, outage drift and containment, bias estimate). '
+                    '"all" runs the control scenarios only. Exit 0 when every metric of every '
+                    'run passes, 3 otherwise.')
+    parser.add_argument('name', choices=[*SCENARIO_NAMES, *EKF_SCENARIO_NAMES, 'all'],
+                        help='the scenario, or all the control scenarios')
     parser.add_argument('--seed', type=int, default=0, help='noise seed (default 0)')
     parser.add_argument('--seeds', type=int, default=1, metavar='N',
                         help='fly seeds SEED .. SEED+N-1 (default 1)')
-    parser.add_argument('--no-noise', action='store_true', help='fly noise-free')
+    parser.add_argument('--no-noise', action='store_true',
+                        help='fly noise-free (estimator scenarios: noise-free sensors, the '
+                             'filter unchanged; its consistency bars are then not graded)')
     parser.add_argument('--config', metavar='YAML',
-                        help='control parameter file (default config/control.yaml)')
+                        help='control parameter file (default config/control.yaml); for the '
+                             'estimator scenarios the EKF\'s (default config/ekf.yaml)')
     parser.add_argument('--record', metavar='DIR',
-                        help='record ground truth, setpoints and motor commands to a bag (one '
-                             'run), or one bag per run inside DIR')
+                        help='record ground truth, setpoints and motor commands (estimator '
+                             'scenarios: the sensor messages fed to the EKF, its /odom, the '
+                             'ground truth and /clock) to a bag (one run), or one bag per run '
+                             'inside DIR')
     parser.add_argument('--json', action='store_true', help='print one JSON document')
     parser.set_defaults(handler=cmd_scenario)
 
 
+def _check_record(record: Path | None) -> None:
+    from quad_bringup.bag.writer import check_new_bag_dir
+
+    if record is not None:
+        try:
+            check_new_bag_dir(record)
+        except (OSError, ValueError) as exc:
+            raise usage_error(f'--record: {exc}') from exc
+
+
 def cmd_scenario(args: argparse.Namespace) -> int:
     """Run, grade, print; exit 3 when a metric fails."""
-    from quad_bringup.bag.writer import check_new_bag_dir
+    from quad_bringup.ekf_scenarios import EKF_SCENARIOS
     from quad_bringup.errors import EXIT_FAILED, EXIT_OK
     from quad_bringup.scenario_conversions import write_scenario_bag
     from quad_bringup.scenarios import NoiseConfig, build_scenarios, run_scenario
@@ -44,6 +69,8 @@ def cmd_scenario(args: argparse.Namespace) -> int:
 
     if args.seeds < 1:
         raise usage_error(f'--seeds must be >= 1, got {args.seeds}')
+    if args.name in EKF_SCENARIOS:
+        return cmd_ekf_scenario(args)
     try:
         control = load_control_config(args.config)
     except (OSError, ValueError) as exc:
@@ -53,11 +80,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     seeds = list(range(args.seed, args.seed + args.seeds))
     runs = [(name, seed) for name in names for seed in seeds]
     record = Path(args.record) if args.record else None
-    if record is not None:
-        try:
-            check_new_bag_dir(record)
-        except (OSError, ValueError) as exc:
-            raise usage_error(f'--record: {exc}') from exc
+    _check_record(record)
     progress = Progress(args.json)
     noise = None if args.no_noise else NoiseConfig()
     results = []
@@ -124,3 +147,60 @@ def print_report(report: dict[str, Any], results: list[Any], record: Path | None
                   f'margin {m["worst_margin"]:+.4f} {m["unit"]}, {when}')
     if record is not None:
         print(f'bag{"s" if len(results) > 1 else ""}: {record}')
+
+
+def cmd_ekf_scenario(args: argparse.Namespace) -> int:
+    """An estimator scenario: run every seed, grade, print; exit 3 when a run fails."""
+    from quad_bringup.ekf_scenario_conversions import write_ekf_scenario_bag
+    from quad_bringup.ekf_scenarios import EKF_SCENARIOS, run_ekf_scenario
+    from quad_bringup.ekf_scenarios import summarize as summarize_ekf
+    from quad_bringup.errors import EXIT_FAILED, EXIT_OK
+    from quad_estimation.config import load_ekf_config
+
+    try:
+        config = load_ekf_config(args.config)
+    except (OSError, ValueError) as exc:
+        raise usage_error(f'--config: {exc}') from exc
+    scenario = EKF_SCENARIOS[args.name]
+    seeds = list(range(args.seed, args.seed + args.seeds))
+    record = Path(args.record) if args.record else None
+    _check_record(record)
+    progress = Progress(args.json)
+    results = []
+    for i, seed in enumerate(seeds):
+        progress(f'{scenario.name} seed {seed} ({i + 1}/{len(seeds)})')
+        result = run_ekf_scenario(scenario, seed, noise=not args.no_noise, config=config,
+                                  keep_trace=record is not None)
+        if record is not None:
+            bag = record if len(seeds) == 1 else record / f'{scenario.name}-seed{seed}'
+            progress(f'writing {bag}')
+            write_ekf_scenario_bag(bag, result)
+            result.run.trace = result.run.samples = None  # written: free them
+        results.append(result)
+    report = summarize_ekf(results)
+    if args.json:
+        print(dumps_json(report, indent=2))
+    else:
+        print_ekf_report(report, record, len(results))
+    return EXIT_OK if report['passed'] else EXIT_FAILED
+
+
+def print_ekf_report(report: dict[str, Any], record: Path | None, runs: int) -> None:
+    """The human-readable table of an estimator scenario."""
+    print('worst margin: how far inside its bar a metric is in the worst run (negative: '
+          'outside)')
+    for entry in report['scenarios']:
+        ok = sum(run['passed'] for run in entry['runs'])
+        print(f'{entry["scenario"]}: {"PASS" if entry["passed"] else "FAIL"} '
+              f'({ok}/{len(entry["runs"])} runs) - {entry["description"]}')
+        for m in entry['metrics']:
+            threshold = m['threshold']
+            bar = (f'in [{threshold[0]:.4g}, {threshold[1]:.4g}]' if m['comparison'] == 'within'
+                   else f'{m["comparison"]} {threshold:g}')
+            value, margin = m['worst_value'], m['worst_margin']
+            worst = 'n/a' if value is None else f'{value:.4g}'
+            unit = f' {m["unit"]}' if m['unit'] else ''
+            print(f'  {m["name"]:<32} {bar}{unit}: {m["ok_runs"]}/{m["runs"]} ok, worst '
+                  f'{worst}{unit} (margin {"n/a" if margin is None else f"{margin:+.4g}"})')
+    if record is not None:
+        print(f'bag{"s" if runs > 1 else ""}: {record}')
