@@ -32,12 +32,13 @@ The loops, outside in:
   left about that axis (``quad_control.mixer.largest_torque``) can still stop it. FCND's
   linear roll-pitch law asks for more than the rotors give after a 30 rad/s spin and
   overshoots; this one brakes in time.
-- Yaw: ``kp_yaw`` times the heading error, the short way round, and for large errors the
-  rate from which ``yaw_brake_ratio`` of the rotors' yaw torque stops the turn (the yaw
-  torque is small, 0.07 N m around hover: a linear law overshoots a half turn).
+- Yaw: ``kp_yaw`` times the heading error, the short way round; within
+  ``YAW_HYSTERESIS_RAD`` of a half turn, the way the vehicle already turns (the wrapped
+  error's sign flips at every crossing of the half turn, and following it dithers).
 - Body rates: ``kp_pqr`` times the rate error, in moments (``I kp_pqr``). The measured rates
   are predicted ``gyro_lag_s`` ahead with the angular acceleration of the modelled rotor
-  thrusts (the gyro's filter delays them; without this the loop brakes too late).
+  thrusts: FCND's gyro filter delays them by about 4 ms, which while braking at the rotors'
+  400 rad/s^2 is 1.6 rad/s, and the loop would brake too late.
 - Mixer: ``quad_control.mixer.allocate``; when the rotors saturate, the collective gives way
   (up by at most ``max_collective_shift_n`` per rotor, down freely), then yaw, then roll and
   pitch together, so a vehicle that climbs as hard as it can still keeps its horizontal
@@ -111,9 +112,6 @@ class CascadeConfig:
     tilt_brake_ratio: float = 0.35
     """Share of the rotors' remaining torque the tilt loop plans to stop a rotation with
     [1]."""
-    yaw_brake_ratio: float = 0.5
-    """Share of the rotors' yaw torque (at the asked collective) the yaw loop plans to stop a
-    turn with [1]."""
     accel_filter_s: float = 0.01
     """Time constant of the low-pass filter on the horizontal acceleration command [s]."""
     motor_lag_target_s: float = 0.005
@@ -133,7 +131,7 @@ class CascadeConfig:
         if not 0 < self.max_tilt_rad < math.pi / 2:
             raise ValueError(f'cascade: max_tilt_rad must be in (0, pi/2), got '
                              f'{self.max_tilt_rad}')
-        for name in ('position_brake_ratio', 'tilt_brake_ratio', 'yaw_brake_ratio'):
+        for name in ('position_brake_ratio', 'tilt_brake_ratio'):
             if not getattr(self, name) <= 1:
                 raise ValueError(f'cascade: {name} must be in [0, 1], got '
                                  f'{getattr(self, name)}')
@@ -175,6 +173,7 @@ class Cascade:
                                                integral_limit=c.integral_limit_mps2))
         self.inertia = np.array(vehicle.inertia_kgm2, dtype=float)
         self._torque_per_thrust = mixer_matrix(vehicle)[1:]
+        self._rate_gains = self.inertia * np.array(c.kp_pqr, dtype=float)  # [N m per rad/s]
         self.collective_saturated = False
         """The mixer could not give last period's collective (it gave way to attitude)."""
         self.rotor_thrusts_n: np.ndarray | None = None
@@ -225,8 +224,8 @@ class Cascade:
 
         rate_cmd = np.zeros(3)
         rate_cmd[:2] = self._tilt_rates(R, axis_W, collective)
-        rate_cmd[2] = self._yaw_rate(R, setpoint.yaw_rad, collective, float(omega_B[2]))
-        torques = self.inertia * np.array(c.kp_pqr) * (rate_cmd - self._predicted_rates(omega_B))
+        rate_cmd[2] = self._yaw_rate(R, setpoint.yaw_rad, float(omega_B[2]))
+        torques = self._rate_gains * (rate_cmd - self._predicted_rates(omega_B))
         thrusts = allocate(self.vehicle, collective, torques, c.max_collective_shift_n,
                            math.inf)
         self.collective_saturated = wanted != collective or \
@@ -299,19 +298,14 @@ class Cascade:
                                    c.max_collective_shift_n, math.inf) / inertia
         return unit * sqrt_rate(angle, c.kp_bank, c.tilt_brake_ratio * authority)
 
-    def _yaw_rate(self, R: np.ndarray, yaw_rad: float, collective: float,
-                  turning_radps: float) -> float:
+    def _yaw_rate(self, R: np.ndarray, yaw_rad: float, turning_radps: float) -> float:
         """Body rate r [rad/s] that turns the heading to ``yaw_rad`` the short way (near a
         half turn: the way it already turns)."""
-        c = self.config
         error = float(wrap_angle(yaw_rad - math.atan2(R[1, 0], R[0, 0])))
         if abs(error) > math.pi - YAW_HYSTERESIS_RAD and abs(turning_radps) > \
                 YAW_TURNING_RADPS and error * turning_radps < 0:
             error -= math.copysign(2.0 * math.pi, error)
-        authority = largest_torque(self.vehicle, collective, [0.0, 0.0, 1.0], 0.0,
-                                   math.inf) / self.inertia[2]
-        return math.copysign(sqrt_rate(abs(error), c.kp_yaw, c.yaw_brake_ratio * authority),
-                             error)
+        return self.config.kp_yaw * error
 
     def _predicted_rates(self, omega_B: np.ndarray) -> np.ndarray:
         """The body rates now [rad/s]: the measured ones moved ``gyro_lag_s`` ahead with the

@@ -1,9 +1,9 @@
 """Rotor thrusts from a wrench within the rotors' range, keeping what matters most (ROS-free).
 
-The exact inverse mixer (``quad_common.vehicle.thrusts_from_wrench``) can ask for thrusts
-outside [thrust_min, thrust_max]. Clipping each rotor alone would change the torques, so here
-the thrusts are split into a common part (the collective) and the differential part of the
-torques, and saturation gives way in this order:
+The exact inverse mixer (``quad_common.vehicle.thrusts_from_wrench``, whose matrix is used
+here) can ask for thrusts outside [thrust_min, thrust_max]. Clipping each rotor alone would
+change the torques, so here the thrusts are split into a common part (the collective) and the
+differential part of the torques, and saturation gives way in this order:
 
 1. the collective moves (the vehicle climbs or sinks less than asked) so the differential part
    of roll and pitch fits, but up by at most ``max_shift_n`` per rotor from the asked value
@@ -21,14 +21,29 @@ what a controller may plan to brake with.
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 
-from quad_common.vehicle import VehicleParams, thrusts_from_wrench
+from quad_common.vehicle import VehicleParams, mixer_matrix
 
 #: Bisection steps on a torque scale (2^-40 of the torque: far below any rotor's resolution).
 BISECTION_STEPS = 40
+
+
+@functools.lru_cache(maxsize=16)
+def _inverse_mixer(params: VehicleParams) -> np.ndarray:
+    """Rotor thrusts per unit collective and torque (``thrusts_from_wrench``'s matrix), read
+    only; cached: the cascade asks for it several times every period."""
+    inverse = np.linalg.inv(mixer_matrix(params))
+    inverse.flags.writeable = False
+    return inverse
+
+
+def _differential(params: VehicleParams, torques_nm: np.ndarray) -> np.ndarray:
+    """The rotor thrusts' differential part [N] for torques [N m; FLU] (zero collective)."""
+    return _inverse_mixer(params)[:, 1:] @ torques_nm
 
 
 def _mean_band(params: VehicleParams, collective_n: float, max_shift_n: float,
@@ -52,8 +67,8 @@ def allocate(params: VehicleParams, collective_n: float, torques_nm: np.ndarray,
     asked, *band = _mean_band(params, collective_n, max_shift_n, max_drop_n, 'allocate')
     lo, hi = params.thrust_min_n, params.thrust_max_n
     torques = np.asarray(torques_nm, dtype=float).reshape(3)
-    roll_pitch = thrusts_from_wrench(params, 0.0, [torques[0], torques[1], 0.0])
-    yaw = thrusts_from_wrench(params, 0.0, [0.0, 0.0, torques[2]])
+    roll_pitch = _differential(params, np.array([torques[0], torques[1], 0.0]))
+    yaw = _differential(params, np.array([0.0, 0.0, torques[2]]))
 
     def means(delta: np.ndarray, band: tuple[float, float]) -> tuple[float, float]:
         """The mean thrusts that fit ``delta`` in the rotors' range and ``band``."""
@@ -90,11 +105,13 @@ def allocate(params: VehicleParams, collective_n: float, torques_nm: np.ndarray,
 def largest_torque(params: VehicleParams, collective_n: float, axis: np.ndarray,
                    max_shift_n: float = math.inf, max_drop_n: float | None = None) -> float:
     """The largest torque [N m] about the unit ``axis`` (FLU) that ``allocate`` delivers in
-    full with this collective [N] and these shift limits (as ``allocate``'s), yaw aside."""
+    full with this collective [N] and these shift limits (as ``allocate``'s), with no other
+    torque asked. For a yaw axis pass ``max_shift_n=0``: allocate never raises the mean for
+    yaw. ValueError for an axis that is no torque."""
     _, low, high = _mean_band(params, collective_n, max_shift_n, max_drop_n,
                               'largest_torque')
     lo, hi = params.thrust_min_n, params.thrust_max_n
-    delta = thrusts_from_wrench(params, 0.0, np.asarray(axis, dtype=float).reshape(3))
+    delta = _differential(params, np.asarray(axis, dtype=float).reshape(3))
     d_max, d_min = float(delta.max()), float(delta.min())
     if d_max - d_min <= 0.0:
         raise ValueError(f'largest_torque: axis {np.asarray(axis).tolist()} is not a torque')
