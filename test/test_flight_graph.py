@@ -93,7 +93,8 @@ def _fly(ros, city, bag_dir) -> dict:
     return {'got': got, 'mission': mission, 'planner': planner, 'recorder': recorder}
 
 
-def test_a_mission_through_a_city_with_hidden_buildings(ros, city, tmp_path):
+def test_a_mission_through_a_city_with_hidden_buildings_and_its_bag_replayed(ros, city,
+                                                                            tmp_path):
     bag = tmp_path / 'flight'
     run = _fly(ros, city, bag)
     got = run['got']
@@ -120,13 +121,20 @@ def test_a_mission_through_a_city_with_hidden_buildings(ros, city, tmp_path):
     topics = {t for t, _, _ in read_messages(bag, ['/ground_truth/odom',
                                                     '/obstacles/detected'])}
     assert topics == {'/ground_truth/odom', '/obstacles/detected'}
-    city['bag'] = bag
+    for node in list(reversed(ros.nodes)):  # the replays below take the names again
+        ros.executor.remove_node(node)
+        node.destroy_node()
+    ros.nodes.clear()
+    for algorithm in ('dstar_lite', 'astar'):
+        _replay(ros, city, bag, algorithm)
+        for node in list(reversed(ros.nodes)):
+            ros.executor.remove_node(node)
+            node.destroy_node()
+        ros.nodes.clear()
 
 
-@pytest.mark.parametrize('algorithm', ['dstar_lite', 'astar'])
-def test_the_flight_replayed_into_the_planner_gives_safe_plans(ros, city, algorithm):
-    if 'bag' not in city:
-        pytest.fail('the flight test above must run first (it records the bag)')
+def _replay(ros, city, bag, algorithm: str) -> None:
+    """The flight's odometry and detections into a planner: safe plans, stats for each."""
     planner = ros.node('planner', PlannerNode, parameter_overrides=params(
         world_file=city['file'], hidden_ids=city['hidden'], algorithm=algorithm,
         margin_m=MARGIN_M, altitude_m=ALTITUDE_M))
@@ -140,7 +148,7 @@ def test_the_flight_replayed_into_the_planner_gives_safe_plans(ros, city, algori
                                   LATCHED_QOS)
     ros.spin_until(lambda: odom.get_subscription_count() and detected.get_subscription_count(),
                    10.0, 'the planner')
-    messages = list(read_messages(city['bag'], ['/ground_truth/odom', '/obstacles/detected']))
+    messages = list(read_messages(bag, ['/ground_truth/odom', '/obstacles/detected']))
     first = next(m for t, _, m in messages if t == '/ground_truth/odom')
     odom.publish(first)
     ros.spin_until(lambda: planner.position is not None, 5.0, 'the first odometry')

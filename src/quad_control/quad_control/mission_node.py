@@ -187,8 +187,9 @@ class MissionNode(Node):
         self.result = success
         self.get_logger().info(f'mission {"succeeded" if success else "failed"} at '
                                f'{self.t_ns / NS_PER_S:.2f} s')
+        self.exit_code = 0 if success else EXIT_MISSION_FAILED
         if self.finished is not None and not self.finished.done():
-            self.finished.set_result(0 if success else EXIT_MISSION_FAILED)
+            self.finished.set_result(self.exit_code)
 
 
 NODE_CLASS = MissionNode

@@ -53,8 +53,8 @@ def run_node(node_factory: Callable[[], Any], description: str,
     """Parse non-ROS arguments (only ``--help``), then create the node and spin it.
 
     A node with a ``finished`` attribute (an rclpy Future) is spun until that future is done,
-    so a node with a bounded job ends its process by itself (an integer result is the exit
-    code). With ``drain_s`` > 0 the node
+    so a node with a bounded job ends its process by itself (with its ``exit_code``
+    attribute as the exit code, 0 when it has none). With ``drain_s`` > 0 the node
     handles SIGINT/SIGTERM itself and, before it is destroyed, takes what is still arriving
     (for up to ``drain_s``) while its ``activity`` counter keeps changing. Returns the process
     exit code: 0 after a clean shutdown, EXIT_STARTUP_FAILURE when the node could not be
@@ -86,8 +86,7 @@ def run_node(node_factory: Callable[[], Any], description: str,
             _spin_draining(node, drain_s)
         elif finished is not None:
             rclpy.spin_until_future_complete(node, finished)
-            if finished.done() and isinstance(finished.result(), int):
-                code = finished.result()  # the node's verdict on its job
+            code = int(getattr(node, 'exit_code', 0))  # the node's verdict on its job
         else:
             rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
