@@ -192,8 +192,9 @@ class PlannerNode(Node):
             self._report(event, 'no_path', result.reason or 'no path', result)
             return
         grid = self.planner.grid
-        self.path_cells = (np.array([grid.world_to_cell(p) for p in result.path])
-                           if grid is not None else None)
+        self.path_cells = (np.floor((result.path[:, :grid.ndim] - grid.origin)
+                                    / grid.cell_size).astype(np.int64)
+                           if grid is not None else None)  # world_to_cell, vectorized
         self._publish_path(result.waypoints)
         self._report(event, status, '', result)
 

@@ -39,6 +39,11 @@ def collinear_prune(cells: np.ndarray) -> np.ndarray:
 def supercover(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cells touched by the segment from ``a`` to ``b`` (continuous cell coordinates: cell i
     spans [i, i + 1)); shape (K, ndim), unique, unordered."""
+    return np.unique(_touched(a, b), axis=0)
+
+
+def _touched(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The supercover's cells, some more than once (an occupancy check needs no unique)."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     delta = b - a
     ts = [np.array([0.0, 1.0])]
@@ -58,13 +63,13 @@ def supercover(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     for combo in itertools.product((0, 1), repeat=len(a)):
         step = np.array(combo)
         cells.append(base - (on_line & (step == 1)))
-    return np.unique(np.concatenate(cells), axis=0)
+    return np.concatenate(cells)
 
 
 def segment_free(grid: OccupancyGrid, a: np.ndarray, b: np.ndarray) -> bool:
     """Whether the segment between two points in cell coordinates touches no occupied cell
     (cells outside the grid count as occupied)."""
-    cells = supercover(a, b)
+    cells = _touched(a, b)
     shape = np.array(grid.shape)
     if (cells < 0).any() or (cells >= shape).any():
         return False
