@@ -160,8 +160,10 @@ def test_both_algorithms_give_equal_costs_in_3d(ros, world_file):
     costs = {}
     for algorithm in ('dstar_lite', 'astar'):
         bench = Bench(ros, world_file, algorithm, mode='grid3d')
-        bench.at(START)
-        bench.ask(GOAL)
+        bench.at(START * [1, 1, 0])  # on the ground: planned from the flight altitude
+        bench.ask(GOAL * [1, 1, 0])
+        ends = path_points(bench.plans[0])[[0, -1]]
+        np.testing.assert_allclose(ends, [START, GOAL])
         bench.discover(_face_points(2), 2)
         costs[algorithm] = [float(s['cost']) for s in bench.stats]
         for node in ros.nodes[-2:]:  # the next pair takes the names again

@@ -4,7 +4,8 @@ The planner's map is the world file minus ``hidden_ids`` (the buildings the vehi
 know about); ``quad_planning.planner.CityPlanner`` plans on it with ``algorithm`` (D* Lite or
 A*) in ``mode``. On ``goal_pose`` (geometry_msgs/PoseStamped) it plans from the vehicle's
 position (the latest ``odom``) and publishes ``plan`` (nav_msgs/Path in ``map``, transient
-local: the pruned waypoints, the first at the vehicle, the last at the goal). Each
+local: the pruned waypoints, the first at the vehicle, the last at the goal; a start or goal
+below ``altitude_m``, such as the vehicle on the ground, is planned at that altitude). Each
 ``obstacles/detected`` cloud (centres of newly found occupied voxels) is added to the map; only
 when a new cell touches the rest of the current path (within one cell of it, so a blocked
 diagonal counts) does it plan again from the vehicle's position, D* Lite repairing its search,
@@ -149,21 +150,29 @@ class PlannerNode(Node):
             self._replan()
 
     # -- planning -------------------------------------------------------------------------------
+    def _level(self, point: np.ndarray) -> np.ndarray:
+        """A point below the flight altitude (the vehicle on the ground, a goal on it) is
+        planned at the altitude above it (the planar modes do so anyway)."""
+        point = np.array(point, dtype=float)
+        point[2] = max(point[2], self.config.grid.altitude_m)
+        return point
+
     def _start(self) -> tuple[np.ndarray, str]:
         """The vehicle's position, or the nearest free cell when it is in the margin."""
+        position = self._level(self.position)
         try:
-            return self.planner.check_point(self.position, 'start'), 'ok'
+            return self.planner.check_point(position, 'start'), 'ok'
         except PlanningError as exc:
             if 'outside' in str(exc) or self.planner.grid is None:
                 raise
-            moved = self.planner.nearest_free(self.position)
+            moved = self.planner.nearest_free(position)
             self._warn(f'{exc}: planning from the nearest free cell {np.round(moved, 2)}')
             return moved, 'start_moved'
 
     def _plan(self, goal: np.ndarray) -> None:
         try:
             start, status = self._start()
-            result = self.planner.plan(start, goal)
+            result = self.planner.plan(start, self._level(goal))
         except PlanningError as exc:
             self.goal = self.result = None
             self._publish_path(np.zeros((0, 3)))
