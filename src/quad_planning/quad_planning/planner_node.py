@@ -45,7 +45,7 @@ from quad_common.ros.conversions import (
     time_ns,
 )
 from quad_common.ros.node_main import run_node
-from quad_common.ros.qos import LATCHED_QOS, SENSOR_QOS
+from quad_common.ros.qos import HISTORY_QOS, LATCHED_QOS, SENSOR_QOS
 from quad_common.world_io import load_world
 from quad_planning.grid import GridConfig
 from quad_planning.planner import CityPlanner, PlannerConfig, PlanningError, PlanResult
@@ -100,8 +100,9 @@ class PlannerNode(Node):
         self.path_cells: np.ndarray | None = None
         self.replans = 0
         self.t_ns = 0
-        self.pub_plan = self.create_publisher(Path, 'plan', LATCHED_QOS)
-        self.pub_stats = self.create_publisher(DiagnosticArray, 'planner/stats', SENSOR_QOS)
+        # the whole history for a late joiner (the recorder): every plan, every report
+        self.pub_plan = self.create_publisher(Path, 'plan', HISTORY_QOS)
+        self.pub_stats = self.create_publisher(DiagnosticArray, 'planner/stats', HISTORY_QOS)
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, LATCHED_QOS)
         self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR_QOS)
         self.create_subscription(PointCloud2, 'obstacles/detected', self._on_detected,
