@@ -7,10 +7,11 @@ position (the latest ``odom``) and publishes ``plan`` (nav_msgs/Path in ``map``,
 local: the pruned waypoints, the first at the vehicle, the last at the goal; a start or goal
 below ``altitude_m``, such as the vehicle on the ground, is planned at that altitude). Each
 ``obstacles/detected`` cloud (centres of newly found occupied voxels) is added to the map; only
-when a new cell touches the rest of the current path (within one cell of it, so a blocked
-diagonal counts) does it plan again from the vehicle's position, D* Lite repairing its search,
-A* starting over, and publish the new plan. Every search and repair is reported on
-``planner/stats`` (diagnostic_msgs/DiagnosticArray, one status named ``planner`` whose values
+when a new cell touches the rest of the path being flown (the pruned legs from the vehicle on,
+within one cell of them, so a blocked diagonal counts) does it plan again from the vehicle's
+position, D* Lite repairing its search, A* starting over, and publish the new plan. Every
+search and repair is reported on ``planner/stats`` (diagnostic_msgs/DiagnosticArray, one
+status named ``planner`` whose values
 are algorithm, mode, event, status, expansions, allocations, time_ms, cost, length_m,
 waypoints, changed_cells, replans) and logged. Each callback runs at most one search, so the
 executor is never held for longer than that.
@@ -98,6 +99,7 @@ class PlannerNode(Node):
         self.goal: np.ndarray | None = None
         self.result: PlanResult | None = None
         self.path_cells: np.ndarray | None = None
+        self.flown = np.zeros((0, 3))
         self.replans = 0
         self.t_ns = 0
         # the whole history for a late joiner (the recorder): every plan, every report
@@ -201,8 +203,13 @@ class PlannerNode(Node):
             self._publish_path(np.zeros((0, 3)))
             self._report(event, 'no_path', result.reason or 'no path', result)
             return
+        # what the vehicle flies: the pruned legs (a shortcut leaves the search's cells), a
+        # point every half cell, and their cells
         grid = self.planner.grid
-        self.path_cells = (np.floor((result.path[:, :grid.ndim] - grid.origin)
+        step = 0.5 * (float(grid.cell_size.min()) if grid is not None
+                      else self.config.grid.resolution_m)
+        self.flown = _densify(result.waypoints, step)
+        self.path_cells = (np.floor((self.flown[:, :grid.ndim] - grid.origin)
                                     / grid.cell_size).astype(np.int64)
                            if grid is not None else None)  # world_to_cell, vectorized
         self._publish_path(result.waypoints)
@@ -210,11 +217,11 @@ class PlannerNode(Node):
 
     def _touches_path(self, points: np.ndarray, changed: np.ndarray) -> bool:
         """Whether new obstacles touch the rest of the current path (see the docstring)."""
-        rest = self._remaining(self.result.path)
+        rest = self._remaining(self.flown)
         if self.path_cells is not None:
             if not len(changed):
                 return False
-            cells = self.path_cells[len(self.result.path) - len(rest):]
+            cells = self.path_cells[len(self.flown) - len(rest):]
             gap = np.abs(changed[:, None, :] - cells[None, :, :]).max(axis=2)
             return bool((gap <= 1).any())
         # roadmaps: any new point closer to the rest of the path than the margin
@@ -259,6 +266,16 @@ class PlannerNode(Node):
             log.warn(text)
         else:
             log.error(text)
+
+
+def _densify(points: np.ndarray, step: float) -> np.ndarray:
+    """A polyline (N, 3) with a point at least every ``step`` [m] along each leg."""
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    if len(points) < 2:
+        return points
+    legs = [np.linspace(a, b, max(2, int(np.ceil(np.linalg.norm(b - a) / step)) + 1))[:-1]
+            for a, b in zip(points[:-1], points[1:], strict=True)]
+    return np.vstack([*legs, points[-1:]])
 
 
 def _distance_to_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
