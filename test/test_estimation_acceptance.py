@@ -27,6 +27,14 @@ import numpy as np
 import pytest
 from test_estimation_harness import FRAME, run_seed
 
+from quad_bringup.ekf_scenarios import (
+    JUMP_S,
+    JUMP_START_S,
+    OUTAGE_S,
+    OUTAGE_START_S,
+    jump_fault,
+    outage_fault,
+)
 from quad_common.vehicle import VehicleParams
 from quad_common.world import World
 from quad_control.cascade import Cascade, CascadeConfig, Setpoint
@@ -43,11 +51,11 @@ SEEDS = tuple(range(20))
 NOMINAL_S, SETTLE_S = 25.0, 5.0
 #: The GPS jump: 10 m east from JUMP_START_S for 3 s, during the figure eight (graded until
 #: 2 s after it).
-JUMP_START_S, JUMP_S, JUMP_M, JUMP_RUN_S = 8.0, 3.0, 10.0, 13.0
+JUMP_RUN_S = 13.0
 #: The GPS outage: no fix from OUTAGE_START_S for 10 s, in the figure eight (the heading
 #: crosses +-pi in it), once the filter has settled (its horizontal accelerometer bias, which
 #: the drag model turns into a velocity error, takes about 10 s from the prior's 0.1 m/s^2).
-OUTAGE_START_S, OUTAGE_S, OUTAGE_RUN_S = 10.0, 10.0, 21.0
+OUTAGE_RUN_S = 21.0
 #: The injected accelerometer bias [m/s^2; body], each axis, and the run's length [s].
 INJECTED_BIAS, BIAS_RUN_S = 0.05, 30.0
 
@@ -61,24 +69,14 @@ def nominal():
     return [run_seed(seed, NOMINAL_S, record_every=20) for seed in SEEDS]
 
 
-def _jump(t_s: float, p: np.ndarray) -> np.ndarray:
-    if JUMP_START_S <= t_s < JUMP_START_S + JUMP_S - 1e-9:
-        return p + np.array([JUMP_M, 0.0, 0.0])
-    return p
-
-
-def _outage(t_s: float, p: np.ndarray) -> np.ndarray | None:
-    return None if OUTAGE_START_S <= t_s < OUTAGE_START_S + OUTAGE_S - 1e-9 else p
-
-
 @pytest.fixture(scope='module')
 def jumps():
-    return [run_seed(seed, JUMP_RUN_S, gps_fault=_jump, record_every=25) for seed in SEEDS]
+    return [run_seed(seed, JUMP_RUN_S, gps_fault=jump_fault, record_every=25) for seed in SEEDS]
 
 
 @pytest.fixture(scope='module')
 def outages():
-    return [run_seed(seed, OUTAGE_RUN_S, gps_fault=_outage, record_every=25)
+    return [run_seed(seed, OUTAGE_RUN_S, gps_fault=outage_fault, record_every=25)
             for seed in SEEDS]
 
 
