@@ -33,7 +33,8 @@ def _write(tmp_path, text: str) -> Path:
     ('/**:\n  ros__parameters:\n    cascade:\n      max_tilt_rad: 2.0\n', 'max_tilt_rad'),
     ('/**:\n  ros__parameters:\n    mission:\n      plan_timeout_s: -1.0\n', 'plan_timeout_s'),
     ('/**:\n  ros__parameters:\n    cascdae: {}\n', 'cascdae: unknown section'),
-    ('controller:\n  ros__parameters: {}\n', "expected the key /**"),
+    ('controller:\n  ros__parameters: {}\n', "controller: unknown key (expected only '/**')"),
+    ('/**: 3\n', 'expected the key /**.ros__parameters'),
     ('/**:\n  params: {}\n', 'ros__parameters'),
     ('/**: [1, 2\n', 'not valid YAML'),
 ])

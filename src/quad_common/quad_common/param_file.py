@@ -21,7 +21,11 @@ class ParameterFileError(ValueError):
 
 def coerce_like(default: Any, value: Any, name: str) -> Any:
     """``value`` in the type of ``default`` (bool, float, int, tuple of those, str); ValueError
-    naming ``name`` for a value of the wrong kind."""
+    naming ``name`` and the kind expected for a value of the wrong kind."""
+    kind = ('true or false' if isinstance(default, bool) else
+            'a number' if isinstance(default, float) else
+            'a whole number' if isinstance(default, int) else
+            'a list' if isinstance(default, tuple) else 'a string')
     try:
         if isinstance(default, bool):
             if not isinstance(value, bool):
@@ -43,7 +47,7 @@ def coerce_like(default: Any, value: Any, name: str) -> Any:
         if isinstance(default, str) and not isinstance(value, str):
             raise TypeError
     except (TypeError, ValueError):
-        raise ValueError(f'{name}: {value!r} is not like its default {default!r}') from None
+        raise ValueError(f'{name}: {value!r} is not {kind} (default {default!r})') from None
     return value
 
 
@@ -63,7 +67,10 @@ def dataclass_from_mapping(cls: type, values: Mapping[str, Any], where: str) -> 
     try:
         return cls(**kwargs)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f'{where}: {exc}') from None
+        # a message that starts with the field's name reads as where.field: ...
+        text = str(exc)
+        field = text.split(':', 1)[0]
+        raise ValueError(f'{where}.{text}' if field in known else f'{where}: {text}') from None
 
 
 def load_sections(path: str | os.PathLike[str], node: str,
@@ -86,13 +93,13 @@ def load_sections(path: str | os.PathLike[str], node: str,
     where = ''
     tree: Any = document
     for key in (node, 'ros__parameters'):
-        if not isinstance(tree, Mapping) or key not in tree:
-            raise ParameterFileError(f'{path}: expected the key {where + "." if where else ""}'
-                                     f'{key} (layout {node}: ros__parameters: ...)')
-        others = [k for k in tree if k != key]
+        others = [k for k in tree if k != key] if isinstance(tree, Mapping) else []
         if others:
             raise ParameterFileError(f'{path}: {where + "." if where else ""}{others[0]}: '
                                      f'unknown key (expected only {key!r})')
+        if not isinstance(tree, Mapping) or key not in tree:
+            raise ParameterFileError(f'{path}: expected the key {where + "." if where else ""}'
+                                     f'{key} (layout {node}: ros__parameters: ...)')
         tree = tree[key]
         where = f'{where}.{key}' if where else key
     tree = tree or {}

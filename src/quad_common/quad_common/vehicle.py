@@ -37,7 +37,6 @@ import math
 import os
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -220,34 +219,6 @@ def load_vehicle(path: str | os.PathLike[str]) -> VehicleParams:
     Missing keys take the defaults. Raises FileNotFoundError if the file does not exist, and
     ValueError naming the file and the key for any unknown key or bad value.
     """
-    import yaml
+    from quad_common.param_file import load_sections
 
-    path = Path(path)
-    try:
-        text = path.read_text(encoding='utf-8')
-    except FileNotFoundError:
-        raise FileNotFoundError(f'{path}: no such vehicle file') from None
-    try:
-        document = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ValueError(f'{path}: not valid YAML: {exc}') from None
-    where = ''
-    node = document
-    for key in ('/**', 'ros__parameters', 'vehicle'):
-        if not isinstance(node, dict):
-            raise ValueError(f'{path}: {where or "the file"} must be a mapping with the key '
-                             f'{key!r} (layout /**: ros__parameters: vehicle: ...)')
-        unknown = [k for k in node if k != key]
-        if unknown:
-            raise ValueError(f'{path}: {where + "." if where else ""}{unknown[0]}: unknown key '
-                             f'(expected only {key!r})')
-        if key not in node:
-            raise ValueError(f'{path}: missing {where + "." if where else ""}{key}')
-        node = node[key]
-        where = f'{where}.{key}' if where else key
-    if not isinstance(node, dict):
-        raise ValueError(f'{path}: {where} must be a mapping of vehicle parameters')
-    try:
-        return VehicleParams.from_mapping(node)
-    except (ValueError, TypeError) as exc:
-        raise ValueError(f'{path}: vehicle.{exc}') from None
+    return load_sections(path, '/**', {'vehicle': VehicleParams})['vehicle']
