@@ -3,8 +3,10 @@ bad input (NaN setpoints and odometry, an empty plan, a goal outside the map).""
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
+import pytest
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.parameter import Parameter
@@ -53,8 +55,11 @@ class Recorder:
 class StandInPlanner:
     """Answers every goal with a straight path at ``altitude`` from the vehicle's start."""
 
-    def __init__(self, ros, start, altitude: float, empty: bool = False) -> None:
+    def __init__(self, ros, start, altitude: float, empty: bool = False,
+                 delay_s: float = 0.0) -> None:
         self.node = ros.node('planner')
+        self.delay_s = delay_s
+        self.answered_wall_s = math.inf
         self.start = np.asarray(start, dtype=float)
         self.altitude = altitude
         self.empty = empty
@@ -68,7 +73,17 @@ class StandInPlanner:
         a, b = self.start.copy(), goal.copy()
         a[2] = b[2] = self.altitude
         points = np.zeros((0, 3)) if self.empty else np.array([a, (a + b) / 2, b])
-        self.pub.publish(path_msg(time_ns(msg.header.stamp), points))
+        self.answer = path_msg(time_ns(msg.header.stamp), points)
+        if self.delay_s:  # a slow planner: answers once, later in wall time
+            self.timer = self.node.create_timer(self.delay_s, self._answer)
+        else:
+            self._answer()
+
+    def _answer(self) -> None:
+        if self.delay_s:
+            self.timer.cancel()
+        self.answered_wall_s = time.monotonic()
+        self.pub.publish(self.answer)
 
 
 def test_setpoint_messages_round_trip_and_bad_ones_are_refused():
@@ -149,15 +164,18 @@ def test_the_controller_answers_nan_odometry_with_its_last_command(ros):
         np.testing.assert_allclose(motor_command_arrays(msg), [idle] * 4)
 
 
-def mission_graph(ros, start, goal, altitude=3.0, empty_plan=False, **mission_params):
+def mission_graph(ros, start, goal, altitude=3.0, empty_plan=False, delay_s=0.0,
+                  **mission_params):
     rec = Recorder(ros, {'ground_truth/odom': (Odometry, SENSOR_QOS),
-                         'mission/state': (String, LATCHED_QOS)})
+                         'mission/state': (String, LATCHED_QOS),
+                         'setpoint': (MultiDOFJointTrajectory, SENSOR_QOS),
+                         'goal_pose': (PoseStamped, LATCHED_QOS)})
     ros.node('sim', SimNode, parameter_overrides=params(start_position_m=list(start)))
     ros.node('controller', ControllerNode, cli_args=TO_TRUTH)
     mission = ros.node('mission', MissionNode, cli_args=TO_TRUTH, parameter_overrides=params(
         goal=list(goal), exit_on_complete=True, goal_bounds=[-100.0, 100.0, -100.0, 100.0],
         **mission_params))
-    planner = StandInPlanner(ros, start, altitude, empty=empty_plan)
+    planner = StandInPlanner(ros, start, altitude, empty=empty_plan, delay_s=delay_s)
     return rec, mission, planner
 
 
@@ -176,6 +194,26 @@ def test_a_mission_arms_plans_flies_lands_and_disarms_in_the_graph(ros):
     assert math.hypot(final[0] - goal[0], final[1] - goal[1]) < 0.2
     assert final[2] < 0.05
     assert max(s['p_W'][2] for s in truth) < 3.0 + 0.5  # no big overshoot of the flight height
+
+
+def test_in_lockstep_a_slow_planner_costs_wall_time_not_simulated_time(ros):
+    start, goal = (0.0, 0.0, 0.0), (6.0, 0.0, 0.0)
+    rec, mission, planner = mission_graph(ros, start, goal, delay_s=1.5, lockstep=True)
+    truth_at_answer: list[int] = []
+    probe = ros.node('probe')
+    probe.create_subscription(Path, 'plan', lambda m: truth_at_answer.append(
+        time_ns(rec.got['ground_truth/odom'][-1].header.stamp)), LATCHED_QOS)
+    ros.spin_until(lambda: mission.finished.done(), 240.0, 'the end of the mission')
+    ros.spin_for(0.2)
+    assert mission.finished.result() == 0
+    goal_ns = time_ns(rec.got['goal_pose'][0].header.stamp)
+    # 1.5 s of wall time waiting for the plan, and simulated time stood at the goal's time
+    assert truth_at_answer == [goal_ns]
+    stamps = [time_ns(m.header.stamp) for m in rec.got['setpoint']]
+    assert stamps == sorted(set(stamps))  # one setpoint per period, the withheld one once
+    assert np.all(np.diff(stamps) == 2_000_000)
+    _, first = setpoint_from_msg(rec.got['setpoint'][stamps.index(goal_ns)])
+    assert first is not None and first.p_W[2] == pytest.approx(3.0)  # climbing at once
 
 
 def test_an_empty_plan_holds_then_lands_and_the_mission_fails(ros):

@@ -8,6 +8,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
 from quad_common.ros.conversions import (
@@ -15,6 +16,7 @@ from quad_common.ros.conversions import (
     odometry_msg,
     path_points,
     pose_stamped_msg,
+    time_ns,
 )
 from quad_common.ros.qos import LATCHED_QOS, SENSOR_QOS
 from quad_common.world import World
@@ -61,19 +63,22 @@ class Bench:
     """The planner node with synthetic odometry and detections, listening to its outputs."""
 
     def __init__(self, ros, world_file, algorithm: str, mode: str = 'grid2d',
-                 hidden=tuple(HIDDEN)) -> None:
+                 hidden=tuple(HIDDEN), lockstep: bool = False) -> None:
         self.node = ros.node('planner', PlannerNode, parameter_overrides=[
             Parameter('world_file', value=str(world_file)),
             Parameter('hidden_ids', value=list(hidden)),
             Parameter('algorithm', value=algorithm), Parameter('mode', value=mode),
             Parameter('resolution_m', value=1.0), Parameter('margin_m', value=3.0),
-            Parameter('altitude_m', value=5.0)])
+            Parameter('altitude_m', value=5.0), Parameter('lockstep', value=lockstep)])
         self.ros = ros
         probe = ros.node('probe')
         self.plans: list[Path] = []
         self.stats: list[dict] = []
         probe.create_subscription(Path, 'plan', self.plans.append, LATCHED_QOS)
         probe.create_subscription(DiagnosticArray, 'planner/stats', self._on_stats, SENSOR_QOS)
+        self.acks: list[int] = []
+        probe.create_subscription(Clock, 'lockstep/planner',
+                                  lambda m: self.acks.append(time_ns(m.clock)), SENSOR_QOS)
         self.odom = probe.create_publisher(Odometry, 'odom', SENSOR_QOS)
         self.goal = probe.create_publisher(PoseStamped, 'goal_pose', LATCHED_QOS)
         self.detected = probe.create_publisher(PointCloud2, 'obstacles/detected', SENSOR_QOS)
@@ -172,6 +177,37 @@ def test_both_algorithms_give_equal_costs_in_3d(ros, world_file):
         del ros.nodes[-2:]
     assert costs['dstar_lite'] == pytest.approx(costs['astar'], abs=1e-3)
     assert costs['astar'][1] >= costs['astar'][0]
+
+
+def test_in_lockstep_inputs_wait_for_the_odometry_of_their_time_and_each_detection_is_answered(
+        ros, world_file):
+    bench = Bench(ros, world_file, 'dstar_lite', lockstep=True)
+    bench.at(START, 1_000_000)
+    bench.goal.publish(pose_stamped_msg(4_000_000, GOAL))  # ahead of the odometry
+    ros.spin_for(0.5)
+    assert not bench.plans and not bench.stats
+    bench.at(START, 4_000_000)
+    bench.wait(1)
+    assert bench.stats[0]['event'] == 'plan'
+    assert time_ns(bench.plans[0].header.stamp) == 4_000_000
+    # a detection off the path: answered ("no replan needed") once the odometry has caught up
+    bench.detected.publish(cloud_msg(10_000_000, _face_points(3)))
+    bench.at(START, 8_000_000)
+    ros.spin_for(0.3)
+    assert bench.acks == [] and len(bench.plans) == 1
+    bench.at(START, 10_000_000)
+    ros.spin_until(lambda: bench.acks == [10_000_000], 5.0, 'the answer to the detection')
+    assert len(bench.plans) == 1
+    # one on the path: the replan starts where the vehicle was at that time, then the answer
+    here = np.array([20.0, 30.0, 5.0])
+    bench.detected.publish(cloud_msg(12_000_000, _face_points(2)))
+    bench.at(here, 12_000_000)
+    bench.wait(2)
+    ros.spin_until(lambda: bench.acks[-1:] == [12_000_000], 5.0, 'the second answer')
+    assert bench.stats[1]['event'] == 'repair'
+    np.testing.assert_allclose(path_points(bench.plans[1])[0], here)
+    assert float(bench.stats[1]['cost']) == pytest.approx(_fresh_cost(_world(), 2, here),
+                                                          abs=1e-3)
 
 
 def test_bad_goals_and_a_drifted_start_are_reported_and_the_node_keeps_running(ros,

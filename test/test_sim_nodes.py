@@ -168,6 +168,24 @@ def test_the_scanner_reports_each_new_cell_once(ros):
     assert got['lockstep/scan'] and time_ns(got['lockstep/scan'][-1].clock) >= 498_000_000
 
 
+def test_a_scan_with_detections_holds_time_until_the_listed_nodes_answer(ros):
+    got = listen(ros, {'obstacles/detected': PointCloud2, 'lockstep/scan': Clock})
+    sim_node(ros, start_position_m=[-400.0, -240.0, 0.0], lockstep_participants=['scan'])
+    ros.node('scan', ScanNode, parameter_overrides=[
+        Parameter('lockstep_report', value=True),
+        Parameter('lockstep_wait_for', value=['planner'])])
+    planner = ros.node('fake_planner').create_publisher(Clock, 'lockstep/planner', SENSOR_QOS)
+    pilot = Pilot(ros, [HOVER_N / 2] * 4, stop_ns=300_000_000)
+    ros.spin_until(lambda: got['obstacles/detected'], 30.0, 'the first detections')
+    ros.spin_for(1.0)  # the planner has not answered: time stands at the scan
+    detected_ns = time_ns(got['obstacles/detected'][0].header.stamp)
+    assert pilot.clock_ns == detected_ns
+    assert all(time_ns(m.clock) < detected_ns for m in got['lockstep/scan'])
+    planner.publish(Clock(clock=got['obstacles/detected'][0].header.stamp))
+    ros.spin_until(lambda: pilot.clock_ns >= 300_000_000, 60.0, 'time moving on')
+    assert time_ns(got['lockstep/scan'][-1].clock) >= 298_000_000
+
+
 @pytest.mark.parametrize('module', ['quad_sim.sim_node', 'quad_sim.scan_node'])
 def test_nodes_answer_help(module):
     result = subprocess.run([PYTHON, '-m', module, '--help'], capture_output=True, text=True,

@@ -16,13 +16,13 @@ nodes:
     package: quad_sim
     module: scan_node
     parameters:
-      - {lockstep_report: true}
+      - {lockstep_report: true, lockstep_wait_for: [planner]}
   - name: planner
     package: quad_planning
     module: planner_node
     remappings: {odom: ground_truth/odom}
     parameters:
-      - {algorithm: dstar_lite, mode: grid2d,
+      - {algorithm: dstar_lite, mode: grid2d, lockstep: true,
          hidden_ids: [383, 827, 829, 831, 382, 415, 1201, 1606, 381, 395, 871, 1609]}
   - name: controller
     package: quad_control
@@ -35,4 +35,4 @@ nodes:
     remappings: {odom: ground_truth/odom}
     parameters:
       - ../control.yaml
-      - {goal: [159.5, 79.5, 0.0], exit_on_complete: true}
+      - {goal: [159.5, 79.5, 0.0], exit_on_complete: true, lockstep: true}

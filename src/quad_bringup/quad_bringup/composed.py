@@ -2,7 +2,8 @@
 
 Each node module exposes its Node class as ``NODE_CLASS``; every node gets exactly the ROS
 arguments it would get in its own process (name, namespace, parameter files, remappings).
-A required node whose ``finished`` future completes ends the process, as its own process would.
+A required node whose ``finished`` future completes ends the process, as its own process would,
+with that node's ``exit_code``.
 """
 from __future__ import annotations
 
@@ -55,10 +56,12 @@ def main(argv: list[str] | None = None) -> int:
                 nodes.append(node)
                 executor.add_node(node)
                 if spec.required and getattr(node, 'finished', None) is not None:
-                    jobs.append(node.finished)
+                    jobs.append(node)
             # as in separate processes, a required node that finishes its job ends the graph
-            while not any(job.done() for job in jobs):
+            while not any(job.finished.done() for job in jobs):
                 executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+            done = next(job for job in jobs if job.finished.done())
+            code = int(getattr(done, 'exit_code', 0))
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except GraphError as exc:

@@ -10,6 +10,12 @@ so the controller can pair each estimate with the setpoint for the same time. It
 transient local): the first starts the takeoff, later ones are joined mid-flight, an empty one
 makes the vehicle hold (and land if no plan follows within ``mission.plan_timeout_s``).
 
+Lockstep (``lockstep: true``, in a lockstep graph): while the ``arm`` service has not
+answered, or the planner has not answered the goal, the setpoint for the current odometry is
+withheld, so the controller and a lockstep simulator wait; the answer is applied at that same
+time and the setpoint published. Arming and the first plan then happen at the same simulated
+time on every run, however long they take in wall time.
+
 The mission starts at the first odometry when ``goal`` (E, N, U [m]) is set, or on a pose
 received on ``mission/goal``. With ``exit_on_complete`` the node exits when the mission has
 ended: 0 after a landing at the goal, 3 (mission failed) otherwise. Bad input (NaN in the
@@ -68,6 +74,9 @@ class MissionNode(Node):
         self.exit_on_complete = self.declare_parameter('exit_on_complete', False,
                                                        ParameterDescriptor(
             description='exit when the mission ends (0 landed at the goal, 3 failed)')).value
+        self.lockstep = self.declare_parameter('lockstep', False, ParameterDescriptor(
+            description='withhold the setpoint while the arm service or the planner has not '
+                        'answered (lockstep graphs: deterministic timing)')).value
         self.mission = Mission(declare_dataclass(self, 'mission', MissionConfig))
         self.bounds = list(bounds or [])
         if self.bounds and len(self.bounds) != 4:
@@ -80,14 +89,20 @@ class MissionNode(Node):
         self.finished = Future() if self.exit_on_complete else None
         self.t_ns = 0
         self.arm_pending = False
+        self.arm_wanted: bool | None = None  # a request the service was not ready for
+        self.plan_awaited = False  # the goal is out, no plan has answered yet
+        self.held: tuple[int, dict] | None = None  # lockstep: the odometry withheld
         self.result: bool | None = None
         self.pub_setpoint = self.create_publisher(MultiDOFJointTrajectory, 'setpoint',
                                                   SENSOR_QOS)
         self.pub_goal = self.create_publisher(PoseStamped, 'goal_pose', LATCHED_QOS)
         self.pub_state = self.create_publisher(String, 'mission/state', LATCHED_QOS)
         self.arm_client = self.create_client(SetBool, 'arm')
-        self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR_QOS)
+        # the plan first: a plan and an odometry ready together are taken in this order
         self.create_subscription(Path, 'plan', self._on_plan, LATCHED_QOS)
+        self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR_QOS)
+        if self.lockstep:  # retries an arm request the service was not ready for
+            self.create_timer(0.05, self._release)
         self.create_subscription(PoseStamped, 'mission/goal', self._on_goal, SENSOR_QOS)
         self.state = None
         self._publish_state(self.mission.state)
@@ -122,7 +137,9 @@ class MissionNode(Node):
         points = path_points(msg)
         if len(points) == 0:
             self.get_logger().warn('the planner sent an empty plan (no path): holding')
+        self.plan_awaited = False
         self._log(self.mission.on_plan(points, self.t_ns / NS_PER_S))
+        self._release()
 
     def _on_odom(self, msg: Odometry) -> None:
         t_ns = time_ns(msg.header.stamp)
@@ -132,10 +149,25 @@ class MissionNode(Node):
                                    'values: ignored', throttle_duration_sec=WARN_PERIOD_S)
             return
         self.t_ns = max(self.t_ns, t_ns)
-        t_s = t_ns / NS_PER_S
         if self.goal is not None and self.mission.state is MissionState.MANUAL and \
                 self.result is None:
-            self._log(self.mission.start(self.goal, t_s))
+            self._log(self.mission.start(self.goal, t_ns / NS_PER_S))
+        self._step(t_ns, state)
+
+    def _waiting(self) -> bool:
+        return self.arm_pending or self.arm_wanted is not None or self.plan_awaited
+
+    def _release(self) -> None:
+        """Lockstep: an answer came (or the arm service appeared): step the withheld
+        odometry again at its own time."""
+        if self.arm_wanted is not None and not self.arm_pending:
+            self._request_arm(self.arm_wanted)
+        if self.held is not None and not self._waiting():
+            (t_ns, state), self.held = self.held, None
+            self._step(t_ns, state)
+
+    def _step(self, t_ns: int, state: dict) -> None:
+        t_s = t_ns / NS_PER_S
         yaw = euler_zyx_from_quat(state['q_WB'])[2]
         try:
             out = self.mission.step(t_s, state['p_W'], state['v_W'], yaw)
@@ -143,13 +175,17 @@ class MissionNode(Node):
             self.get_logger().warn(f'mission step failed: {exc}',
                                    throttle_duration_sec=WARN_PERIOD_S)
             return
-        self.pub_setpoint.publish(setpoint_msg(t_ns, out.setpoint))
         self._log(out.event)
         if out.goal_request is not None:
+            self.plan_awaited = self.lockstep
             self.pub_goal.publish(pose_stamped_msg(t_ns, out.goal_request))
         if out.arm_request is not None:
             self._request_arm(out.arm_request)
         self._publish_state(out.state)
+        if self.lockstep and self._waiting():
+            self.held = (t_ns, state)  # published once the answer is in
+        else:
+            self.pub_setpoint.publish(setpoint_msg(t_ns, out.setpoint))
         if out.success is not None:
             self._finish(out.success)
 
@@ -160,7 +196,10 @@ class MissionNode(Node):
         if not self.arm_client.service_is_ready():
             self.get_logger().warn('the arm service is not available yet',
                                    throttle_duration_sec=WARN_PERIOD_S)
+            if self.lockstep:
+                self.arm_wanted = arm  # asked again as soon as it is
             return
+        self.arm_wanted = None
         self.arm_pending = True
         future = self.arm_client.call_async(SetBool.Request(data=arm))
         future.add_done_callback(lambda f, a=arm: self._on_arm_reply(f, a))
@@ -171,8 +210,9 @@ class MissionNode(Node):
         if reply is None or not reply.success:
             self.get_logger().warn(f'{"arming" if arm else "disarming"} refused: '
                                    f'{getattr(reply, "message", "no reply")}')
-            return
-        self.mission.on_armed(arm, self.t_ns / NS_PER_S)
+        else:
+            self.mission.on_armed(arm, self.t_ns / NS_PER_S)
+        self._release()
 
     def _publish_state(self, state: MissionState) -> None:
         if state is not self.state:

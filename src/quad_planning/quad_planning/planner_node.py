@@ -21,6 +21,13 @@ error log and a stats status ``rejected``, and an empty plan is published (no po
 holds and gives up); no path likewise (status ``no_path``). A vehicle that drifted into the
 inflated margin plans from the nearest free cell (status ``start_moved``, a warning). NaN in a
 message is ignored with a throttled warning.
+
+Lockstep (``lockstep: true``, in a lockstep graph): a goal or detection stamped t is handled
+once odometry stamped t or later has arrived (so the plan starts where the vehicle was at t,
+whatever the arrival order), and after each detection the node reports t on
+``lockstep/planner`` (rosgraph_msgs/Clock): "a plan, or no replan needed". The scan node
+withholds its own report until then (``lockstep_wait_for``), so simulated time does not move
+while the planner works: its latency shows as wall time, not as a different flight.
 """
 from __future__ import annotations
 
@@ -34,6 +41,7 @@ from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
 from quad_common.ros.conversions import (
@@ -88,6 +96,9 @@ class PlannerNode(Node):
                 ceiling_m=float(param('ceiling_m', grid_defaults.ceiling_m,
                                       'top of the 3D grid [m]'))),
             seed=int(param('seed', 0, 'roadmap sampling seed')))
+        self.lockstep = bool(param('lockstep', False, 'handle goals and detections stamped t '
+                                                      'with the odometry of t, and report '
+                                                      'each detection on lockstep/planner'))
         world = load_world(world_file)
         unknown = sorted(set(hidden) - {int(i) for i in world.ids})
         if unknown:
@@ -101,7 +112,8 @@ class PlannerNode(Node):
         self.path_cells: np.ndarray | None = None
         self.flown = np.zeros((0, 3))
         self.replans = 0
-        self.t_ns = 0
+        self.t_ns = -1  # stamp of the latest odometry
+        self.waiting: list[tuple[int, str, Any]] = []  # lockstep: (stamp, kind, data) ahead
         # the whole history for a late joiner (the recorder): every plan, every report
         self.pub_plan = self.create_publisher(Path, 'plan', HISTORY_QOS)
         self.pub_stats = self.create_publisher(DiagnosticArray, 'planner/stats', HISTORY_QOS)
@@ -109,6 +121,8 @@ class PlannerNode(Node):
         self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR_QOS)
         self.create_subscription(PointCloud2, 'obstacles/detected', self._on_detected,
                                  SENSOR_QOS)
+        self.pub_ack = self.create_publisher(Clock, 'lockstep/planner', SENSOR_QOS) \
+            if self.lockstep else None
         self.get_logger().info(
             f'{config.algorithm} in {config.mode} on {len(self.planner.world)} buildings '
             f'({len(hidden)} hidden), map built in {self.planner.build_time_s:.2f} s')
@@ -127,6 +141,7 @@ class PlannerNode(Node):
         if self.pending_goal is not None:  # a goal that came before the first odometry
             goal, self.pending_goal = self.pending_goal, None
             self._plan(goal)
+        self._handle_waiting()
 
     def _on_goal(self, msg: PoseStamped) -> None:
         goal = pose_point(msg)
@@ -134,17 +149,39 @@ class PlannerNode(Node):
             self._report('plan', 'rejected', f'goal in frame {msg.header.frame_id!r}, '
                                              'expected map')
             return
-        if self.position is None:
+        if self.lockstep:
+            self._wait(time_ns(msg.header.stamp), 'goal', goal)
+        elif self.position is None:
             self.pending_goal = goal
             self.get_logger().info('goal received; planning at the first odometry')
-            return
-        self._plan(goal)
+        else:
+            self._plan(goal)
 
     def _on_detected(self, msg: PointCloud2) -> None:
         points = cloud_points(msg)
         points = points[np.isfinite(points).all(axis=1)]
-        if not len(points):
-            return
+        if self.lockstep:
+            self._wait(time_ns(msg.header.stamp), 'detected', points)
+        elif len(points):
+            self._detected(points)
+
+    def _wait(self, stamp: int, kind: str, data: Any) -> None:
+        """Lockstep: handle an input stamped ``stamp`` once the odometry has caught up."""
+        self.waiting.append((stamp, kind, data))
+        self.waiting.sort(key=lambda item: item[0])  # stable: one topic keeps its order
+        self._handle_waiting()
+
+    def _handle_waiting(self) -> None:
+        while self.waiting and self.waiting[0][0] <= self.t_ns:
+            stamp, kind, data = self.waiting.pop(0)
+            if kind == 'goal':
+                self._plan(data)
+                continue
+            if len(data):
+                self._detected(data)
+            self.pub_ack.publish(Clock(clock=time_msg(stamp)))  # answered, replan or not
+
+    def _detected(self, points: np.ndarray) -> None:
         changed = self.planner.add_points(points)
         if self.goal is None or self.result is None or not self.result.found:
             return
@@ -237,7 +274,7 @@ class PlannerNode(Node):
 
     # -- outputs --------------------------------------------------------------------------------
     def _publish_path(self, waypoints: np.ndarray) -> None:
-        self.pub_plan.publish(path_msg(self.t_ns, waypoints))
+        self.pub_plan.publish(path_msg(max(self.t_ns, 0), waypoints))
 
     def _report(self, event: str, status: str, reason: str,
                 result: PlanResult | None = None) -> None:
@@ -253,7 +290,7 @@ class PlannerNode(Node):
         message = reason or f'{event}: {values.get("waypoints", 0)} waypoints, ' \
                             f'{values.get("length_m", 0)} m in {values.get("time_ms", 0)} ms'
         array = DiagnosticArray()
-        array.header.stamp = time_msg(self.t_ns)
+        array.header.stamp = time_msg(max(self.t_ns, 0))
         array.status.append(DiagnosticStatus(
             level=LEVELS[status], name='planner', message=message, hardware_id='',
             values=[KeyValue(key=k, value=str(v)) for k, v in values.items()]))

@@ -6,7 +6,10 @@ the centres of occupied voxels never reported before (each once; only when there
 ones). The voxels line up with the planner's grid: same world, ``cell_resolution_m`` and origin
 (quad_common.world.grid_origin), ``cell_vertical_m`` from the ground. With ``lockstep_report``
 it reports on ``lockstep/scan`` the time up to which it has processed ground truth, so a
-lockstep simulator waits for its scans.
+lockstep simulator waits for its scans; with ``lockstep_wait_for`` (node names) the report for
+a scan that found something waits until each of those nodes has reported that time on
+``lockstep/<name>`` (the planner: "replanned, or no replan needed"), so the simulator waits
+for them too.
 """
 from __future__ import annotations
 
@@ -15,6 +18,7 @@ from typing import Any
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
@@ -44,6 +48,10 @@ class ScanNode(Node):
                         'can still tell a low roof from a wall')).value
         self.report = self.declare_parameter('lockstep_report', False, ParameterDescriptor(
             description='report processed time on lockstep/scan')).value
+        wait_for = self.declare_parameter(
+            'lockstep_wait_for', Parameter.Type.STRING_ARRAY, ParameterDescriptor(
+                description='nodes whose lockstep/<name> report a scan with detections waits '
+                            'for')).value or []
         config = declare_dataclass(self, 'lidar', LidarConfig)
         if not resolution > 0 or not vertical > 0:
             raise ValueError('scan: cell_resolution_m and cell_vertical_m must be > 0')
@@ -58,6 +66,22 @@ class ScanNode(Node):
         self.pub_ack = self.create_publisher(Clock, 'lockstep/scan', SENSOR_QOS)
         self.create_subscription(Odometry, 'ground_truth/odom', self._on_truth, SENSOR_QOS)
         self.scans = 0
+        self.acks = {name: -1 for name in wait_for}
+        for name in wait_for:
+            self.create_subscription(Clock, f'lockstep/{name}',
+                                     lambda msg, n=name: self._on_ack(n, msg), SENSOR_QOS)
+        self.hold_ns = -1  # a detection's time the listed nodes have still to answer
+        self.last_ns = -1  # the latest ground truth processed
+
+    def _on_ack(self, name: str, msg: Clock) -> None:
+        self.acks[name] = max(self.acks[name], time_ns(msg.clock))
+        self._report()
+
+    def _report(self) -> None:
+        if self.hold_ns >= 0 and all(t >= self.hold_ns for t in self.acks.values()):
+            self.hold_ns = -1
+        if self.report and self.hold_ns < 0 and self.last_ns >= 0:
+            self.pub_ack.publish(Clock(clock=time_msg(self.last_ns)))
 
     def _on_truth(self, msg: Odometry) -> None:
         t = time_ns(msg.header.stamp)
@@ -69,9 +93,11 @@ class ScanNode(Node):
             new = self.memory.new_cells_of_scan(scan)  # face points nudged into their box
             if len(new):
                 self.pub_new.publish(cloud_msg(t, new))
+                if self.acks:
+                    self.hold_ns = t
             self.scans += 1
-        if self.report:
-            self.pub_ack.publish(Clock(clock=time_msg(t)))
+        self.last_ns = max(self.last_ns, t)
+        self._report()
 
 
 NODE_CLASS = ScanNode

@@ -9,6 +9,10 @@ time are published again for nodes that joined late. Real time (``lockstep: fals
 timer advances one period each ``control_period_s / realtime_factor`` with the last valid
 command.
 
+Collision: with ``stop_on_collision`` the node ends (exit code 3, mission failed) at the
+first period the vehicle is inside a true building, logging the building's id, the position
+and the time; otherwise that is logged once and the flight goes on.
+
 Arming: the ``arm`` service (std_srvs/SetBool: true arms, false disarms). Disarmed rotors
 produce no thrust whatever the command. NaN or out-of-range commands are rejected with a
 throttled warning and the last valid command is held.
@@ -23,6 +27,7 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, MagneticField, NavSatFix
 from std_srvs.srv import SetBool
@@ -58,6 +63,8 @@ from quad_sim.simulator import Output, SimConfig, Simulator
 from quad_sim.wind import WindConfig
 
 WARN_PERIOD_S = 1.0
+#: Exit code after a collision with stop_on_collision (the `quad` convention: mission failed).
+EXIT_COLLISION = 3
 #: Wall period of the clock repeated while lockstep waits [s].
 HEARTBEAT_PERIOD_S = 0.2
 
@@ -89,6 +96,9 @@ class SimNode(Node):
         ).value or []
         armed = self.declare_parameter('armed_at_start', False, ParameterDescriptor(
             description='start armed (tests, scenarios); normally the mission arms')).value
+        stop_on_collision = self.declare_parameter('stop_on_collision', False,
+                                                   ParameterDescriptor(
+            description='end the node (exit code 3) when the vehicle hits a building')).value
         if not self.realtime_factor > 0:
             raise ValueError(f'sim: realtime_factor must be > 0, got {self.realtime_factor}')
         config = declare_dataclass(self, '', SimConfig)
@@ -102,6 +112,9 @@ class SimNode(Node):
                              sensors, config, declare_dataclass(self, 'wind', WindConfig))
         if armed:
             self.sim.quad.arm()
+        self.finished = Future() if stop_on_collision else None
+        self.exit_code = 0
+        self.collided = -1  # the id of the building hit first
 
         self.pub_clock = self.create_publisher(Clock, '/clock', 10)
         self.pub_imu = self.create_publisher(Imu, 'imu/data', SENSOR_QOS)
@@ -167,7 +180,25 @@ class SimNode(Node):
             self._step()
 
     def _step(self) -> None:
+        if self.finished is not None and self.finished.done():
+            return  # ended by a collision: time stops there
         self._publish(self.sim.advance())
+        if self.collided < 0:
+            hit = self.sim.collision()
+            if hit >= 0:
+                self._on_collision(hit)
+
+    def _on_collision(self, building: int) -> None:
+        self.collided = building
+        p = self.sim.quad.p_W
+        text = (f'collision with building {building} at ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) '
+                f'm, t = {self.sim.t_ns / 1e9:.3f} s')
+        if self.finished is None:
+            self.get_logger().error(f'{text}; flying on')
+            return
+        self.get_logger().error(f'{text}: stopping (stop_on_collision)')
+        self.exit_code = EXIT_COLLISION
+        self.finished.set_result(EXIT_COLLISION)
 
     def _heartbeat(self) -> None:
         """No progress since the last beat: repeat the ground truth and the clock, so nodes
