@@ -14,6 +14,7 @@ from harness import PYTHON
 from quad_common.ros.conversions import cloud_points, motor_command_msg, odometry_arrays, time_ns
 from quad_common.ros.qos import SENSOR_QOS
 from quad_common.vehicle import VehicleParams
+from quad_common.world_io import load_world
 from quad_sim.scan_node import ScanNode
 from quad_sim.sim_node import SimNode
 
@@ -184,6 +185,21 @@ def test_a_scan_with_detections_holds_time_until_the_listed_nodes_answer(ros):
     planner.publish(Clock(clock=got['obstacles/detected'][0].header.stamp))
     ros.spin_until(lambda: pilot.clock_ns >= 300_000_000, 60.0, 'time moving on')
     assert time_ns(got['lockstep/scan'][-1].clock) >= 298_000_000
+
+
+def test_a_collision_ends_the_sim_node_with_the_building_named(ros):
+    world = load_world('default_city')
+    row = 100
+    centre = world.centers[row].copy()
+    centre[2] = 0.5  # inside the building, half a metre above the ground
+    node = sim_node(ros, start_position_m=centre.tolist(), stop_on_collision=True)
+    Pilot(ros, [HOVER_N / 2] * 4, stop_ns=100_000_000)
+    ros.spin_until(lambda: node.finished.done(), 30.0, 'the collision')
+    assert node.exit_code == 3 and node.finished.result() == 3
+    assert node.collided == int(world.ids[row])
+    t_stop = node.sim.t_ns
+    ros.spin_for(0.3)
+    assert node.sim.t_ns == t_stop  # time stops at the collision
 
 
 @pytest.mark.parametrize('module', ['quad_sim.sim_node', 'quad_sim.scan_node'])
