@@ -78,7 +78,16 @@
       land_speed_max_mps: 1.0      # ... and horizontally slower than this [m/s] (FCND 1.0)
       takeoff_fraction: 0.95       # takeoff done above this fraction of the flight height (FCND)
       descent_speed_mps: 1.0       # landing descent speed [m/s]
-      disarm_altitude_m: 0.1       # disarm below this height above the ground [m] (FCND 0.1)
+      disarm_altitude_m: 0.1       # ground level [m]: a first waypoint this low is on the ground
+                                   # (fly at the second's height); the disarm follows touchdown,
+                                   # not this height (FCND disarmed below 0.1 m, but the ground
+                                   # height is estimated and off by tenths of a metre)
+      landing_floor_m: 1.5         # the landing ramp goes this far below the ground height [m]
+                                   # (a ground height estimated too high still lands); must
+                                   # exceed touchdown_stall_m
+      touchdown_speed_mps: 0.2     # touchdown: vertical speed below this [m/s] ...
+      touchdown_stall_m: 0.5       # ... and the landing setpoint this far below the vehicle [m]
+      touchdown_time_s: 0.5        # ... both for this long [s]: then disarm (PX4 land detector)
       arm_timeout_s: 5.0           # give up arming after this long [s]
       plan_timeout_s: 10.0         # longest wait for a valid plan [s]: on the ground disarm,
                                    # in flight hover, then land

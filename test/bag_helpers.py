@@ -39,3 +39,62 @@ def write_small_bag(path: Path, count: int = 10, close: bool = True) -> Path:
     else:
         writer.flush()
     return path
+
+
+#: Topics a mission's nodes publish transient-local (the recorder offers them so).
+LATCHED_TOPICS = ('/plan', '/planner/stats', '/goal_pose', '/mission/state', '/world/markers')
+
+
+def type_name_of(msg) -> str:
+    """``pkg/msg/Name`` of a message object."""
+    return f'{type(msg).__module__.split(".")[0]}/msg/{type(msg).__name__}'
+
+
+def write_messages_bag(path: Path, messages) -> Path:
+    """A bag of ``(topic, log_time_ns, message)``, written in log-time order (stable), types
+    taken from the messages; the topics in LATCHED_TOPICS offered transient local."""
+    writer = BagWriter(path)
+    latched = qos_profile_dict(durability='transient_local', depth=1000)
+    for topic, log_ns, msg in sorted(messages, key=lambda m: m[1]):
+        writer.add_topic(topic, type_name_of(msg),
+                         [latched] if topic in LATCHED_TOPICS else [qos_profile_dict()])
+        writer.write(topic, serialize_message(msg), int(log_ns), int(log_ns))
+    writer.close()
+    return path
+
+
+def planner_stats_msg(t_ns: int, **values):
+    """diagnostic_msgs/DiagnosticArray as the planner node reports: one status ``planner``
+    whose key-values are ``values`` (as text)."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    from quad_common.ros.conversions import time_msg
+
+    msg = DiagnosticArray()
+    msg.header.stamp = time_msg(t_ns)
+    ok = values.get('status', 'ok') == 'ok'
+    msg.status.append(DiagnosticStatus(
+        level=DiagnosticStatus.OK if ok else DiagnosticStatus.ERROR, name='planner',
+        message=f'{values.get("event", "plan")}', hardware_id='',
+        values=[KeyValue(key=k, value=str(v)) for k, v in values.items()]))
+    return msg
+
+
+def building_markers_msg(centers, half_sizes, ids):
+    """visualization_msgs/MarkerArray as the sim node draws the city: one cube per box
+    (centre [m; map ENU], full size = 2 x half size), id = building id."""
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    msg = MarkerArray()
+    for center, half, building in zip(centers, half_sizes, ids, strict=True):
+        marker = Marker()
+        marker.header.frame_id = 'map'
+        marker.ns, marker.id = 'buildings', int(building)
+        marker.type, marker.action = Marker.CUBE, Marker.ADD
+        p = marker.pose.position
+        p.x, p.y, p.z = (float(v) for v in center)
+        marker.pose.orientation.w = 1.0
+        marker.scale.x, marker.scale.y, marker.scale.z = (2.0 * float(v) for v in half)
+        marker.color.a = 1.0
+        msg.markers.append(marker)
+    return msg

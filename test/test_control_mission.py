@@ -28,7 +28,8 @@ DT = 0.002  # 500 Hz control
 # -- an ideal vehicle, an arming service and a script of inputs ---------------------------------
 class Kinematic:
     """Drives a Mission at 50 Hz. The vehicle moves to the setpoint advanced by its velocity
-    feed-forward, at most ``max_speed`` [m/s]; without a setpoint it sits on the ground. It arms
+    feed-forward, at most ``max_speed`` [m/s], and not below the ground (z = 0, where it
+    stops: vertical velocity 0); without a setpoint it sits on the ground. It arms
     ``arm_delay_s`` after an arm request (None: never) and disarms when asked. ``triggers``:
     (state, seconds in that state, action(sim)), each fired once."""
 
@@ -89,8 +90,10 @@ class Kinematic:
             return
         step = out.setpoint.p_W + out.setpoint.v_W * self.dt - self.p
         step *= min(1.0, self.max_speed * self.dt / max(np.linalg.norm(step), 1e-12))
-        self.p = self.p + step
-        self.v = step / self.dt
+        p = self.p + step
+        p[2] = max(p[2], 0.0)  # the ground
+        self.v = (p - self.p) / self.dt
+        self.p = p
 
     @property
     def outputs(self) -> list[MissionOutput]:
@@ -194,10 +197,15 @@ def check_hold_then_land(sim: Kinematic) -> None:
 
 def check_abort_in_flight(sim: Kinematic) -> None:
     check_abort_in_takeoff(sim, 'WAYPOINT')
-    # the descent: 1 m/s from 5 m, disarmed below 0.1 m
+    # the descent: 1 m/s from 5 m to the ground; touched down once the setpoint is 0.5 m below
+    # (0.5 s later) and 0.5 s more
     t_landing, *_ = sim.first(L)
-    t_disarming, *_ = sim.first(D)
-    assert t_disarming - t_landing == pytest.approx(4.9 + Kinematic.dt, abs=0.03)
+    t_contact = next(t for t, p, out in sim.log if out.state is L and p[2] == 0.0)
+    t_disarming, p, out = sim.first(D)
+    assert t_contact - t_landing == pytest.approx(5.0 - Kinematic.dt, abs=0.03)
+    assert t_disarming - t_contact == pytest.approx(1.0 + 2 * Kinematic.dt, abs=0.03)
+    assert p[2] == 0.0
+    assert out.event == 'LANDING -> DISARMING: touched down (height 0.00 m above home)'
 
 
 def check_abort_in_takeoff(sim: Kinematic, state: str = 'TAKEOFF') -> None:
@@ -289,10 +297,15 @@ def zigzag(rng: np.random.Generator, n: int = 20) -> np.ndarray:
 
 
 def fly_mission(mission: Mission, path: np.ndarray, seconds: float = 200.0,
-                replans: tuple = ()) -> dict:
+                replans: tuple = (), home_error_m: float = 0.0) -> dict:
     """Start on the ground below path[0]; the planner answers 0.2 s after the request. Runs
     the mission and the cascade at 500 Hz until back in MANUAL, then 1 s more on the ground.
-    replans: (time after entering WAYPOINT [s], path) handed to on_plan."""
+    replans: (time after entering WAYPOINT [s], path) handed to on_plan. home_error_m: the
+    estimate is the truth but for z, too high by this [m] (negative: too low) until armed (a
+    freshly started estimator), so the home height is off by that much. 'landing' in the
+    result: (t [s], true z [m], estimated height above home [m], landed, setpoint z [m] (NaN:
+    none), estimated vertical velocity [m/s]) on the steps in LANDING and the one that leaves
+    it."""
     params = VehicleParams()
     quad = Quadrotor(params, p_W=[path[0, 0], path[0, 1], 0.0])
     cascade = Cascade(params)
@@ -301,7 +314,7 @@ def fly_mission(mission: Mission, path: np.ndarray, seconds: float = 200.0,
     states.append(mission.state)
     plan_at, t, t_waypoint = None, 0.0, None
     replans = list(replans)
-    joined = []
+    joined, landing = [], []
     for k in range(round(seconds / DT)):
         t = k * DT
         mission.on_armed(quad.armed, t)
@@ -311,7 +324,12 @@ def fly_mission(mission: Mission, path: np.ndarray, seconds: float = 200.0,
         if replans and t_waypoint is not None and t - t_waypoint >= replans[0][0]:
             _, new_path = replans.pop(0)
             joined.append((quad.p_W, mission.on_plan(new_path, t), mission.target_index))
-        out = mission.step(t, quad.p_W, quad.v_W, euler_zyx_from_quat(quad.q_WB)[2])
+        p_est = quad.p_W + [0.0, 0.0, home_error_m if mission.state in (M, A) else 0.0]
+        out = mission.step(t, p_est, quad.v_W, euler_zyx_from_quat(quad.q_WB)[2])
+        if out.state is L or states[-1] is L:
+            z_set = math.nan if out.setpoint is None else out.setpoint.p_W[2]
+            landing.append((t, quad.p_W[2], p_est[2] - home_error_m, quad.landed, z_set,
+                            quad.v_W[2]))
         if out.state is not states[-1]:
             states.append(out.state)
             if out.state is W:
@@ -333,7 +351,8 @@ def fly_mission(mission: Mission, path: np.ndarray, seconds: float = 200.0,
             break
     for k in range(round(1.0 / DT)):
         quad.step(t + (k + 1) * DT, DT, np.zeros(4), np.zeros(3))
-    return {'states': states, 'success': out.success, 'quad': quad, 't': t, 'joined': joined}
+    return {'states': states, 'success': out.success, 'quad': quad, 't': t, 'joined': joined,
+            'landing': np.array(landing)}
 
 
 def test_waypoints_are_passed_at_speed_and_the_flight_lands_at_the_goal():
@@ -349,6 +368,90 @@ def test_waypoints_are_passed_at_speed_and_the_flight_lands_at_the_goal():
     quad = result['quad']
     assert not quad.armed and quad.landed
     assert horizontal(quad.p_W, path[-1]) < 0.2
+
+
+# -- landing: touchdown, not a height ----------------------------------------------------------
+@pytest.mark.parametrize('home_error_m', [0.0, 0.35, -0.35])
+def test_the_landing_disarms_on_the_ground_whatever_the_error_of_the_home_height(home_error_m):
+    # closed loop; the home height is off by the EKF's error soon after it started (up to
+    # ~0.35 m with GPS' 2 m vertical sigma)
+    result = fly_mission(Mission(), PATH, home_error_m=home_error_m)
+    assert result['states'] == NOMINAL and result['success'] is True
+    t, z, height, landed, z_set, vz = result['landing'].T
+    contact = int(np.argmax(landed > 0))
+    assert landed[contact:].all() and (z[:contact] > 0).all()
+    # disarmed on the ground, 1 s after contact (0.5 s until the setpoint is 0.5 m below, 0.5 s
+    # of touchdown), the estimated height above home being the error of the home height
+    assert z[-1] < 0.05 and landed[-1]
+    assert t[-1] - t[contact] == pytest.approx(1.0, abs=0.01)
+    assert height[-1] == pytest.approx(-home_error_m, abs=1e-6)
+    # the descent from 5 m at 1 m/s tracks the ramp within 0.15 m: no touchdown in the air
+    assert z[0] == pytest.approx(5.0, abs=0.01) and t[contact] - t[0] == pytest.approx(5.0,
+                                                                                         abs=0.1)
+    assert np.max(z[:contact] - z_set[:contact]) < 0.15
+    assert np.median(vz[:contact]) == pytest.approx(-1.0, abs=0.05)
+    # FCND's rule (height above home below 0.1 m) would have disarmed in the air (0.1 m up with
+    # the right home height, 0.45 m up with one 0.35 m too high) or never (0.35 m too low)
+    old_rule = np.nonzero(height < 0.1)[0]
+    if home_error_m >= 0:
+        assert height[-1] < 0.1 and z[old_rule[0]] == pytest.approx(0.1 + home_error_m,
+                                                                    abs=0.01)
+    else:
+        assert height[-1] > 0.1 + 0.2 and len(old_rule) == 0
+
+
+def descend(z_of_t: Callable[[float], float], seconds: float = 25.0) -> tuple[float, float]:
+    """Lands a mission from 5 m (home z 0) with the estimate z(t) [m] for t [s] after landing
+    began (the vertical velocity its backward difference) at 50 Hz; returns the times of the
+    first contact (z = 0) and of LANDING -> DISARMING [s] (inf: never)."""
+    mission = flying(PATH)
+    mission.abort(0.0)
+    dt, z_prev, contact = Kinematic.dt, 5.0, math.inf
+    for k in range(round(seconds / dt) + 1):
+        t = k * dt
+        z = max(z_of_t(t), 0.0)
+        if z == 0.0:
+            contact = min(contact, t)
+        out = mission.step(t, [0.0, 0.0, z], [0.0, 0.0, (z - z_prev) / dt], 0.0)
+        z_prev = z
+        if out.state is D:
+            assert out.event.startswith('LANDING -> DISARMING: touched down (height 0.00 m')
+            return contact, t
+        assert out.state is L
+    return contact, math.inf
+
+
+def _paused(t: float) -> float:
+    """Follows the ramp, stops 0.9 s at 3 m, then catches up at 2 m/s."""
+    return max(5.0 - t, min(3.0, 3.0 - 2.0 * (t - 2.9)))
+
+
+@pytest.mark.parametrize('name, z_of_t, contact_s, delay_s', [
+    # the setpoint runs 0.5 m ahead 0.5 s after contact, then 0.5 s of touchdown
+    ('on the ramp', lambda t: 5.0 - t, 5.0, 1.02),
+    ('0.45 m behind the ramp', lambda t: 5.45 - t if t > 0.45 else 5.0, 5.46, 0.56),
+    # far behind, but not slow enough: touched down 0.5 s after contact
+    ('sinking at 0.3 m/s', lambda t: 5.0 - 0.3 * t, 16.68, 0.5),
+    # stopped 0.9 s: the setpoint is more than 0.5 m below for 0.4 s only
+    ('stopped 0.9 s in the air', _paused, 5.0, 1.02),
+])
+def test_no_touchdown_is_detected_in_the_air(name, z_of_t, contact_s, delay_s):
+    contact, disarm = descend(z_of_t)
+    assert contact == pytest.approx(contact_s, abs=1e-6)
+    assert disarm - contact == pytest.approx(delay_s, abs=1e-6)
+
+
+def test_the_landing_setpoint_goes_on_below_the_ground_to_the_floor():
+    # from 5 m at 1 m/s past the home height (z 0) down to 1.5 m below it, then held there; a
+    # vehicle still sinking at 1 m/s has not touched down however far the setpoint is below
+    mission = flying(PATH)
+    mission.abort(0.0)
+    for t, z, vz in ((0.0, 5.0, -1.0), (4.0, 1.0, -1.0), (5.0, 0.0, -1.0), (6.4, -1.4, -1.0),
+                     (6.6, -1.5, 0.0), (30.0, -1.5, 0.0)):
+        out = mission.step(t, [0.0, 0.0, 5.0 if t == 0.0 else 1.0], [0.0, 0.0, -1.0], 0.0)
+        assert out.state is L
+        assert out.setpoint.p_W[2] == pytest.approx(z) and out.setpoint.v_W[2] == vz
+        assert np.array_equal(out.setpoint.p_W[:2], [0.0, 0.0])
 
 
 # -- dead-band, speed profile, safety distance, configuration -----------------------------------
@@ -433,6 +536,24 @@ def test_the_cruise_speed_is_capped_by_the_safety_distance():
 def test_the_configuration_is_validated(field, value):
     with pytest.raises(ValueError, match=field):
         MissionConfig(**{field: value})
+
+
+TOUCHDOWN_FIELDS = ('landing_floor_m', 'touchdown_speed_mps', 'touchdown_stall_m',
+                    'touchdown_time_s')
+
+
+@pytest.mark.parametrize('field, value, message', [
+    *[(f, v, f'mission: {f} must be > 0') for f in TOUCHDOWN_FIELDS for v in (-0.1, 0.0)],
+    *[(f, v, f'mission: {f} must be a finite number') for f in TOUCHDOWN_FIELDS
+      for v in (math.nan, math.inf, '0.5', True)],
+    ('landing_floor_m', 0.5, r'landing_floor_m \(0.5\) must exceed touchdown_stall_m \(0.5\)'),
+    ('touchdown_stall_m', 2.0, r'landing_floor_m \(1.5\) must exceed touchdown_stall_m'),
+])
+def test_the_touchdown_configuration_is_validated(field, value, message):
+    with pytest.raises(ValueError, match=message):
+        MissionConfig(**{field: value})
+    assert MissionConfig(landing_floor_m=0.6, touchdown_stall_m=0.5, touchdown_time_s=0.01,
+                         touchdown_speed_mps=1e-3).landing_floor_m == 0.6
 
 
 def test_integers_are_accepted_as_floats():

@@ -221,10 +221,17 @@ def build_parser() -> argparse.ArgumentParser:
                       help='start once every topic has N subscribers (at most 10 s)')
     play.set_defaults(ros_handler=_cmd_bag_play)
 
-    from quad_bringup import bench_command, plan_command, scenario_command, world_command
+    from quad_bringup import (
+        bench_command,
+        fly_command,
+        plan_command,
+        scenario_command,
+        world_command,
+    )
     plan_command.register(sub)
     bench_command.register(sub)
     scenario_command.register(sub)
+    fly_command.register(sub)
     world_command.register(sub)
     return parser
 

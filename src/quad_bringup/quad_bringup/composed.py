@@ -16,8 +16,6 @@ from pathlib import Path
 from quad_bringup.graph import GraphError, load_graph, ros_arguments
 
 EXIT_BAD_INPUT = 2
-#: Longest a spin step waits before the finished jobs are checked again [s].
-SPIN_PERIOD_S = 0.1
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -31,22 +29,37 @@ def main(argv: list[str] | None = None) -> int:
         print(f'quad_composed: error: {exc}', file=sys.stderr)
         return EXIT_BAD_INPUT
 
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    import signal
+    import threading
 
-    rclpy.init()
-    executor = SingleThreadedExecutor()
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
+
+    from quad_common.ros.node_main import SPIN_PERIOD_S, make_executor
+
+    # signals end the spin between callbacks (see quad_common.ros.node_main)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    executor = None
     nodes = []
     jobs = []
     code = 0
     with tempfile.TemporaryDirectory(prefix='quad_composed_') as scratch:
         try:
+            classes = []
             for spec in graph.nodes:
                 try:
-                    node_class = importlib.import_module(spec.module_path).NODE_CLASS
+                    classes.append(importlib.import_module(spec.module_path).NODE_CLASS)
                 except AttributeError:
                     raise GraphError(f"node '{spec.name}': module {spec.module_path} has no "
                                      'NODE_CLASS to compose') from None
+            # one executor for all: the SingleThreadedExecutor if a node needs it
+            kinds = {getattr(c, 'executor_kind', None) for c in classes}
+            executor = make_executor(kind='single' if 'single' in kinds else None)
+            for spec, node_class in zip(graph.nodes, classes, strict=True):
                 try:
                     node = node_class(cli_args=ros_arguments(spec, Path(scratch)),
                                       use_global_arguments=False)
@@ -58,10 +71,10 @@ def main(argv: list[str] | None = None) -> int:
                 if spec.required and getattr(node, 'finished', None) is not None:
                     jobs.append(node)
             # as in separate processes, a required node that finishes its job ends the graph
-            while not any(job.finished.done() for job in jobs):
+            while not stop.is_set() and not any(job.finished.done() for job in jobs):
                 executor.spin_once(timeout_sec=SPIN_PERIOD_S)
-            done = next(job for job in jobs if job.finished.done())
-            code = int(getattr(done, 'exit_code', 0))
+            done = [job for job in jobs if job.finished.done()]
+            code = int(getattr(done[0], 'exit_code', 0)) if done else 0
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except GraphError as exc:
@@ -71,7 +84,8 @@ def main(argv: list[str] | None = None) -> int:
             for node in reversed(nodes):
                 executor.remove_node(node)
                 node.destroy_node()
-            executor.shutdown()
+            if executor is not None:
+                executor.shutdown()
             rclpy.try_shutdown()
     return code
 

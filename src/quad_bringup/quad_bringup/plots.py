@@ -12,6 +12,22 @@ import numpy as np  # noqa: E402
 
 COLORS = {'dstar_lite': 'tab:blue', 'astar': 'tab:orange'}
 LABELS = {'dstar_lite': 'D* Lite (repair)', 'astar': 'A* (from scratch)'}
+#: Planner events (planner/stats ``event``): the first plan, a D* Lite repair, an A* replan.
+EVENT_COLORS = {'plan': 'tab:green', 'repair': 'tab:blue', 'replan': 'tab:orange'}
+DPI = 110
+
+
+def count_axis(ax: Any) -> None:
+    """A y axis for counts spanning decades: symlog, so small, large and zero all show."""
+    ax.set_yscale('symlog', linthresh=10)
+
+
+def save_figure(fig: Any, path: Path) -> Path:
+    """Lay out, write as PNG and close a figure; returns ``path``."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path
 
 
 def _two_panels(series: dict[str, tuple[list[float], dict[str, list[float]]]], xlabel: str,
@@ -23,16 +39,13 @@ def _two_panels(series: dict[str, tuple[list[float], dict[str, list[float]]]], x
             ax.plot(x, values[key], marker='o', ms=marker_size, color=COLORS.get(algorithm),
                     label=LABELS.get(algorithm, algorithm))
     for ax, key in zip(axes, ('expansions', 'allocations'), strict=True):
-        ax.set_yscale('symlog', linthresh=10)  # both curves visible, zero included
+        count_axis(ax)  # both curves visible, zero included
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel.format(key))
         ax.grid(alpha=0.3)
         ax.legend()
     fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_replan_events(table: dict[str, dict[str, list[float]]], path: Path,

@@ -33,6 +33,10 @@ def default_bag_name() -> str:
 class RecorderNode(Node):
     """Subscribes to topics and writes what arrives; see the module docstring."""
 
+    #: Its callbacks take the message info (receive and source stamps), which rclpy's
+    #: EventsExecutor cannot pass: spun by the SingleThreadedExecutor (quad_common.ros.node_main).
+    executor_kind = 'single'
+
     def __init__(self, **kwargs: Any) -> None:
         kwargs.setdefault('node_name', 'recorder')
         super().__init__(**kwargs)

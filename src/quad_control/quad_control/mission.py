@@ -38,12 +38,23 @@ holding    ``plan_timeout_s`` without a valid plan             LANDING    where 
 TAKEOFF,   ``abort()``                                         LANDING    where the next step
 WAYPOINT,                                                                 finds it; abort
 LANDING
-LANDING    height < ``disarm_altitude_m``                      DISARMING  arm_request False,
-                                                                          every 1 s
+LANDING    touched down: for ``touchdown_time_s`` the          DISARMING  arm_request False,
+           setpoint more than ``touchdown_stall_m`` below                 every 1 s
+           the vehicle (commanded down, does not follow)
+           and |vertical speed| < ``touchdown_speed_mps``
 DISARMING  vehicle disarmed, after at least one request        MANUAL     success = not aborted
 PLANNING   vehicle disarmed though not asked to                MANUAL     success False
 ..LANDING
 =========  ==================================================  =========  =======================
+
+Landing ends on touchdown, as PX4's land detector does, not below a height as in FCND (which
+disarmed below 0.1 m): the ground height is the estimator's z when it armed, soon after the
+estimator started, and can be off by tenths of a metre, so a height rule disarms in the air or
+never. The descent goes on below the ground height until the ground stops the vehicle; the
+disarm comes ``touchdown_stall_m / descent_speed_mps + touchdown_time_s`` after contact (1 s
+with the defaults) whatever the error of the ground height, up to ``landing_floor_m -
+touchdown_stall_m`` too high (beyond that the vehicle hovers at the floor) or any amount too
+low.
 
 ``abort()`` in MANUAL or DISARMING does nothing. The planner is asked once per mission (no
 retries): ``goal_request`` is set only on the step that enters PLANNING.
@@ -60,10 +71,11 @@ Setpoints (``quad_control.cascade.Setpoint``; None means motors idle, on the gro
 climbs to (home x, y, flight height), the flight height being the z of the path's first
 waypoint or, when that is at ground level (within ``disarm_altitude_m``), of the second.
 LANDING holds x, y (the final waypoint's, or where the abort happened) and ramps z down from the
-height where landing began at ``descent_speed_mps`` to the ground height, with -descent speed
-as vertical velocity feed-forward. The yaw is held at the yaw when armed throughout (the
-vehicle flies sideways as readily as forwards; turning it is left to a later heading mode).
-The acceleration feed-forward is zero.
+height where landing began at ``descent_speed_mps`` to ``landing_floor_m`` below the ground
+height (so that a ground height estimated too high still brings it down), with -descent speed
+as vertical velocity feed-forward until the floor, then 0. The yaw is held at the yaw when
+armed throughout (the vehicle flies sideways as readily as forwards; turning it is left to a
+later heading mode). The acceleration feed-forward is zero.
 
 Waypoint follower (WAYPOINT). The path is the polyline W[0..n-1], the target index i the
 waypoint flown to. Dead-band: at an intermediate waypoint (i < n-1), once ``|p - W[i]| <= r``
@@ -155,7 +167,20 @@ class MissionConfig:
     descent_speed_mps: float = 1.0
     """Descent speed of the landing [m/s]."""
     disarm_altitude_m: float = 0.1
-    """Disarm below this height above the ground [m] (FCND: 0.1 m)."""
+    """Ground level [m]: a path's first waypoint within this height above the ground is on the
+    ground, and the flight height is the second's. Landing no longer disarms below it (FCND
+    disarmed below 0.1 m): the disarm follows touchdown (``touchdown_*``)."""
+    landing_floor_m: float = 1.5
+    """The landing ramp goes down to this far below the ground height [m], so that a vehicle
+    whose ground height is estimated too high is still pushed to the ground (must exceed
+    ``touchdown_stall_m``)."""
+    touchdown_speed_mps: float = 0.2
+    """Touchdown: the vertical speed is below this [m/s] ..."""
+    touchdown_stall_m: float = 0.5
+    """... and the landing setpoint more than this below the vehicle [m] (commanded down, it
+    does not follow) ..."""
+    touchdown_time_s: float = 0.5
+    """... both for this long without a break [s]; then LANDING -> DISARMING."""
     arm_timeout_s: float = 5.0
     """ARMING gives up (MANUAL, failed) when not armed within this time [s]."""
     plan_timeout_s: float = 10.0
@@ -173,7 +198,9 @@ class MissionConfig:
             object.__setattr__(self, f.name, float(value))
         for name in ('cruise_speed_mps', 'max_accel_mps2', 'planner_margin_m',
                      'arrival_radius_m', 'land_speed_max_mps', 'descent_speed_mps',
-                     'disarm_altitude_m', 'arm_timeout_s', 'plan_timeout_s'):
+                     'disarm_altitude_m', 'landing_floor_m', 'touchdown_speed_mps',
+                     'touchdown_stall_m', 'touchdown_time_s', 'arm_timeout_s',
+                     'plan_timeout_s'):
             if getattr(self, name) <= 0.0:
                 raise ValueError(f'mission: {name} must be > 0, got {getattr(self, name)!r}')
         for name in ('deadband_m', 'deadband_per_speed_s', 'safety_distance_m',
@@ -190,6 +217,10 @@ class MissionConfig:
             raise ValueError(f'mission: planner_margin_m ({self.planner_margin_m!r}) must exceed '
                              f'safety_distance_m ({self.safety_distance_m!r}): no speed would '
                              'be safe')
+        if self.landing_floor_m <= self.touchdown_stall_m:
+            raise ValueError(f'mission: landing_floor_m ({self.landing_floor_m!r}) must exceed '
+                             f'touchdown_stall_m ({self.touchdown_stall_m!r}): the landing '
+                             'would never touch down')
 
     def safety_distance(self, speed_mps: float) -> float:
         """Safety distance at ``speed_mps`` [m]: ``safety_distance_m + per_speed * |speed|``."""
@@ -258,6 +289,7 @@ class Mission:
         self._landing_xy: np.ndarray | None = None  # None: set by the next step (abort)
         self._landing_z0 = 0.0
         self._landing_t0 = 0.0
+        self._touchdown_t: float | None = None  # since when the touchdown condition holds [s]
         self._set_path(np.zeros((0, 3)))
 
     # -- read-only views ------------------------------------------------------------------------
@@ -448,8 +480,15 @@ class Mission:
         elif state is S.LANDING:
             if self._landing_xy is None:
                 self._begin_landing(p[:2], t_s)
-            if height < c.disarm_altitude_m:
-                events.append(self._goto(S.DISARMING, t_s, f'landed ({height:.2f} m)'))
+            z_set, _ = self._landing_z(t_s)
+            if z_set < p[2] - c.touchdown_stall_m and abs(v[2]) < c.touchdown_speed_mps:
+                if self._touchdown_t is None:
+                    self._touchdown_t = t_s
+                if t_s - self._touchdown_t >= c.touchdown_time_s - _TIME_EPS_S:
+                    events.append(self._goto(S.DISARMING, t_s, f'touched down (height '
+                                             f'{height:.2f} m above home)'))
+            else:
+                self._touchdown_t = None
         elif state is S.DISARMING:
             if not self._armed and self._request_t is not None:
                 success = not self._aborted
@@ -499,6 +538,14 @@ class Mission:
         self._landing_xy = np.array(xy, dtype=float)
         self._landing_z0 = float(max(self._p[2], self._home[2]))
         self._landing_t0 = t_s
+        self._touchdown_t = None
+
+    def _landing_z(self, t_s: float) -> tuple[float, float]:
+        """The landing ramp's height [m] and vertical velocity [m/s] at ``t_s``."""
+        descent = self.config.descent_speed_mps
+        z = self._landing_z0 - descent * (t_s - self._landing_t0)
+        floor = float(self._home[2]) - self.config.landing_floor_m
+        return (z, -descent) if z > floor else (floor, 0.0)
 
     def _set_path(self, W: np.ndarray) -> None:
         """Take a path and precompute its segments and the speed allowed at each waypoint."""
@@ -557,13 +604,10 @@ class Mission:
         if self._state is S.WAYPOINT:
             return self._follow()
         if self._state is S.LANDING:
-            descent = self.config.descent_speed_mps
-            z = self._landing_z0 - descent * (t_s - self._landing_t0)
-            ground = float(self._home[2])
-            vz = -descent if z > ground else 0.0
+            z, vz = self._landing_z(t_s)
             assert self._landing_xy is not None
-            return Setpoint(np.array([*self._landing_xy, max(z, ground)]),
-                            np.array([0.0, 0.0, vz]), yaw_rad=self._yaw)
+            return Setpoint(np.array([*self._landing_xy, z]), np.array([0.0, 0.0, vz]),
+                            yaw_rad=self._yaw)
         return None
 
     def _follow(self) -> Setpoint:

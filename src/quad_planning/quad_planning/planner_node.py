@@ -24,8 +24,10 @@ message is ignored with a throttled warning.
 
 Lockstep (``lockstep: true``, in a lockstep graph): a goal or detection stamped t is handled
 once odometry stamped t or later has arrived (so the plan starts where the vehicle was at t,
-whatever the arrival order), and after each detection the node reports t on
-``lockstep/planner`` (rosgraph_msgs/Clock): "a plan, or no replan needed". The scan node
+whatever the arrival order; a detection before any goal needs no position and is handled at
+once), and after each detection the node reports t on
+``lockstep/planner`` (rosgraph_msgs/Clock): "a plan, or no replan needed" (a repeated
+detection, already handled, is only answered again). The scan node
 withholds its own report until then (``lockstep_wait_for``), so simulated time does not move
 while the planner works: its latency shows as wall time, not as a different flight.
 """
@@ -114,6 +116,7 @@ class PlannerNode(Node):
         self.replans = 0
         self.t_ns = -1  # stamp of the latest odometry
         self.waiting: list[tuple[int, str, Any]] = []  # lockstep: (stamp, kind, data) ahead
+        self.answered_ns = -1  # lockstep: the latest detection answered
         # the whole history for a late joiner (the recorder): every plan, every report
         self.pub_plan = self.create_publisher(Path, 'plan', HISTORY_QOS)
         self.pub_stats = self.create_publisher(DiagnosticArray, 'planner/stats', HISTORY_QOS)
@@ -161,7 +164,13 @@ class PlannerNode(Node):
         points = cloud_points(msg)
         points = points[np.isfinite(points).all(axis=1)]
         if self.lockstep:
-            self._wait(time_ns(msg.header.stamp), 'detected', points)
+            stamp = time_ns(msg.header.stamp)
+            if stamp <= self.answered_ns or any(w[:2] == (stamp, 'detected')
+                                                for w in self.waiting):
+                if stamp <= self.answered_ns:  # a repeat of one answered: answer again
+                    self.pub_ack.publish(Clock(clock=time_msg(self.answered_ns)))
+                return
+            self._wait(stamp, 'detected', points)
         elif len(points):
             self._detected(points)
 
@@ -172,13 +181,17 @@ class PlannerNode(Node):
         self._handle_waiting()
 
     def _handle_waiting(self) -> None:
-        while self.waiting and self.waiting[0][0] <= self.t_ns:
+        # a detection with no plan to repair needs no position: handled at once (an estimator
+        # still starting up publishes no odometry yet)
+        while self.waiting and (self.waiting[0][0] <= self.t_ns or (
+                self.waiting[0][1] == 'detected' and self.goal is None)):
             stamp, kind, data = self.waiting.pop(0)
             if kind == 'goal':
                 self._plan(data)
                 continue
             if len(data):
                 self._detected(data)
+            self.answered_ns = max(self.answered_ns, stamp)
             self.pub_ack.publish(Clock(clock=time_msg(stamp)))  # answered, replan or not
 
     def _detected(self, points: np.ndarray) -> None:

@@ -9,7 +9,9 @@ it reports on ``lockstep/scan`` the time up to which it has processed ground tru
 lockstep simulator waits for its scans; with ``lockstep_wait_for`` (node names) the report for
 a scan that found something waits until each of those nodes has reported that time on
 ``lockstep/<name>`` (the planner: "replanned, or no replan needed"), so the simulator waits
-for them too.
+for them too. While it waits it publishes that scan's detections again every
+``HOLD_REPEAT_S`` of wall time, for a node that joined after they were sent (or whose answer
+was lost); the listed nodes answer a repeat without handling it again.
 """
 from __future__ import annotations
 
@@ -31,6 +33,8 @@ from quad_sim.lidar import CellMemory, Lidar, LidarConfig
 from quad_sim.sim_node import load_world
 
 NS_PER_S = 1_000_000_000
+#: Wall period of the repeated detections while the lockstep waits for an answer [s].
+HOLD_REPEAT_S = 0.5
 
 
 class ScanNode(Node):
@@ -71,7 +75,14 @@ class ScanNode(Node):
             self.create_subscription(Clock, f'lockstep/{name}',
                                      lambda msg, n=name: self._on_ack(n, msg), SENSOR_QOS)
         self.hold_ns = -1  # a detection's time the listed nodes have still to answer
+        self.held: PointCloud2 | None = None  # those detections, repeated while waiting
         self.last_ns = -1  # the latest ground truth processed
+        if wait_for:
+            self.create_timer(HOLD_REPEAT_S, self._repeat)
+
+    def _repeat(self) -> None:
+        if self.hold_ns >= 0 and self.held is not None:
+            self.pub_new.publish(self.held)
 
     def _on_ack(self, name: str, msg: Clock) -> None:
         self.acks[name] = max(self.acks[name], time_ns(msg.clock))
@@ -79,7 +90,7 @@ class ScanNode(Node):
 
     def _report(self) -> None:
         if self.hold_ns >= 0 and all(t >= self.hold_ns for t in self.acks.values()):
-            self.hold_ns = -1
+            self.hold_ns, self.held = -1, None
         if self.report and self.hold_ns < 0 and self.last_ns >= 0:
             self.pub_ack.publish(Clock(clock=time_msg(self.last_ns)))
 
@@ -92,9 +103,10 @@ class ScanNode(Node):
             self.pub_points.publish(cloud_msg(t, scan.points_W))
             new = self.memory.new_cells_of_scan(scan)  # face points nudged into their box
             if len(new):
-                self.pub_new.publish(cloud_msg(t, new))
+                msg = cloud_msg(t, new)
+                self.pub_new.publish(msg)
                 if self.acks:
-                    self.hold_ns = t
+                    self.hold_ns, self.held = t, msg
             self.scans += 1
         self.last_ns = max(self.last_ns, t)
         self._report()

@@ -13,25 +13,54 @@ from typing import Any
 
 #: Exit code of a node that failed at start-up (bad parameter, missing file, ...).
 EXIT_STARTUP_FAILURE = 2
+#: Longest a spin step waits before the loop checks for a signal or a finished job [s].
+SPIN_PERIOD_S = 0.1
+#: Environment variable choosing the executor: ``events`` (default) or ``single``.
+EXECUTOR_ENV = 'QUAD_EXECUTOR'
 
 
-def _spin_draining(node: Any, drain_s: float) -> None:
-    """Spin until SIGINT or SIGTERM, then keep taking what is still arriving until it has
-    been quiet for a while (at most ``drain_s``), so a recorder loses nothing in flight."""
+def make_executor(context: Any = None, kind: str | None = None) -> Any:
+    """The executor every process of the stack spins: rclpy's EventsExecutor (C++, about three
+    times less overhead per callback than the SingleThreadedExecutor, which matters at 500
+    messages per simulated second per topic), or the SingleThreadedExecutor with
+    ``QUAD_EXECUTOR=single`` or ``kind='single'`` (a node whose callbacks take the message
+    info, such as the recorder's: the EventsExecutor cannot call those)."""
+    import os
+
+    choice = kind or os.environ.get(EXECUTOR_ENV, 'events')
+    if choice not in ('events', 'single'):
+        raise ValueError(f'{EXECUTOR_ENV}={choice!r}: expected events or single')
+    if choice == 'events':
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    from rclpy.executors import SingleThreadedExecutor
+
+    return SingleThreadedExecutor(context=context)
+
+
+def _spin(node: Any, drain_s: float) -> int:
+    """Spin until SIGINT or SIGTERM (or the node's ``finished`` future); with ``drain_s`` > 0
+    then keep taking what is still arriving until it has been quiet for a while (at most
+    ``drain_s``), so a recorder loses nothing in flight. Returns the node's exit code.
+
+    The signals only set a flag checked between callbacks: no KeyboardInterrupt is raised
+    inside a callback (the EventsExecutor would report it as a failed callback)."""
     import signal
     import threading
     import time
 
-    from rclpy.executors import SingleThreadedExecutor
+    import rclpy
 
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    executor = SingleThreadedExecutor(context=node.context)
+    executor = make_executor(node.context, getattr(node, 'executor_kind', None))
     executor.add_node(node)
     finished = getattr(node, 'finished', None)
-    while not stop.is_set() and not (finished is not None and finished.done()):
-        executor.spin_once(timeout_sec=0.05)
+    while not stop.is_set() and rclpy.ok(context=node.context) and not (
+            finished is not None and finished.done()):
+        executor.spin_once(timeout_sec=SPIN_PERIOD_S)
     deadline = time.monotonic() + drain_s
     quiet_since = time.monotonic()
     while time.monotonic() < deadline and time.monotonic() - quiet_since < DRAIN_QUIET_S:
@@ -41,6 +70,9 @@ def _spin_draining(node: Any, drain_s: float) -> None:
             quiet_since = time.monotonic()
     executor.remove_node(node)
     executor.shutdown()
+    if finished is not None and finished.done():
+        return int(getattr(node, 'exit_code', 0))  # the node's verdict on its job
+    return 0
 
 
 #: With draining: the wait after the last message before stopping [s].
@@ -54,11 +86,12 @@ def run_node(node_factory: Callable[[], Any], description: str,
 
     A node with a ``finished`` attribute (an rclpy Future) is spun until that future is done,
     so a node with a bounded job ends its process by itself (with its ``exit_code``
-    attribute as the exit code, 0 when it has none). With ``drain_s`` > 0 the node
-    handles SIGINT/SIGTERM itself and, before it is destroyed, takes what is still arriving
-    (for up to ``drain_s``) while its ``activity`` counter keeps changing. Returns the process
-    exit code: 0 after a clean shutdown, EXIT_STARTUP_FAILURE when the node could not be
-    created (its error is printed on stderr, naming what was wrong).
+    attribute as the exit code, 0 when it has none). SIGINT and SIGTERM end the spin
+    between callbacks. With ``drain_s`` > 0 the node, before it is destroyed, takes what is
+    still arriving (for up to ``drain_s``) while its ``activity`` counter keeps changing.
+    A node class may name its executor in ``executor_kind`` (see ``make_executor``).
+    Returns the process exit code: 0 after a clean shutdown, EXIT_STARTUP_FAILURE when the
+    node could not be created (its error is printed on stderr, naming what was wrong).
     """
     import rclpy
     from rclpy.exceptions import ParameterException
@@ -72,23 +105,13 @@ def run_node(node_factory: Callable[[], Any], description: str,
                '-p name:=value -r from:=to -r __ns:=/quad1')
     parser.parse_args(remove_ros_args(args)[1:])
 
-    if drain_s > 0:
-        from rclpy.signals import SignalHandlerOptions
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    else:
-        rclpy.init(args=args)
+    from rclpy.signals import SignalHandlerOptions
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)  # see _spin
     node = None
     code = 0
     try:
         node = node_factory()
-        finished = getattr(node, 'finished', None)
-        if drain_s > 0:
-            _spin_draining(node, drain_s)
-        elif finished is not None:
-            rclpy.spin_until_future_complete(node, finished)
-            code = int(getattr(node, 'exit_code', 0))  # the node's verdict on its job
-        else:
-            rclpy.spin(node)
+        code = _spin(node, drain_s)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, OSError, ParameterException) as exc:

@@ -1,0 +1,389 @@
+"""``quad fly``: one full-stack mission through the city, recorded, summarized (the main job).
+
+It builds the graph (sim, scan, EKF, controller, mission, planner), launches it through the
+launcher with the recorder (one process per node, or ``--composed``), and runs until the mission
+ends (the vehicle disarmed at the goal, or the mission failed), the vehicle hits a true building
+(the sim stops: the mission fails and says which building), a node fails, or ``--timeout``
+seconds of wall time pass. Then it reads the bag and prints the summary (``--json``: the same as
+one JSON document), and leaves in the bag's directory ``fly.json`` (the mission's settings and
+the summary), ``graph.yaml`` (the graph it launched) and ``launch.log`` (every node's output).
+
+Every option left out comes from ``config/missions/default.yaml``: the default city, a route
+across buildings missing from the planner's map. In lockstep (the default) simulated time waits
+for every node, the planner included, so a run depends on its seed only; ``--realtime`` runs the
+clock at wall speed instead, and planning latency is then felt in flight.
+
+Exit codes: 0 landed at the goal, 3 the mission failed (collision, no path, timeout, landing
+elsewhere), 2 bad input (found before anything is launched), 1 a node failed.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+import yaml
+
+from quad_bringup.arguments import Progress, dumps_json, parse_ids, parse_point, usage_error
+from quad_bringup.errors import EXIT_ERROR, EXIT_FAILED, EXIT_OK
+
+#: The mission file the defaults come from (config/missions/).
+DEFAULT_MISSION = 'default'
+PLANNERS = ('dstar_lite', 'astar')
+FLY_MODES = ('grid2d', 'grid3d', 'prm')
+#: Files ``quad fly`` writes next to the bag.
+FLY_JSON, GRAPH_YAML, LAUNCH_LOG = 'fly.json', 'graph.yaml', 'launch.log'
+
+
+@dataclass
+class FlyConfig:
+    """One mission: where, what the planner does not know, how it plans, how it runs."""
+
+    world: str
+    """The true city: a colliders.csv path or a name in config/worlds/."""
+    start: list[float]
+    """E, N, U [m; map]: where the vehicle stands."""
+    goal: list[float]
+    """E, N, U [m; map]: where it lands."""
+    hidden_ids: list[int] = field(default_factory=list)
+    """Buildings missing from the planner's map (found by the lidar in flight)."""
+    planner: str = 'dstar_lite'
+    mode: str = 'grid2d'
+    resolution_m: float = 1.0
+    resolution_3d_m: float = 2.0
+    seed: int = 0
+    composed: bool = False
+    realtime: bool = False
+    timeout_s: float = 1800.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-friendly form (fly.json)."""
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+    @property
+    def resolution(self) -> float:
+        """The planner's cell size in its mode [m]."""
+        return self.resolution_3d_m if self.mode == 'grid3d' else self.resolution_m
+
+
+def load_mission(name: str = DEFAULT_MISSION) -> dict[str, Any]:
+    """The settings of a mission file (config/missions/NAME.yaml, or a path)."""
+    from quad_common.paths import ConfigNotFoundError, resolve_config_file
+
+    try:
+        path = resolve_config_file(name, 'missions')
+        data = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except (ConfigNotFoundError, OSError, yaml.YAMLError) as exc:
+        raise usage_error(f'mission file {name!r}: {exc}') from exc
+    if not isinstance(data, dict):
+        raise usage_error(f'mission file {path}: expected a mapping of settings')
+    unknown = set(data) - set(FlyConfig.__dataclass_fields__)
+    if unknown:
+        raise usage_error(f'mission file {path}: unknown setting(s) {", ".join(sorted(unknown))}')
+    return data
+
+
+def check_config(config: FlyConfig) -> Any:
+    """The true World of a mission, after checking everything a launch would trip over;
+    UsageError (exit 2) naming the problem."""
+    from quad_bringup.arguments import load_map
+
+    if config.planner not in PLANNERS:
+        raise usage_error(f'--planner: unknown planner {config.planner!r}; choose one of '
+                          f'{", ".join(PLANNERS)}')
+    if config.mode not in FLY_MODES:
+        raise usage_error(f'--mode: unknown mode {config.mode!r}; choose one of '
+                          f'{", ".join(FLY_MODES)}')
+    if not config.timeout_s > 0:
+        raise usage_error(f'--timeout must be > 0 s, got {config.timeout_s:g}')
+    _, world = load_map(config.world)
+    lo, hi = world.bounds()
+    for what, point in (('--start', config.start), ('--goal', config.goal)):
+        p = np.asarray(point, dtype=float)
+        if p.shape != (3,) or not np.isfinite(p).all():
+            raise usage_error(f'{what} must be three finite numbers E,N,U, got {point}')
+        if not (lo[0] <= p[0] <= hi[0] and lo[1] <= p[1] <= hi[1]):
+            raise usage_error(f'{what} ({p[0]:g}, {p[1]:g}, {p[2]:g}) is outside the map: '
+                              f'east {lo[0]:g}..{hi[0]:g} m, north {lo[1]:g}..{hi[1]:g} m')
+        if p[2] < 0:
+            raise usage_error(f'{what} ({p[0]:g}, {p[1]:g}, {p[2]:g}) is below the ground')
+        inside = world.boxes_containing(p)
+        if len(inside):
+            raise usage_error(f'{what} ({p[0]:g}, {p[1]:g}, {p[2]:g}) is inside building '
+                              f'{int(world.ids[inside[0]])}')
+    missing = sorted(set(config.hidden_ids) - {int(i) for i in world.ids})
+    if missing:
+        raise usage_error(f'--hide-ids: no building with id {missing[0]} in {config.world}')
+    return world
+
+
+def build_graph(config: FlyConfig) -> dict[str, Any]:
+    """The graph file's content for a mission (see config/graphs/city_mission.yaml)."""
+    from quad_common.paths import config_dir
+    from quad_common.world_io import world_path
+
+    base = config_dir()
+    world = str(world_path(config.world))
+    lockstep = not config.realtime
+    vehicle, sensors = str(base / 'vehicle.yaml'), str(base / 'sensors.yaml')
+    control, ekf = str(base / 'control.yaml'), str(base / 'ekf.yaml')
+    lo, hi = _bounds(config.world)
+    sim: dict[str, Any] = {'world_file': world, 'start_position_m': list(config.start),
+                           'seed': int(config.seed), 'lockstep': lockstep,
+                           'stop_on_collision': True}
+    if lockstep:
+        sim['lockstep_participants'] = ['scan']
+    return {
+        'description': f'quad fly: {config.planner} in {config.mode} on {config.world}, '
+                       f'{len(config.hidden_ids)} buildings hidden',
+        'nodes': [
+            {'name': 'sim', 'package': 'quad_sim', 'module': 'sim_node',
+             'parameters': [vehicle, sensors, sim]},
+            {'name': 'scan', 'package': 'quad_sim', 'module': 'scan_node',
+             'parameters': [{'world_file': world, 'lockstep_report': lockstep,
+                             **({'lockstep_wait_for': ['planner']} if lockstep else {})}]},
+            {'name': 'ekf', 'package': 'quad_estimation', 'module': 'ekf_node',
+             'parameters': [vehicle, ekf, {'world_file': world}]},
+            {'name': 'planner', 'package': 'quad_planning', 'module': 'planner_node',
+             'parameters': [{'world_file': world, 'hidden_ids': list(config.hidden_ids),
+                             'algorithm': config.planner, 'mode': config.mode,
+                             'resolution_m': float(config.resolution),
+                             'seed': int(config.seed), 'lockstep': lockstep}]},
+            {'name': 'controller', 'package': 'quad_control', 'module': 'controller_node',
+             'parameters': [vehicle, control, {'sync_setpoint': lockstep}]},
+            {'name': 'mission', 'package': 'quad_control', 'module': 'mission_node',
+             'parameters': [control, {'goal': list(config.goal), 'exit_on_complete': True,
+                                      'lockstep': lockstep,
+                                      'goal_bounds': [lo[0], hi[0], lo[1], hi[1]]}]},
+        ]}
+
+
+def _bounds(world: str) -> tuple[np.ndarray, np.ndarray]:
+    from quad_common.world_io import load_world
+
+    lo, hi = load_world(world).bounds()
+    return [float(v) for v in lo], [float(v) for v in hi]
+
+
+class _LaunchLog:
+    """The launch's output into launch.log; the mission's lines and errors as progress."""
+
+    def __init__(self, path: Path, progress: Progress) -> None:
+        self.file: TextIO = path.open('w', encoding='utf-8')
+        self.progress = progress
+
+    def write(self, text: str) -> None:
+        self.file.write(text)
+        if self.progress.enabled:
+            for line in text.splitlines():
+                if line.startswith('[mission]') or 'ERROR' in line or 'collision' in line:
+                    self.progress(line.split('] ', 3)[-1] if '] ' in line else line)
+
+    def flush(self) -> None:
+        self.file.flush()
+
+    def close(self) -> None:
+        self.file.close()
+
+
+def fly(config: FlyConfig, record_dir: Path, progress: Progress | None = None,
+        world: Any = None) -> dict[str, Any]:
+    """Launch one mission, record it to ``record_dir``, and return its summary (a dict, the
+    JSON of ``quad fly``); writes fly.json, graph.yaml and launch.log next to the bag."""
+    from quad_bringup.flight_summary import summarize
+    from quad_bringup.graph import load_graph
+    from quad_bringup.launcher import Launcher
+
+    progress = progress or Progress(quiet=True)
+    world = world if world is not None else check_config(config)
+    record_dir = Path(record_dir)
+    with tempfile.TemporaryDirectory(prefix='quad_fly_') as scratch:
+        graph_file = Path(scratch) / GRAPH_YAML
+        graph_file.write_text(yaml.safe_dump(build_graph(config), sort_keys=False),
+                              encoding='utf-8')
+        graph = load_graph(graph_file)
+        log = _LaunchLog(Path(scratch) / LAUNCH_LOG, progress)
+        progress(f'flying {config.planner} in {config.mode} from {config.start} to '
+                 f'{config.goal}, {len(config.hidden_ids)} buildings hidden, recording to '
+                 f'{record_dir}')
+        t0 = time.monotonic()
+        try:
+            result = Launcher(graph, record_dir=str(record_dir), composed=config.composed,
+                              duration_s=config.timeout_s, out=log,
+                              log=lambda text: log.write(f'[launch] {text}\n')).run()
+        finally:
+            log.close()
+        wall_s = time.monotonic() - t0
+        for name in (GRAPH_YAML, LAUNCH_LOG):  # next to the bag, once the recorder made it
+            if record_dir.is_dir():
+                (record_dir / name).write_bytes((Path(scratch) / name).read_bytes())
+    progress(f'launch ended after {wall_s:.1f} s: {result.reason}; reading the bag')
+    summary = summarize(record_dir, world=world, hidden_ids=config.hidden_ids,
+                        goal=config.goal).to_dict()
+    success, reason, code = _verdict(result, summary, config, wall_s)
+    sim_s = summary.get('sim_time_s') or 0.0
+    document = {'success': success, 'reason': reason, 'exit_code': code,
+                'wall_time_s': round(wall_s, 3),
+                'realtime_factor': round(sim_s / wall_s, 3) if wall_s > 0 else None,
+                'bag': str(record_dir), 'config': config.to_dict(), **summary}
+    (record_dir / FLY_JSON).write_text(dumps_json(document, indent=2) + '\n', encoding='utf-8')
+    return document
+
+
+def _verdict(result: Any, summary: dict[str, Any], config: FlyConfig,
+             wall_s: float) -> tuple[bool, str, int]:
+    """(success, reason, exit code) of a launch and what its bag shows."""
+    collision = summary.get('collision')
+    if summary.get('collided') or collision:
+        where = f' {collision}' if collision else ''
+        return False, f'collision with a building{where}', EXIT_FAILED
+    failed = result.failed_node
+    if failed == 'mission' and result.failed_returncode == EXIT_FAILED:
+        return False, f'mission failed (last state {summary.get("landed_state")})', EXIT_FAILED
+    if failed == 'composed' and result.failed_returncode == EXIT_FAILED:
+        return False, 'mission failed', EXIT_FAILED
+    if failed:
+        return False, result.reason, EXIT_ERROR
+    if result.reason == 'duration reached':
+        return False, f'timeout: no landing within {config.timeout_s:g} s of wall time', \
+            EXIT_FAILED
+    if result.reason == 'stop requested':
+        return False, 'stopped by the user', EXIT_FAILED
+    return True, f'landed {summary.get("final_error_m", float("nan")):.2f} m from the goal', \
+        EXIT_OK
+
+
+def default_record_dir() -> Path:
+    """runs/fly-YYYYmmdd-HHMMSS in the working directory."""
+    return Path('runs') / time.strftime('fly-%Y%m%d-%H%M%S')
+
+
+def config_from_args(args: argparse.Namespace) -> FlyConfig:
+    """The mission of the command line over config/missions/default.yaml; UsageError."""
+    from quad_bringup.arguments import load_map, split_world
+
+    settings = load_mission(DEFAULT_MISSION)
+    if args.world is not None:  # another city: the default mission's points and ids are not its
+        settings.pop('hidden_ids', None)
+        settings['world'] = args.world
+    for key, option in (('start', '--start'), ('goal', '--goal')):
+        value = getattr(args, key)
+        if value is not None:
+            settings[key] = parse_point(option, value).tolist()
+    if args.hide_ids is not None or args.hide_fraction is not None:
+        if args.hide_ids is not None and args.hide_fraction is not None:
+            raise usage_error('give --hide-ids or --hide-fraction, not both')
+        ids = parse_ids('--hide-ids', args.hide_ids) if args.hide_ids is not None else []
+        if args.hide_fraction is not None:
+            _, world = load_map(settings['world'])
+            _, hidden = split_world(world, [], args.hide_fraction, args.seed or 0)
+            ids = [int(i) for i in hidden]
+        settings['hidden_ids'] = ids
+    for key in ('planner', 'mode', 'seed', 'timeout'):
+        value = getattr(args, key)
+        if value is not None:
+            settings['timeout_s' if key == 'timeout' else key] = value
+    for key in ('start', 'goal'):
+        if key not in settings:
+            raise usage_error(f'--{key} is needed with --world (the default mission\'s points '
+                              'are on the default city)')
+    settings.update(composed=bool(args.composed), realtime=bool(args.realtime))
+    return FlyConfig(**settings)
+
+
+def register(sub: Any) -> None:
+    """Add ``quad fly`` to the ``quad`` parser."""
+    parser = sub.add_parser(
+        'fly', help='fly a full-stack mission through the city and summarize it',
+        description=__doc__.split('\n\n')[1].replace('\n', ' '),
+        epilog='Defaults: config/missions/default.yaml. Exit codes: 0 landed at the goal, 3 '
+               'mission failed, 2 bad input, 1 a node failed.')
+    parser.add_argument('--world', metavar='CSV',
+                        help='the true city: colliders.csv or a name in config/worlds/ '
+                             '(default: the default mission\'s, default_city)')
+    parser.add_argument('--start', metavar='E,N,U', help='start [m; map] (on the ground)')
+    parser.add_argument('--goal', metavar='E,N,U', help='landing point [m; map]')
+    parser.add_argument('--hide-ids', metavar='1,2,...',
+                        help='buildings missing from the planner\'s map (default: the '
+                             'mission\'s; an empty value hides none)')
+    parser.add_argument('--hide-fraction', type=float, metavar='F',
+                        help='hide this fraction of the buildings, chosen with --seed')
+    parser.add_argument('--planner', help='dstar_lite (default) or astar')
+    parser.add_argument('--mode', help='grid2d (default), grid3d or prm')
+    parser.add_argument('--seed', type=int, help='sensor noise, wind and sampling seed')
+    parser.add_argument('--record', metavar='DIR',
+                        help='bag directory (must not exist; default runs/fly-<date>-<time>)')
+    parser.add_argument('--composed', action='store_true',
+                        help='every node in one process with one executor')
+    parser.add_argument('--realtime', action='store_true',
+                        help='the clock at wall speed (no lockstep): planning latency is felt')
+    parser.add_argument('--timeout', type=float, metavar='S',
+                        help='stop after this much wall time [s] (the mission fails)')
+    parser.add_argument('--json', action='store_true', help='print one JSON document')
+    parser.set_defaults(handler=cmd_fly)
+
+
+def cmd_fly(args: argparse.Namespace) -> int:
+    """``quad fly``: check, launch, summarize, print."""
+    from quad_bringup.bag.writer import check_new_bag_dir
+
+    config = config_from_args(args)
+    world = check_config(config)
+    record = Path(args.record) if args.record else default_record_dir()
+    try:
+        check_new_bag_dir(record)
+    except (OSError, ValueError) as exc:
+        raise usage_error(f'--record: {exc}') from exc
+    record.parent.mkdir(parents=True, exist_ok=True)
+    document = fly(config, record, Progress(quiet=args.json), world)
+    if args.json:
+        print(dumps_json(document))
+    else:
+        print(format_summary(document))
+    return int(document['exit_code'])
+
+
+def _fmt(value: Any, unit: str = '', digits: int = 2) -> str:
+    if value is None:
+        return 'n/a'
+    if isinstance(value, float):
+        return f'{value:.{digits}f}{unit}'
+    return f'{value}{unit}'
+
+
+def format_summary(doc: dict[str, Any]) -> str:
+    """The summary a person reads after a flight."""
+    config = doc['config']
+    lines = [
+        f'quad fly: {"SUCCESS" if doc["success"] else "FAILED"}: {doc["reason"]}',
+        f'  mission          {config["planner"]} in {config["mode"]} on {config["world"]}, '
+        f'{len(config["hidden_ids"])} buildings hidden, seed {config["seed"]}'
+        f'{", composed" if config["composed"] else ""}'
+        f'{", real time" if config["realtime"] else ", lockstep"}',
+        f'  flight           {_fmt(doc.get("flight_time_s"), " s", 1)} in the air, '
+        f'{_fmt(doc.get("sim_time_s"), " s", 1)} simulated, {_fmt(doc["wall_time_s"], " s", 1)} '
+        f'wall ({_fmt(doc.get("realtime_factor"), "x real time")})',
+        f'  path             {_fmt(doc.get("path_length_m"), " m", 1)} flown, min clearance to '
+        f'true buildings {_fmt(doc.get("min_clearance_m"), " m")}',
+        f'  landing          {_fmt(doc.get("final_error_m"), " m", 3)} from the goal',
+        f'  planner          {doc.get("replans")} replans, repair latency p50 '
+        f'{_fmt(doc.get("repair_latency_p50_ms"), " ms", 1)}, '
+        f'p95 {_fmt(doc.get("repair_latency_p95_ms"), " ms", 1)}, '
+        f'max {_fmt(doc.get("repair_latency_max_ms"), " ms", 1)}; hover waiting for plans '
+        f'{_fmt(doc.get("hover_time_s"), " s")}',
+        f'  estimator        EKF position RMSE {_fmt(doc.get("ekf_position_rmse_m"), " m", 3)}',
+        f'  results          {doc["bag"]} (bag, {FLY_JSON}, {LAUNCH_LOG}); plots: quad report '
+        f'{doc["bag"]}',
+    ]
+    return '\n'.join(lines)
+
+
+if __name__ == '__main__':  # pragma: no cover - for `python -m` during development
+    from quad_bringup.cli import main
+
+    sys.exit(main(['fly', *sys.argv[1:]]))
