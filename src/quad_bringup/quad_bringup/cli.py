@@ -225,6 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
         bench_command,
         fly_command,
         plan_command,
+        report_command,
         scenario_command,
         world_command,
     )
@@ -232,6 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench_command.register(sub)
     scenario_command.register(sub)
     fly_command.register(sub)
+    report_command.register(sub)
     world_command.register(sub)
     return parser
 
