@@ -223,6 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     from quad_bringup import (
         bench_command,
+        compare_command,
         fly_command,
         plan_command,
         report_command,
@@ -234,6 +235,7 @@ def build_parser() -> argparse.ArgumentParser:
     scenario_command.register(sub)
     fly_command.register(sub)
     report_command.register(sub)
+    compare_command.register(sub)
     world_command.register(sub)
     return parser
 

@@ -269,7 +269,8 @@ def config_from_args(args: argparse.Namespace) -> FlyConfig:
 
     settings = load_mission(DEFAULT_MISSION)
     if args.world is not None:  # another city: the default mission's points and ids are not its
-        settings.pop('hidden_ids', None)
+        for key in ('start', 'goal', 'hidden_ids'):
+            settings.pop(key, None)
         settings['world'] = args.world
     for key, option in (('start', '--start'), ('goal', '--goal')):
         value = getattr(args, key)
