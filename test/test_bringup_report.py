@@ -22,11 +22,9 @@ from bag_helpers import (
 )
 from quad_bringup.bag.reader import BagError
 from quad_bringup.flight_summary import (
-    box_signed_distance,
     current_targets,
     interpolate_truth,
     load_flight,
-    nearest_box,
     summarize,
     summarize_flight,
 )
@@ -38,7 +36,7 @@ from quad_common.ros.conversions import (
     pose_stamped_msg,
     time_msg,
 )
-from quad_common.world import World
+from quad_common.world import World, box_signed_distance, nearest_box
 from quad_common.world_io import save_colliders
 from quad_control.cascade import Setpoint
 from quad_control.conversions import setpoint_msg
@@ -161,8 +159,10 @@ def test_nearest_box_prunes_without_changing_any_distance():
     brute = box_signed_distance(walk, world.lower, world.upper)
     np.testing.assert_array_equal(dist, brute.min(axis=1))
     np.testing.assert_array_equal(rows, brute.argmin(axis=1))
-    outside = dist > 0
-    np.testing.assert_allclose(dist[outside], world.clearance(walk)[outside], atol=1e-12)
+    # the unsigned clearance outside, by the plain formula (the gap per axis)
+    gap = np.maximum(world.lower - walk[:, None], 0) + np.maximum(walk[:, None] - world.upper, 0)
+    plain = np.sqrt((gap ** 2).sum(axis=2)).min(axis=1)
+    np.testing.assert_allclose(world.clearance(walk), plain, atol=1e-12)
 
 
 # -- the summary ----------------------------------------------------------------------------

@@ -64,7 +64,8 @@ from typing import Any
 import numpy as np
 
 from quad_bringup.bag.reader import read_messages
-from quad_common.world import World
+from quad_common.world import World, box_signed_distance
+from quad_planning.pruning import path_length
 
 TRUTH = '/ground_truth/odom'
 ODOM = '/odom'
@@ -91,7 +92,6 @@ ON_SEGMENT_M = 1e-3
 #: visualization_msgs/Marker type and action of a building in /world/markers.
 _CUBE, _ADD = 1, 0
 _NS_PER_S = 1e9
-_CHUNK = 256  # ground-truth samples per vectorized chunk (256 x candidate boxes x 3 floats)
 
 
 # -- the data -------------------------------------------------------------------------------
@@ -317,60 +317,6 @@ def load_flight(bag_dir: str | os.PathLike[str]) -> FlightData:
 
 
 # -- geometry -------------------------------------------------------------------------------
-def box_signed_distance(points_W: np.ndarray, lower: np.ndarray,
-                        upper: np.ndarray) -> np.ndarray:
-    """Signed distance (P, B) [m] of each point (P, 3) to each box (lower, upper corners (B, 3)):
-    the Euclidean distance to the box outside it, minus the depth to its nearest face inside."""
-    p = np.asarray(points_W, dtype=float).reshape(-1, 3)
-    lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
-    center, half = 0.5 * (lower + upper), 0.5 * (upper - lower)
-    outside2 = np.zeros((len(p), len(center)))
-    deepest = np.full((len(p), len(center)), -np.inf)
-    for k in range(3):  # one axis at a time: (P, B) arrays, no strided reductions
-        q = np.abs(p[:, k, None] - center[None, :, k]) - half[None, :, k]
-        outside2 += np.maximum(q, 0.0) ** 2
-        np.maximum(deepest, q, out=deepest)
-    return np.sqrt(outside2) + np.minimum(deepest, 0.0)
-
-
-def nearest_box(points_W: np.ndarray, world: World,
-                chunk: int = _CHUNK) -> tuple[np.ndarray, np.ndarray]:
-    """(signed distance (P,) [m], row of the nearest box (P,)) of each point to a world.
-
-    Exact for every point: per chunk of points, a box can be the nearest only if its distance
-    to the chunk's bounding box is at most the largest distance from the chunk's points to the
-    box nearest that bounding box, so only those boxes are measured. Distance inf and row -1
-    for an empty world.
-    """
-    points_W = np.asarray(points_W, dtype=float).reshape(-1, 3)
-    dist = np.full(len(points_W), np.inf)
-    rows = np.full(len(points_W), -1, dtype=np.int64)
-    if not len(world) or not len(points_W):
-        return dist, rows
-    lower, upper = world.lower, world.upper
-    for start in range(0, len(points_W), chunk):
-        p = points_W[start:start + chunk]
-        lo, hi = p.min(axis=0), p.max(axis=0)
-        gap = np.maximum(lower - hi, 0.0) + np.maximum(lo - upper, 0.0)
-        bound = np.sqrt((gap ** 2).sum(axis=1))  # <= the distance of any point of the chunk
-        probe = int(np.argmin(bound))
-        reach = max(float(box_signed_distance(p, lower[probe:probe + 1],
-                                              upper[probe:probe + 1]).max()), 0.0)
-        candidates = np.flatnonzero(bound <= reach)
-        d = box_signed_distance(p, lower[candidates], upper[candidates])
-        best = np.argmin(d, axis=1)
-        dist[start:start + chunk] = d[np.arange(len(p)), best]
-        rows[start:start + chunk] = candidates[best]
-    return dist, rows
-
-
-def path_length(points_W: np.ndarray) -> float:
-    """Length of a polyline (N, 3) [m]."""
-    points_W = np.asarray(points_W, dtype=float).reshape(-1, 3)
-    return float(np.linalg.norm(np.diff(points_W, axis=0), axis=1).sum())
-
-
-# -- time -----------------------------------------------------------------------------------
 def airborne(flight: FlightData) -> np.ndarray:
     """Whether each ground-truth sample is airborne (altitude > AIRBORNE_ALTITUDE_M)."""
     return flight.truth_p_W[:, 2] > AIRBORNE_ALTITUDE_M
@@ -643,7 +589,7 @@ def summarize_flight(flight: FlightData, world: World | None = None,
     collided, collision = False, None
     hidden_detected = None
     if world is not None and len(world):
-        clearance, rows = nearest_box(p, world)
+        clearance, rows = world.nearest(p)
         k = int(np.argmin(clearance))
         min_clearance, min_t = float(clearance[k]), float(t[k])
         nearest_id = int(world.ids[rows[k]])

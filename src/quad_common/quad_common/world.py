@@ -116,15 +116,12 @@ class World:
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """Distance from each point [m; map ENU] to the nearest box (0 inside one) [m]."""
-        points = np.asarray(points, dtype=float).reshape(-1, 3)
-        if not len(self):
-            return np.full(len(points), np.inf)
-        out = np.empty(len(points))
-        for start in range(0, len(points), 256):
-            p = points[start:start + 256, None, :]
-            gap = np.maximum(self.lower - p, 0.0) + np.maximum(p - self.upper, 0.0)
-            out[start:start + 256] = np.sqrt((gap ** 2).sum(axis=2)).min(axis=1)
-        return out
+        return np.maximum(self.nearest(points)[0], 0.0)
+
+    def nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(signed distance [m], row) of the box nearest to each point [m; map ENU]
+        (:func:`nearest_box`)."""
+        return nearest_box(points, self)
 
 
 def grid_origin(world: World, resolution_m: float) -> np.ndarray:
@@ -153,3 +150,50 @@ def hide_buildings(world: World, ids: list[int] | np.ndarray | None = None,
     else:
         hidden = np.unique(np.asarray(ids, dtype=np.int64))
     return world.without(hidden), hidden
+
+
+def box_signed_distance(points_W: np.ndarray, lower: np.ndarray,
+                        upper: np.ndarray) -> np.ndarray:
+    """Signed distance (P, B) [m] of each point (P, 3) to each box (lower, upper corners (B, 3)):
+    the Euclidean distance to the box outside it, minus the depth to its nearest face inside."""
+    p = np.asarray(points_W, dtype=float).reshape(-1, 3)
+    lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    center, half = 0.5 * (lower + upper), 0.5 * (upper - lower)
+    outside2 = np.zeros((len(p), len(center)))
+    deepest = np.full((len(p), len(center)), -np.inf)
+    for k in range(3):  # one axis at a time: (P, B) arrays, no strided reductions
+        q = np.abs(p[:, k, None] - center[None, :, k]) - half[None, :, k]
+        outside2 += np.maximum(q, 0.0) ** 2
+        np.maximum(deepest, q, out=deepest)
+    return np.sqrt(outside2) + np.minimum(deepest, 0.0)
+
+
+def nearest_box(points_W: np.ndarray, world: World,
+                chunk: int = 256) -> tuple[np.ndarray, np.ndarray]:
+    """(signed distance (P,) [m], row of the nearest box (P,)) of each point to a world.
+
+    Exact for every point: per chunk of points, a box can be the nearest only if its distance
+    to the chunk's bounding box is at most the largest distance from the chunk's points to the
+    box nearest that bounding box, so only those boxes are measured. Distance inf and row -1
+    for an empty world.
+    """
+    points_W = np.asarray(points_W, dtype=float).reshape(-1, 3)
+    dist = np.full(len(points_W), np.inf)
+    rows = np.full(len(points_W), -1, dtype=np.int64)
+    if not len(world) or not len(points_W):
+        return dist, rows
+    lower, upper = world.lower, world.upper
+    for start in range(0, len(points_W), chunk):
+        p = points_W[start:start + chunk]
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        gap = np.maximum(lower - hi, 0.0) + np.maximum(lo - upper, 0.0)
+        bound = np.sqrt((gap ** 2).sum(axis=1))  # <= the distance of any point of the chunk
+        probe = int(np.argmin(bound))
+        reach = max(float(box_signed_distance(p, lower[probe:probe + 1],
+                                              upper[probe:probe + 1]).max()), 0.0)
+        candidates = np.flatnonzero(bound <= reach)
+        d = box_signed_distance(p, lower[candidates], upper[candidates])
+        best = np.argmin(d, axis=1)
+        dist[start:start + chunk] = d[np.arange(len(p)), best]
+        rows[start:start + chunk] = candidates[best]
+    return dist, rows
