@@ -195,6 +195,7 @@ def fly(config: FlyConfig, record_dir: Path, progress: Progress | None = None,
         world: Any = None) -> dict[str, Any]:
     """Launch one mission, record it to ``record_dir``, and return its summary (a dict, the
     JSON of ``quad fly``); writes fly.json, graph.yaml and launch.log next to the bag."""
+    from quad_bringup.bag.reader import BagError
     from quad_bringup.flight_summary import summarize
     from quad_bringup.graph import load_graph
     from quad_bringup.launcher import Launcher
@@ -223,14 +224,20 @@ def fly(config: FlyConfig, record_dir: Path, progress: Progress | None = None,
             if record_dir.is_dir():
                 (record_dir / name).write_bytes((Path(scratch) / name).read_bytes())
     progress(f'launch ended after {wall_s:.1f} s: {result.reason}; reading the bag')
-    summary = summarize(record_dir, world=world, hidden_ids=config.hidden_ids,
-                        goal=config.goal).to_dict()
-    success, reason, code = _verdict(result, summary, config, wall_s)
+    try:
+        summary = summarize(record_dir, world=world, hidden_ids=config.hidden_ids,
+                            goal=config.goal).to_dict()
+    except (BagError, ValueError) as exc:  # no bag, or nothing flown: the launch says why
+        summary = {'notes': [f'no summary: {exc}']}
+        success, reason, code = False, f'{result.reason or "no flight"} ({exc})', EXIT_ERROR
+    else:
+        success, reason, code = _verdict(result, summary, config, wall_s)
     sim_s = summary.get('sim_time_s') or 0.0
     document = {'success': success, 'reason': reason, 'exit_code': code,
                 'wall_time_s': round(wall_s, 3),
                 'realtime_factor': round(sim_s / wall_s, 3) if wall_s > 0 else None,
                 'bag': str(record_dir), 'config': config.to_dict(), **summary}
+    record_dir.mkdir(parents=True, exist_ok=True)  # also when the recorder never started
     (record_dir / FLY_JSON).write_text(dumps_json(document, indent=2) + '\n', encoding='utf-8')
     return document
 
