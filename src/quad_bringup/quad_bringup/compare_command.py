@@ -179,7 +179,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
             rows.append(aggregate(mode, planner, runs))
     figures = {}
     for mode in modes:
-        series = {planner: _merged([discovery_series(r) for r in runs_by[mode, planner]])
+        series = {planner: _merged([discovery_series(r) for r in runs_by[mode, planner]
+                                    if r.get('events')])  # a run that left no bag: none
                   for planner in planners}
         figures[mode] = str(plot_discoveries(series, mode, out / f'fig_viii_12_{mode}.png'))
     table = markdown_table(rows)
