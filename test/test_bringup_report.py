@@ -68,7 +68,8 @@ def ns(t_s: float) -> int:
 
 
 def flight_bag(path, position=straight, duration_s=10.0, *, odom_offset=None, states=(),
-               goal=None, plans=(), stats=(), clouds=(), world=None, setpoints=True):
+               goal=None, plans=(), stats=(), clouds=(), world=None, setpoints=True,
+               extra=()):
     """A mission bag: /clock, /ground_truth/odom (and /odom = truth + odom_offset, variance
     0.01 m^2) and /setpoint (the truth position, moving east) every STEP_NS from t = 0, log
     time = T0_NS + simulated time; then states (t, name), goal (t, point), plans (stamp,
@@ -105,10 +106,11 @@ def flight_bag(path, position=straight, duration_s=10.0, *, odom_offset=None, st
     if world is not None:
         messages.append(('/world/markers', T0_NS + 4,
                          building_markers_msg(world.centers, world.half_sizes, world.ids)))
+    messages.extend(extra)  # (topic, log time, message)
     return write_messages_bag(path, messages)
 
 
-def mission(path, odom_offset=None, world=CITY):
+def mission(path, odom_offset=None, world=CITY, extra=()):
     """The straight flight with a whole mission around it (see the expected values below)."""
     plans = [(0.0, 0.0, ROUTE)]
     stats = [(0.0, 0.0, dict(algorithm='dstar_lite', mode='grid2d', event='plan', status='ok',
@@ -127,7 +129,7 @@ def mission(path, odom_offset=None, world=CITY):
     clouds = [(4.0, [[50.0, 7.5, 5.5], [50.0, 7.5, 6.5]]), (5.0, [[0.0, 50.0, 5.0]])]
     return flight_bag(path, odom_offset=odom_offset, states=states,
                       goal=(0.0, [100.0, 4.0, 7.0]), plans=plans, stats=stats, clouds=clouds,
-                      world=world)
+                      world=world, extra=extra)
 
 
 @pytest.fixture(scope='module')
@@ -213,6 +215,16 @@ def test_a_flight_through_a_box_is_a_collision_with_its_id(tmp_path):
     assert s.collision == {'t_s': pytest.approx(4.5, abs=1e-9), 'building_id': 3}
     assert s.min_clearance_m == pytest.approx(-3.0, abs=1e-9)  # 3 m below the roof at 13 m
     assert s.nearest_building_id == 3
+
+
+def test_with_the_planner_in_lockstep_a_late_recorded_answer_is_no_hover(tmp_path):
+    # the same mission, its bag with /lockstep/planner reports: the clock could not pass 2 s
+    # before the planner answered, so the plan logged at 2.5 s was no wait
+    acks = [('/lockstep/planner', T0_NS + ns(t) + 12, Clock(clock=time_msg(ns(t))))
+            for t in (2.0, 3.0)]
+    s = summarize(mission(tmp_path / 'bag', extra=acks), world=CITY, hidden_ids=[42])
+    assert s.hover_time_s == 0.0
+    assert [w['wait_s'] for w in s.plan_waits] == [0.0] * 7
 
 
 def test_without_states_the_flight_and_the_hover_count_only_airborne_time(tmp_path):

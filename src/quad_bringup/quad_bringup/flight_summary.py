@@ -42,7 +42,11 @@ Definitions (positions [m; map ENU], the ground at z = 0):
   sample; no ground truth, not airborne). With the planner in lockstep the clock stops while
   it searches and the hover time is about zero; without, it is the planning latency felt in
   flight (ARCHITECTURE.md, "Time: lockstep"). A plan the recorder received late (transient
-  local history delivered when it subscribed) counts from when it was recorded.
+  local history delivered when it subscribed) counts from when it was recorded. A bag with
+  ``/lockstep/planner`` reports was flown with the planner in lockstep: the clock could not
+  pass a detection's time before the planner had answered it, so a repair's answer is taken
+  at its own stamp, not when a busy recorder happened to log it (a recorder lagging behind a
+  fast composed graph logged plans seconds of simulated time late).
 - ``ekf_position_rmse_m`` / ``ekf_position_max_error_m``: ``/odom`` position against the ground
   truth at the same stamp (the truth interpolated linearly between its samples, exact where
   the stamps coincide), over the ``/odom`` samples inside the ground truth's time span; None
@@ -77,7 +81,9 @@ STATE = '/mission/state'
 SETPOINT = '/setpoint'
 GOAL = '/goal_pose'
 MARKERS = '/world/markers'
-TOPICS = (TRUTH, ODOM, CLOCK, PLAN, STATS, DETECTED, STATE, SETPOINT, GOAL, MARKERS)
+LOCKSTEP_PLANNER = '/lockstep/planner'
+TOPICS = (TRUTH, ODOM, CLOCK, PLAN, STATS, DETECTED, STATE, SETPOINT, GOAL, MARKERS,
+          LOCKSTEP_PLANNER)
 
 #: Airborne means a ground-truth altitude above this [m] (the city's ground is z = 0; three
 #: times the mission's 0.1 m disarm altitude, so a vehicle resting on the ground is not).
@@ -164,6 +170,8 @@ class FlightData:
     """Log times of the log -> simulated time map [ns], increasing."""
     clock_sim_s: np.ndarray
     """Simulated times of that map [s], non-decreasing."""
+    lockstep_planner: bool = False
+    """The bag has ``/lockstep/planner`` reports: the planner ran in lockstep."""
 
     def sim_time_at(self, log_ns: np.ndarray | int) -> np.ndarray:
         """Simulated time [s] at bag log times [ns] (see the module docstring)."""
@@ -243,6 +251,7 @@ def load_flight(bag_dir: str | os.PathLike[str]) -> FlightData:
     states: list[tuple[int, str]] = []
     goals: list[tuple[float, int, np.ndarray]] = []
     marker_world: World | None = None
+    lockstep_planner = False
     nan3 = np.full(3, np.nan)
     for topic, log_ns, msg in read_messages(bag_dir, TOPICS):
         if topic == CLOCK:
@@ -282,6 +291,8 @@ def load_flight(bag_dir: str | os.PathLike[str]) -> FlightData:
             goals.append((_time_s(msg.header.stamp), log_ns, pose_point(msg)))
         elif topic == MARKERS:
             marker_world = _marker_world(msg) or marker_world
+        elif topic == LOCKSTEP_PLANNER:
+            lockstep_planner = True
     if not truth:
         raise ValueError(f'{bag_dir}: the bag has no {TRUTH} messages; a flight summary needs '
                          'the ground truth')
@@ -300,7 +311,7 @@ def load_flight(bag_dir: str | os.PathLike[str]) -> FlightData:
         detection_t_s=(np.concatenate([np.full(len(c[1]), c[0]) for c in clouds])
                        if clouds else np.zeros(0)),
         states=[], goals=[], marker_world=marker_world, clock_log_ns=clock_log_ns,
-        clock_sim_s=clock_sim_s)
+        clock_sim_s=clock_sim_s, lockstep_planner=lockstep_planner)
     flight.truth_t_s, flight.truth_p_W, flight.truth_v_W, _ = _odometry_arrays(truth)
     flight.odom_t_s, flight.odom_p_W, _, flight.odom_p_var = _odometry_arrays(odom)
     order = np.argsort(flight.setpoint_t_s, kind='stable')
@@ -374,6 +385,8 @@ def plan_waits(flight: FlightData) -> list[dict[str, Any]]:
         if answer is not None:
             taken[answer] = True
         answered = None if answer is None else flight.plans[answer].recorded_s
+        if answer is not None and kind != 'goal' and flight.lockstep_planner:
+            answered = flight.plans[answer].stamp_s  # time waited for it (module docstring)
         until = max(request_s, end if answered is None else answered)
         waits.append({'kind': kind, 'request_s': request_s, 'answered_s': answered,
                       'wait_s': until - request_s,
