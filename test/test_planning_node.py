@@ -210,6 +210,18 @@ def test_in_lockstep_inputs_wait_for_the_odometry_of_their_time_and_each_detecti
                                                           abs=1e-3)
 
 
+def test_in_lockstep_an_input_whose_odometry_never_comes_is_handled_with_the_latest(
+        ros, world_file):
+    bench = Bench(ros, world_file, 'dstar_lite', lockstep=True)
+    bench.at(START, 1_000_000)
+    bench.goal.publish(pose_stamped_msg(9_000_000, GOAL))  # odometry of 9 ms lost
+    ros.spin_for(1.0)
+    assert not bench.plans  # still waiting for it
+    bench.wait(1)  # after 2 s of wall time: planned from the latest position
+    np.testing.assert_allclose(path_points(bench.plans[0])[0], START)
+    assert bench.stats[0]['event'] == 'plan' and bench.stats[0]['status'] == 'ok'
+
+
 def test_bad_goals_and_a_drifted_start_are_reported_and_the_node_keeps_running(ros,
                                                                                world_file):
     bench = Bench(ros, world_file, 'dstar_lite')

@@ -187,6 +187,21 @@ def test_a_scan_with_detections_holds_time_until_the_listed_nodes_answer(ros):
     assert time_ns(got['lockstep/scan'][-1].clock) >= 298_000_000
 
 
+def test_time_starts_only_once_the_listed_topics_are_subscribed(ros):
+    node = sim_node(ros, start_position_m=[0.0, 0.0, 10.0],
+                    start_when_subscribed=['imu/data:1'], start_settle_s=0.3)
+    pilot = Pilot(ros, [HOVER_N] * 4, stop_ns=100_000_000)
+    ros.spin_for(1.0)  # commands come, nobody takes imu/data: time stands at 0
+    assert node.sim.t_ns == 0 and not node.started
+    got = listen(ros, {'imu/data': Imu})
+    ros.spin_until(lambda: pilot.clock_ns >= 100_000_000, 30.0, 'time to start')
+    stamps = [time_ns(m.header.stamp) for m in got['imu/data']]
+    assert stamps[0] == 0  # the sensors of time 0 reach the late subscriber
+    assert stamps[:5] == [0, 2_000_000, 4_000_000, 6_000_000, 8_000_000]
+    with pytest.raises(ValueError, match='expected topic:count'):
+        sim_node(ros, start_when_subscribed=['imu/data'])
+
+
 def test_a_collision_ends_the_sim_node_with_the_building_named(ros):
     world = load_world('default_city')
     row = 100

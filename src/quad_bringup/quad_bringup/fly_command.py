@@ -36,6 +36,9 @@ from quad_bringup.errors import EXIT_ERROR, EXIT_FAILED, EXIT_OK
 DEFAULT_MISSION = 'default'
 PLANNERS = ('dstar_lite', 'astar')
 FLY_MODES = ('grid2d', 'grid3d', 'prm')
+#: Subscribers of imu/data (EKF, recorder) and ground_truth/odom (scan, recorder) before the
+#: sim starts the clock.
+START_SUBSCRIBERS = 2
 #: Files ``quad fly`` writes next to the bag.
 FLY_JSON, GRAPH_YAML, LAUNCH_LOG = 'fly.json', 'graph.yaml', 'launch.log'
 
@@ -136,14 +139,14 @@ def build_graph(config: FlyConfig) -> dict[str, Any]:
     sim: dict[str, Any] = {'world_file': world, 'start_position_m': list(config.start),
                            'seed': int(config.seed), 'lockstep': lockstep,
                            'stop_on_collision': True}
-    if lockstep:
+    if lockstep:  # time starts once the estimator, the scan and the recorder listen
         sim['lockstep_participants'] = ['scan']
+        sim['start_when_subscribed'] = [f'imu/data:{START_SUBSCRIBERS}',
+                                        f'ground_truth/odom:{START_SUBSCRIBERS}']
     return {
         'description': f'quad fly: {config.planner} in {config.mode} on {config.world}, '
                        f'{len(config.hidden_ids)} buildings hidden',
         'nodes': [
-            {'name': 'sim', 'package': 'quad_sim', 'module': 'sim_node',
-             'parameters': [vehicle, sensors, sim]},
             {'name': 'scan', 'package': 'quad_sim', 'module': 'scan_node',
              'parameters': [{'world_file': world, 'lockstep_report': lockstep,
                              **({'lockstep_wait_for': ['planner']} if lockstep else {})}]},
@@ -160,6 +163,9 @@ def build_graph(config: FlyConfig) -> dict[str, Any]:
              'parameters': [control, {'goal': list(config.goal), 'exit_on_complete': True,
                                       'lockstep': lockstep,
                                       'goal_bounds': [lo[0], hi[0], lo[1], hi[1]]}]},
+            # last: it starts the clock, once the others are up (start_when_subscribed)
+            {'name': 'sim', 'package': 'quad_sim', 'module': 'sim_node',
+             'parameters': [vehicle, sensors, sim]},
         ]}
 
 

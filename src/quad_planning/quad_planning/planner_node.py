@@ -25,7 +25,8 @@ message is ignored with a throttled warning.
 Lockstep (``lockstep: true``, in a lockstep graph): a goal or detection stamped t is handled
 once odometry stamped t or later has arrived (so the plan starts where the vehicle was at t,
 whatever the arrival order; a detection before any goal needs no position and is handled at
-once), and after each detection the node reports t on
+once; one that waited 2 s of wall time for that odometry, lost before this node matched, is
+handled with the latest, with a warning), and after each detection the node reports t on
 ``lockstep/planner`` (rosgraph_msgs/Clock): "a plan, or no replan needed" (a repeated
 detection, already handled, is only answered again). The scan node
 withholds its own report until then (``lockstep_wait_for``), so simulated time does not move
@@ -34,6 +35,7 @@ while the planner works: its latency shows as wall time, not as a different flig
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 import numpy as np
@@ -62,6 +64,8 @@ from quad_planning.grid import GridConfig
 from quad_planning.planner import CityPlanner, PlannerConfig, PlanningError, PlanResult
 
 WARN_PERIOD_S = 1.0
+#: Lockstep: longest wall time an input waits for the odometry of its time [s].
+STALE_S = 2.0
 NS_PER_S = 1_000_000_000
 #: Statuses in planner/stats and their diagnostic levels.
 LEVELS = {'ok': DiagnosticStatus.OK, 'start_moved': DiagnosticStatus.WARN,
@@ -126,6 +130,9 @@ class PlannerNode(Node):
                                  SENSOR_QOS)
         self.pub_ack = self.create_publisher(Clock, 'lockstep/planner', SENSOR_QOS) \
             if self.lockstep else None
+        self._waiting_since: tuple[tuple[int, str], float] | None = None
+        if self.lockstep:
+            self.create_timer(STALE_S / 4, self._check_stale)
         self.get_logger().info(
             f'{config.algorithm} in {config.mode} on {len(self.planner.world)} buildings '
             f'({len(hidden)} hidden), map built in {self.planner.build_time_s:.2f} s')
@@ -174,17 +181,38 @@ class PlannerNode(Node):
         elif len(points):
             self._detected(points)
 
+    def _check_stale(self) -> None:
+        """Lockstep: an input that waited ``STALE_S`` of wall time for its odometry is handled
+        with the latest one (a warning: the run may then differ from one without the loss)."""
+        if not self.waiting:
+            self._waiting_since = None
+            return
+        now = time.monotonic()
+        head = self.waiting[0][:2]
+        if self._waiting_since is None or self._waiting_since[0] != head:
+            self._waiting_since = (head, now)
+        elif now - self._waiting_since[1] >= STALE_S and self.position is not None:
+            self.get_logger().warn(
+                f'{head[1]} at {head[0] / NS_PER_S:.3f} s waited {STALE_S:g} s for odometry of '
+                f'its time (the latest is {self.t_ns / NS_PER_S:.3f} s): using the latest')
+            self._waiting_since = None
+            self._handle_waiting(stale=True)
+
     def _wait(self, stamp: int, kind: str, data: Any) -> None:
         """Lockstep: handle an input stamped ``stamp`` once the odometry has caught up."""
         self.waiting.append((stamp, kind, data))
         self.waiting.sort(key=lambda item: item[0])  # stable: one topic keeps its order
         self._handle_waiting()
 
-    def _handle_waiting(self) -> None:
+    def _handle_waiting(self, stale: bool = False) -> None:
         # a detection with no plan to repair needs no position: handled at once (an estimator
-        # still starting up publishes no odometry yet)
-        while self.waiting and (self.waiting[0][0] <= self.t_ns or (
+        # still starting up publishes no odometry yet); ``stale``: the odometry of its time
+        # never came (lost before this node matched), so the latest position is used
+        while self.waiting and (stale or self.waiting[0][0] <= self.t_ns or (
                 self.waiting[0][1] == 'detected' and self.goal is None)):
+            if stale and self.position is None:
+                return
+            stale = False
             stamp, kind, data = self.waiting.pop(0)
             if kind == 'goal':
                 self._plan(data)

@@ -9,6 +9,12 @@ time are published again for nodes that joined late. Real time (``lockstep: fals
 timer advances one period each ``control_period_s / realtime_factor`` with the last valid
 command.
 
+Start: with ``start_when_subscribed`` (entries ``topic:count``, e.g. ``imu/data:2``) time
+stands at 0, commands ignored, until each of those topics of the sim has that many subscribers
+and ``start_settle_s`` of wall time have passed since, so the whole graph (estimator, recorder,
+the nodes they feed) is up and matched before the first period: a run does not depend on which
+process started first.
+
 Collision: with ``stop_on_collision`` the node ends (exit code 3, mission failed) at the
 first period the vehicle is inside a true building, logging the building's id, the position
 and the time; otherwise that is logged once and the flight goes on.
@@ -19,6 +25,7 @@ throttled warning and the last valid command is held.
 """
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -96,6 +103,21 @@ class SimNode(Node):
         ).value or []
         armed = self.declare_parameter('armed_at_start', False, ParameterDescriptor(
             description='start armed (tests, scenarios); normally the mission arms')).value
+        start_when = self.declare_parameter(
+            'start_when_subscribed', Parameter.Type.STRING_ARRAY, ParameterDescriptor(
+                description='topic:count entries: time stands at 0 until each of these topics '
+                            'has that many subscribers')).value or []
+        self.settle_s = float(self.declare_parameter('start_settle_s', 1.0, ParameterDescriptor(
+            description='wall time after start_when_subscribed is met before time starts '
+                        '[s]')).value)
+        self.start_when = {}
+        for entry in start_when:
+            topic, _, count = entry.rpartition(':')
+            if not topic or not count.isdigit():
+                raise ValueError(f'start_when_subscribed: expected topic:count, got {entry!r}')
+            self.start_when[self.resolve_topic_name(topic)] = int(count)
+        self.started = not self.start_when
+        self._met_at: float | None = None
         stop_on_collision = self.declare_parameter('stop_on_collision', False,
                                                    ParameterDescriptor(
             description='end the node (exit code 3) when the vehicle hits a building')).value
@@ -131,7 +153,10 @@ class SimNode(Node):
             self.create_subscription(Clock, f'lockstep/{name}',
                                      lambda msg, n=name: self._on_ack(n, msg), SENSOR_QOS)
         self._command_ready = False
-        self._publish(self.sim.outputs_now())
+        if self.started:
+            self._publish(self.sim.outputs_now())
+        else:  # the outputs of time 0 once everyone listens; until then the clock
+            self.pub_clock.publish(Clock(clock=time_msg(self.sim.t_ns)))
         if not self.lockstep:
             self.create_timer(config.control_period_s / self.realtime_factor, self._step)
         else:  # while waiting, repeat the clock so late joiners learn where time stands
@@ -174,7 +199,29 @@ class SimNode(Node):
         return response
 
     # -- time ---------------------------------------------------------------------------------
+    def _check_start(self) -> bool:
+        """Whether time may start (see the module docstring)."""
+        if self.started:
+            return True
+        publishers = {p.topic_name: p for p in self.publishers}
+        met = all(topic in publishers and publishers[topic].get_subscription_count() >= count
+                  for topic, count in self.start_when.items())
+        now = time.monotonic()
+        if not met:
+            self._met_at = None
+        elif self._met_at is None:
+            self._met_at = now
+        elif now - self._met_at >= self.settle_s:
+            self.started = True
+            self.get_logger().info('every listed topic is subscribed: time starts')
+            self._publish(self.sim.outputs_now())  # the sensors of time 0, to all of them
+            return False  # the command for time 0 comes as the answer to these
+        return self.started
+
     def _advance_while_ready(self) -> None:
+        if not self._check_start():
+            self._command_ready = False  # asked again after the next clock
+            return
         if self._command_ready and all(t >= self.sim.t_ns for t in self._acks.values()):
             self._command_ready = False
             self._step()
@@ -203,7 +250,11 @@ class SimNode(Node):
     def _heartbeat(self) -> None:
         """No progress since the last beat: repeat the ground truth and the clock, so nodes
         that joined late (a controller, a lockstep participant) learn where time stands."""
-        if self._last_heartbeat_t == self.sim.t_ns:
+        if not self.started:
+            self._check_start()  # also when no controller answers the clock yet
+            if not self.started:
+                self.pub_clock.publish(Clock(clock=time_msg(self.sim.t_ns)))
+        elif self._last_heartbeat_t == self.sim.t_ns:
             self._publish([Output('ground_truth', self.sim.t_ns, self.sim.ground_truth())])
         self._last_heartbeat_t = self.sim.t_ns
 
