@@ -36,9 +36,12 @@ from quad_bringup.errors import EXIT_ERROR, EXIT_FAILED, EXIT_OK
 DEFAULT_MISSION = 'default'
 PLANNERS = ('dstar_lite', 'astar')
 FLY_MODES = ('grid2d', 'grid3d', 'prm')
-#: Subscribers of imu/data (EKF, recorder) and ground_truth/odom (scan, recorder) before the
-#: sim starts the clock.
-START_SUBSCRIBERS = 2
+#: Subscribers each topic must have before the sim starts the clock (the recorder is one).
+START_SUBSCRIBERS = {'imu/data': 2, 'gps/fix': 2, 'magnetic_field': 2,  # EKF
+                     'ground_truth/odom': 2,  # scan
+                     'odom': 4,  # controller, mission, planner
+                     'setpoint': 2, 'plan': 2, 'goal_pose': 2, 'obstacles/detected': 2,
+                     'motor_commands': 2, 'lockstep/planner': 2, 'lockstep/scan': 2}
 #: Files ``quad fly`` writes next to the bag.
 FLY_JSON, GRAPH_YAML, LAUNCH_LOG = 'fly.json', 'graph.yaml', 'launch.log'
 
@@ -139,10 +142,10 @@ def build_graph(config: FlyConfig) -> dict[str, Any]:
     sim: dict[str, Any] = {'world_file': world, 'start_position_m': list(config.start),
                            'seed': int(config.seed), 'lockstep': lockstep,
                            'stop_on_collision': True}
-    if lockstep:  # time starts once the estimator, the scan and the recorder listen
+    if lockstep:  # time starts once every node listens to what it needs (and the recorder)
         sim['lockstep_participants'] = ['scan']
-        sim['start_when_subscribed'] = [f'imu/data:{START_SUBSCRIBERS}',
-                                        f'ground_truth/odom:{START_SUBSCRIBERS}']
+        sim['start_when_subscribed'] = [f'{topic}:{count}'
+                                        for topic, count in START_SUBSCRIBERS.items()]
     return {
         'description': f'quad fly: {config.planner} in {config.mode} on {config.world}, '
                        f'{len(config.hidden_ids)} buildings hidden',

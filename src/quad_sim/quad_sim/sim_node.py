@@ -9,8 +9,9 @@ time are published again for nodes that joined late. Real time (``lockstep: fals
 timer advances one period each ``control_period_s / realtime_factor`` with the last valid
 command.
 
-Start: with ``start_when_subscribed`` (entries ``topic:count``, e.g. ``imu/data:2``) time
-stands at 0, commands ignored, until each of those topics of the sim has that many subscribers
+Start: with ``start_when_subscribed`` (entries ``topic:count``, e.g. ``imu/data:2``, any topic
+of the graph) time stands at 0, commands ignored, until each of those topics has that many
+subscribers in the ROS graph
 and ``start_settle_s`` of wall time have passed since, so the whole graph (estimator, recorder,
 the nodes they feed) is up and matched before the first period: a run does not depend on which
 process started first.
@@ -203,8 +204,7 @@ class SimNode(Node):
         """Whether time may start (see the module docstring)."""
         if self.started:
             return True
-        publishers = {p.topic_name: p for p in self.publishers}
-        met = all(topic in publishers and publishers[topic].get_subscription_count() >= count
+        met = all(self.count_subscribers(topic) >= count  # any topic of the graph
                   for topic, count in self.start_when.items())
         now = time.monotonic()
         if not met:
