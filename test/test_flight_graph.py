@@ -224,6 +224,11 @@ def planner_inputs(flight):
                 seen.add(stamp)
             # at one stamp: the odometry first, then what the planner handles with it
             inputs.append((stamp, topic != '/odom', topic, msg))
+    # the flight's planner took the goal with the odometry it had by then: the stamp of its
+    # first plan (later than the goal's when the clock moved on meanwhile; see the note)
+    first = time_ns(plans[0].header.stamp) if plans else 0
+    inputs = [(max(t, first) if topic == '/goal_pose' else t, order, topic, msg)
+              for t, order, topic, msg in inputs]
     inputs.sort(key=lambda item: item[:2])
     return {'inputs': [(t, topic, msg) for t, _, topic, msg in inputs], 'plans': plans,
             'stats': stats}

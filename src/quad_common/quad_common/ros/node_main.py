@@ -61,6 +61,12 @@ def _spin(node: Any, drain_s: float) -> int:
     while not stop.is_set() and rclpy.ok(context=node.context) and not (
             finished is not None and finished.done()):
         executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+    if finished is not None and finished.done() and not stop.is_set():
+        # a node that finished its job: its last messages (a mission's final state) are on
+        # their way to reliable subscribers still; keep serving them a moment
+        linger_end = time.monotonic() + LINGER_S
+        while time.monotonic() < linger_end and rclpy.ok(context=node.context):
+            executor.spin_once(timeout_sec=0.05)
     deadline = time.monotonic() + drain_s
     quiet_since = time.monotonic()
     while time.monotonic() < deadline and time.monotonic() - quiet_since < DRAIN_QUIET_S:
@@ -75,6 +81,8 @@ def _spin(node: Any, drain_s: float) -> int:
     return 0
 
 
+#: A node that finished its job keeps spinning this long before it exits [s].
+LINGER_S = 0.5
 #: With draining: the wait after the last message before stopping [s].
 DRAIN_QUIET_S = 0.3
 
