@@ -31,10 +31,11 @@ import yaml
 
 from quad_bringup.arguments import Progress, dumps_json, parse_ids, parse_point, usage_error
 from quad_bringup.errors import EXIT_ERROR, EXIT_FAILED, EXIT_OK
+from quad_planning.search import ALGORITHMS
 
 #: The mission file the defaults come from (config/missions/).
 DEFAULT_MISSION = 'default'
-PLANNERS = ('dstar_lite', 'astar')
+PLANNERS = ALGORITHMS  # the planning core's names: dstar_lite, astar
 FLY_MODES = ('grid2d', 'grid3d', 'prm')
 #: Subscribers each topic must have before the sim starts the clock (the recorder is one).
 START_SUBSCRIBERS = {'imu/data': 2, 'gps/fix': 2, 'magnetic_field': 2,  # EKF
