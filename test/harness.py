@@ -175,3 +175,63 @@ def process_alive(pid: int) -> bool:
     except (FileNotFoundError, ProcessLookupError, IndexError):
         return False
     return state != 'Z'
+
+
+def replay_ekf_inputs(ros: RosHarness, ekf: Any, inputs: Sequence[tuple[str, Any]],
+                      batch_ticks: int = 20, timeout_s: float = 30.0) -> dict[int, Any]:
+    """Feed a bag's EKF inputs into an EKF node in ``ros`` and return its ``odom`` messages by
+    stamp [ns].
+
+    ``inputs`` are (bag topic, message) of ``/imu/data``, ``/gps/fix``, ``/gps/vel``,
+    ``/magnetic_field`` and ``/clock``, in file order. They go out in batches of
+    ``batch_ticks`` clock messages: first every sensor message stamped up to the batch's last
+    clock (the test spins until the node has queued them all), then the batch's clocks (until
+    the node has taken the last and its estimates have arrived). So every message is in the
+    node's queue before ``/clock`` reaches its stamp, and the node applies them in stamp order
+    whatever the order of delivery between topics; no keep-last queue overflows. It watches the
+    node's ``queue``, ``clock_ns`` and ``published`` (quad_estimation.ekf_node.EkfNode).
+    """
+    from geometry_msgs.msg import TwistWithCovarianceStamped
+    from nav_msgs.msg import Odometry
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import Imu, MagneticField, NavSatFix
+
+    from quad_common.ros.conversions import time_ns
+    from quad_common.ros.qos import SENSOR_QOS
+
+    topics = {'/imu/data': ('imu/data', Imu), '/gps/fix': ('gps/fix', NavSatFix),
+              '/gps/vel': ('gps/vel', TwistWithCovarianceStamped),
+              '/magnetic_field': ('magnetic_field', MagneticField),
+              '/clock': ('/clock', Clock)}
+    probe = ros.node('ekf_replay_probe')
+    estimates: dict[int, Any] = {}
+    probe.create_subscription(
+        Odometry, 'odom', lambda m: estimates.__setitem__(time_ns(m.header.stamp), m),
+        SENSOR_QOS)
+    publishers = {topic: probe.create_publisher(cls, name, SENSOR_QOS)
+                  for topic, (name, cls) in topics.items()}
+    ros.spin_until(lambda: all(p.get_subscription_count() > 0 for p in publishers.values())
+                   and probe.count_publishers('odom') > 0, 10.0, 'the ekf node')
+    sensors = sorted(((time_ns(m.header.stamp), k, t, m) for k, (t, m) in enumerate(inputs)
+                      if t != '/clock'), key=lambda item: item[:2])
+    clocks = [m for t, m in inputs if t == '/clock']
+    next_sensor = 0
+    for first in range(0, len(clocks), batch_ticks):
+        batch = clocks[first:first + batch_ticks]
+        until = max(time_ns(m.clock) for m in batch)
+        queued = len(ekf.queue)
+        while next_sensor < len(sensors) and sensors[next_sensor][0] <= until:
+            _, _, topic, msg = sensors[next_sensor]
+            publishers[topic].publish(msg)
+            next_sensor += 1
+            queued += 1
+        ros.spin_until(lambda q=queued: len(ekf.queue) >= q, timeout_s,
+                       f'the ekf node to queue the inputs up to {until / 1e9:.3f} s')
+        for msg in batch:
+            publishers['/clock'].publish(msg)
+        ros.spin_until(lambda u=until: ekf.clock_ns >= u and len(estimates) >= ekf.published,
+                       timeout_s, f'the estimates up to {until / 1e9:.3f} s')
+    ros.executor.remove_node(probe)
+    ros.nodes.remove(probe)
+    probe.destroy_node()
+    return estimates

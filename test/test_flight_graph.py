@@ -9,9 +9,12 @@ next to the route are missing from the planner's map, and everything is judged f
 (b) the bag's /odom and detections replayed into a fresh planner with each algorithm: D* Lite
     makes the flight's plans again, every plan keeps the margin from what the planner knew,
     A* and D* Lite agree on the first plan's cost;
-The EKF replay to 1e-9 and the determinism check (two flights with the same seed, identical
-ground truth) are on the branch wip-determinism: they do not hold yet (the runs part at
-start-up; see the session note), and a failing test cannot land.
+(c) the bag's sensors and /clock replayed into a fresh EKF node give the bag's /odom exactly
+    (the sim starts the clock once every node listens, so the flight's EKF took every input
+    from time 0 on, in stamp order).
+The determinism check (two flights with the same seed, identical ground truth) is on the branch
+wip-determinism: it does not hold yet (the runs part at start-up; see the session note), and
+a failing test cannot land.
 
 The route is short (122 m on the full map, 35-45 s simulated; a flight takes about 1 minute
 of wall time on an idle 2-core machine, 2 on a busy one), so the module takes 2-4 minutes.
@@ -32,18 +35,21 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
-from harness import run_quad
+from harness import replay_ekf_inputs, run_quad
 from quad_bringup.bag import bag_info, read_messages
 from quad_bringup.flight_summary import load_flight
 from quad_common.citygen import CityConfig, generate_city
+from quad_common.paths import config_dir
 from quad_common.ros.conversions import (
     cloud_points,
+    odometry_arrays,
     odometry_msg,
     path_points,
     time_ns,
 )
 from quad_common.ros.qos import HISTORY_QOS, LATCHED_QOS, SENSOR_QOS
 from quad_common.world_io import save_colliders
+from quad_estimation.ekf_node import EkfNode
 from quad_planning.experiments import buildings_near_route
 from quad_planning.grid import GridConfig
 from quad_planning.planner import CityPlanner, PlannerConfig
@@ -336,3 +342,69 @@ def test_b_the_planner_replayed_from_the_bag_plans_safely(ros, city, planner_inp
                                             axis=2).min())
                        for i in range(0, len(points), 512))
             assert near > MARGIN_M - 0.5, near
+
+
+def _odom_vector(msg: Odometry) -> np.ndarray:
+    a = odometry_arrays(msg)
+    return np.concatenate([a[k].ravel() for k in ('p_W', 'q_WB', 'v_B', 'omega_B', 'pose_cov',
+                                                   'twist_cov')])
+
+
+def test_c_the_ekf_replayed_from_the_bag_gives_the_recorded_odometry(ros, city, flight):
+    inputs, recorded, diagnostics = [], {}, {}
+    for topic, _, msg in read_messages(flight['bag'], [*EKF_INPUTS, '/odom',
+                                                       '/ekf/diagnostics']):
+        if topic == '/odom':
+            recorded[time_ns(msg.header.stamp)] = msg
+        elif topic == '/ekf/diagnostics':
+            diagnostics[time_ns(msg.header.stamp)] = _status(msg)
+        else:
+            inputs.append((topic, msg))
+    base = config_dir()
+    # the replay starts from the simulator's first sample, as the flight's EKF did
+    first = {}
+    for topic, msg in inputs:
+        if topic != '/clock':
+            first.setdefault(topic, time_ns(msg.header.stamp))
+    for topic in ('/imu/data', '/gps/fix', '/gps/vel', '/magnetic_field'):
+        if first.get(topic, -1) != 0:  # the sim publishes time 0's sensors once all listen
+            pytest.fail(f'the bag begins {topic} at {first.get(topic, -1) / 1e9:.3f} s, not at '
+                        '0: the recorder subscribed after the simulator had started, so a '
+                        'replay cannot start where the flight\'s EKF started')
+    ekf = ros.node('ekf', EkfNode, cli_args=[
+        '--ros-args', '--params-file', str(base / 'vehicle.yaml'),
+        '--params-file', str(base / 'ekf.yaml')], parameter_overrides=params(
+        world_file=city['file']))
+    replayed_diagnostics = {}
+    ros.node('diagnostics_probe').create_subscription(
+        DiagnosticArray, 'ekf/diagnostics',
+        lambda m: replayed_diagnostics.__setitem__(time_ns(m.header.stamp), _status(m)),
+        SENSOR_QOS)
+    estimates = replay_ekf_inputs(ros, ekf, inputs)
+    ros.spin_for(0.2)
+    # the recorder subscribes to /odom a little after the EKF starts publishing: the bag may
+    # lack the first estimates, never later ones
+    assert recorded and set(recorded) <= set(estimates)
+    assert all(t < min(recorded) for t in set(estimates) - set(recorded))
+    stamps = sorted(recorded)
+    gaps = np.array([np.abs(_odom_vector(estimates[t]) - _odom_vector(recorded[t])).max()
+                     for t in stamps])
+    bad = np.flatnonzero(gaps > 1e-9)
+    if len(bad):
+        first = stamps[bad[0]]
+        # where the flight's own diagnostics first disagree with the replay's: what the
+        # flight's EKF accepted and rejected (an EKF that subscribed late never had the first
+        # inputs; one that lags applies an input that arrives after /clock passed its stamp
+        # at once, out of stamp order, and loses what overflows its keep-last queues)
+        parted = next((t for t in sorted(diagnostics) if t in replayed_diagnostics
+                       and diagnostics[t] != replayed_diagnostics[t]), None)
+        detail = ''
+        if parted is not None:
+            flown, again = diagnostics[parted], replayed_diagnostics[parted]
+            keys = [k for k in flown if flown[k] != again.get(k) and 'nis' not in k][:8]
+            detail = (f'; the /ekf/diagnostics first differ at {parted / 1e9:.3f} s: ' +
+                      ', '.join(f'{k} {flown[k]} (flight) vs {again.get(k)} (replay)'
+                                for k in keys))
+        pytest.fail(f'{len(bad)} of {len(stamps)} recorded /odom messages differ from the '
+                    f'replay by more than 1e-9, the first at {first / 1e9:.3f} s (the first '
+                    f'recorded is at {stamps[0] / 1e9:.3f} s), max {gaps.max():.3g}{detail}')
