@@ -97,7 +97,7 @@ def test_options_override_the_mission_file_and_a_new_world_needs_its_own_points(
 @pytest.mark.parametrize('realtime', [False, True])
 def test_the_graph_wires_every_node_in_lockstep_or_real_time(realtime):
     config = FlyConfig(**{**DEFAULT, 'realtime': realtime})
-    graph = build_graph(config)
+    graph = build_graph(config, load_world(config.world))
     nodes = {n['name']: n for n in graph['nodes']}
     assert set(nodes) == {'sim', 'scan', 'ekf', 'planner', 'controller', 'mission'}
 

@@ -129,18 +129,19 @@ def check_config(config: FlyConfig) -> Any:
     return world
 
 
-def build_graph(config: FlyConfig) -> dict[str, Any]:
-    """The graph file's content for a mission (see config/graphs/city_mission.yaml)."""
+def build_graph(config: FlyConfig, world: Any) -> dict[str, Any]:
+    """The graph file's content for a mission (see config/graphs/city_mission.yaml) on its
+    true ``world`` (``check_config``'s)."""
     from quad_common.paths import config_dir
     from quad_common.world_io import world_path
 
     base = config_dir()
-    world = str(world_path(config.world))
+    world_file = str(world_path(config.world))
     lockstep = not config.realtime
     vehicle, sensors = str(base / 'vehicle.yaml'), str(base / 'sensors.yaml')
     control, ekf = str(base / 'control.yaml'), str(base / 'ekf.yaml')
-    lo, hi = _bounds(config.world)
-    sim: dict[str, Any] = {'world_file': world, 'start_position_m': list(config.start),
+    lo, hi = ([float(v) for v in corner] for corner in world.bounds())
+    sim: dict[str, Any] = {'world_file': world_file, 'start_position_m': list(config.start),
                            'seed': int(config.seed), 'lockstep': lockstep,
                            'stop_on_collision': True}
     if lockstep:  # time starts once every node listens to what it needs (and the recorder)
@@ -152,12 +153,12 @@ def build_graph(config: FlyConfig) -> dict[str, Any]:
                        f'{len(config.hidden_ids)} buildings hidden',
         'nodes': [
             {'name': 'scan', 'package': 'quad_sim', 'module': 'scan_node',
-             'parameters': [{'world_file': world, 'lockstep_report': lockstep,
+             'parameters': [{'world_file': world_file, 'lockstep_report': lockstep,
                              **({'lockstep_wait_for': ['planner']} if lockstep else {})}]},
             {'name': 'ekf', 'package': 'quad_estimation', 'module': 'ekf_node',
-             'parameters': [vehicle, ekf, {'world_file': world}]},
+             'parameters': [vehicle, ekf, {'world_file': world_file}]},
             {'name': 'planner', 'package': 'quad_planning', 'module': 'planner_node',
-             'parameters': [{'world_file': world, 'hidden_ids': list(config.hidden_ids),
+             'parameters': [{'world_file': world_file, 'hidden_ids': list(config.hidden_ids),
                              'algorithm': config.planner, 'mode': config.mode,
                              'resolution_m': float(config.resolution),
                              'seed': int(config.seed), 'lockstep': lockstep}]},
@@ -171,13 +172,6 @@ def build_graph(config: FlyConfig) -> dict[str, Any]:
             {'name': 'sim', 'package': 'quad_sim', 'module': 'sim_node',
              'parameters': [vehicle, sensors, sim]},
         ]}
-
-
-def _bounds(world: str) -> tuple[np.ndarray, np.ndarray]:
-    from quad_common.world_io import load_world
-
-    lo, hi = load_world(world).bounds()
-    return [float(v) for v in lo], [float(v) for v in hi]
 
 
 class _LaunchLog:
@@ -215,7 +209,7 @@ def fly(config: FlyConfig, record_dir: Path, progress: Progress | None = None,
     record_dir = Path(record_dir)
     with tempfile.TemporaryDirectory(prefix='quad_fly_') as scratch:
         graph_file = Path(scratch) / GRAPH_YAML
-        graph_file.write_text(yaml.safe_dump(build_graph(config), sort_keys=False),
+        graph_file.write_text(yaml.safe_dump(build_graph(config, world), sort_keys=False),
                               encoding='utf-8')
         graph = load_graph(graph_file)
         log = _LaunchLog(Path(scratch) / LAUNCH_LOG, progress)
