@@ -178,22 +178,21 @@ def process_alive(pid: int) -> bool:
 
 
 def replay_ekf_inputs(ros: RosHarness, ekf: Any, inputs: Sequence[tuple[str, Any]],
-                      batch_ticks: int = 20, timeout_s: float = 30.0) -> dict[int, Any]:
+                      timeout_s: float = 30.0) -> dict[int, Any]:
     """Feed a bag's EKF inputs into an EKF node in ``ros`` and return its ``odom`` messages by
     stamp [ns].
 
-    ``inputs`` are (bag topic, message) of ``/imu/data``, ``/gps/fix``, ``/gps/vel``,
-    ``/magnetic_field`` and ``/clock``, in file order. They go out in batches of
-    ``batch_ticks`` clock messages: first every sensor message stamped up to the batch's last
-    clock (the test spins until the node has queued them all), then the batch's clocks (until
-    the node has taken the last and its estimates have arrived). So every message is in the
-    node's queue before ``/clock`` reaches its stamp, and the node applies them in stamp order
-    whatever the order of delivery between topics; no keep-last queue overflows. It watches the
-    node's ``queue``, ``clock_ns`` and ``published`` (quad_estimation.ekf_node.EkfNode).
+    ``inputs`` are (bag topic, message) of ``/imu/data``, ``/gps/fix``, ``/gps/vel`` and
+    ``/magnetic_field`` (``/clock`` entries are ignored: the node orders its inputs by the IMU
+    samples). They go out in stamp order (IMU first within a stamp), and before each IMU
+    sample that follows another sensor's message the test spins until the node has taken
+    everything sent, as the simulator's lockstep guarantees in flight: so the node applies
+    them in stamp order whatever the order of delivery between topics, and no keep-last queue
+    overflows. It watches the node's ``received`` and ``published``
+    (quad_estimation.ekf_node.EkfNode).
     """
     from geometry_msgs.msg import TwistWithCovarianceStamped
     from nav_msgs.msg import Odometry
-    from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import Imu, MagneticField, NavSatFix
 
     from quad_common.ros.conversions import time_ns
@@ -201,8 +200,7 @@ def replay_ekf_inputs(ros: RosHarness, ekf: Any, inputs: Sequence[tuple[str, Any
 
     topics = {'/imu/data': ('imu/data', Imu), '/gps/fix': ('gps/fix', NavSatFix),
               '/gps/vel': ('gps/vel', TwistWithCovarianceStamped),
-              '/magnetic_field': ('magnetic_field', MagneticField),
-              '/clock': ('/clock', Clock)}
+              '/magnetic_field': ('magnetic_field', MagneticField)}
     probe = ros.node('ekf_replay_probe')
     estimates: dict[int, Any] = {}
     probe.create_subscription(
@@ -212,25 +210,24 @@ def replay_ekf_inputs(ros: RosHarness, ekf: Any, inputs: Sequence[tuple[str, Any
                   for topic, (name, cls) in topics.items()}
     ros.spin_until(lambda: all(p.get_subscription_count() > 0 for p in publishers.values())
                    and probe.count_publishers('odom') > 0, 10.0, 'the ekf node')
-    sensors = sorted(((time_ns(m.header.stamp), k, t, m) for k, (t, m) in enumerate(inputs)
-                      if t != '/clock'), key=lambda item: item[:2])
-    clocks = [m for t, m in inputs if t == '/clock']
-    next_sensor = 0
-    for first in range(0, len(clocks), batch_ticks):
-        batch = clocks[first:first + batch_ticks]
-        until = max(time_ns(m.clock) for m in batch)
-        queued = len(ekf.queue)
-        while next_sensor < len(sensors) and sensors[next_sensor][0] <= until:
-            _, _, topic, msg = sensors[next_sensor]
-            publishers[topic].publish(msg)
-            next_sensor += 1
-            queued += 1
-        ros.spin_until(lambda q=queued: len(ekf.queue) >= q, timeout_s,
-                       f'the ekf node to queue the inputs up to {until / 1e9:.3f} s')
-        for msg in batch:
-            publishers['/clock'].publish(msg)
-        ros.spin_until(lambda u=until: ekf.clock_ns >= u and len(estimates) >= ekf.published,
-                       timeout_s, f'the estimates up to {until / 1e9:.3f} s')
+    sensors, seen = [], set()
+    for k, (topic, msg) in enumerate(inputs):
+        key = (topic, time_ns(msg.header.stamp)) if topic in topics else None
+        if key is not None and key not in seen:  # a repeat (the sim's heartbeat) once
+            seen.add(key)
+            sensors.append((key[1], topic != '/imu/data', k, topic, msg))
+    sensors.sort(key=lambda item: item[:3])
+    sent, other_pending, last_wait = ekf.received, False, ekf.received
+    for stamp, _, _, topic, msg in sensors:
+        if topic == '/imu/data' and other_pending or sent - last_wait >= 50:
+            ros.spin_until(lambda n=sent: ekf.received >= n, timeout_s,
+                           f'the ekf node to take the inputs up to {stamp / 1e9:.3f} s')
+            other_pending, last_wait = False, sent
+        publishers[topic].publish(msg)
+        sent += 1
+        other_pending = other_pending or topic != '/imu/data'
+    ros.spin_until(lambda: ekf.received >= sent and len(estimates) >= ekf.published,
+                   timeout_s, 'the last estimates')
     ros.executor.remove_node(probe)
     ros.nodes.remove(probe)
     probe.destroy_node()

@@ -16,6 +16,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_common.ros.conversions import (
     motor_command_arrays,
+    no_estimate_msg,
     odometry_arrays,
     odometry_msg,
     path_msg,
@@ -26,7 +27,7 @@ from quad_common.ros.conversions import (
 from quad_common.ros.qos import LATCHED_QOS, SENSOR_QOS
 from quad_control.cascade import Setpoint
 from quad_control.controller_node import ControllerNode
-from quad_control.conversions import setpoint_from_msg, setpoint_msg
+from quad_control.conversions import setpoint_from_msg, setpoint_hold_ns, setpoint_msg
 from quad_control.mission_node import EXIT_MISSION_FAILED, MissionNode
 from quad_sim.sim_node import SimNode
 
@@ -114,6 +115,55 @@ def test_setpoint_messages_round_trip_and_bad_ones_are_refused():
         raise AssertionError('a setpoint in base_link was accepted')
 
 
+def test_a_held_setpoint_moves_on_with_its_velocity_and_acceleration_until_the_next():
+    sp = Setpoint(np.array([1.0, -2.0, 3.0]), np.array([0.5, 0.0, -0.1]),
+                  np.array([0.0, 0.2, 0.0]), yaw_rad=2.5)
+    later = sp.at(0.02)
+    np.testing.assert_allclose(later.p_W, [1.01, -2.0 + 0.5 * 0.2 * 0.02 ** 2, 2.998])
+    np.testing.assert_allclose(later.v_W, [0.5, 0.004, -0.1])
+    assert later.yaw_rad == 2.5 and sp.at(0.0) is sp and sp.at(-1.0) is sp
+    msg = setpoint_msg(1_000_000_000, sp, hold_ns=20_000_000)
+    # an ordinary two-point trajectory: now, and where it is 20 ms on
+    assert len(msg.points) == 2 and setpoint_hold_ns(msg) == 20_000_000
+    end = msg.points[1].transforms[0].translation
+    np.testing.assert_allclose([end.x, end.y, end.z], later.p_W)
+    stamp, back = setpoint_from_msg(msg)
+    assert stamp == 1_000_000_000 and np.allclose(back.p_W, sp.p_W)
+    # idle, holding: a point without a transform
+    idle = setpoint_msg(7, None, hold_ns=5)
+    assert setpoint_from_msg(idle) == (7, None) and setpoint_hold_ns(idle) == 5
+    assert setpoint_hold_ns(setpoint_msg(7, sp)) == 0 == setpoint_hold_ns(setpoint_msg(7, None))
+
+
+def test_the_controller_follows_a_held_setpoint_and_waits_for_the_next(ros):
+    """With sync_setpoint, odometry inside a setpoint's hold is answered at once (the
+    setpoint moved on to its time); at the hold's end the controller waits for the next."""
+    controller = ros.node('controller', ControllerNode)
+    got = []
+    probe = ros.node('probe')
+    probe.create_subscription(JointState, 'motor_commands', got.append, SENSOR_QOS)
+    odom = probe.create_publisher(Odometry, 'odom', SENSOR_QOS)
+    commander = probe.create_publisher(MultiDOFJointTrajectory, 'setpoint', SENSOR_QOS)
+    ros.spin_until(lambda: odom.get_subscription_count() > 0
+                   and commander.get_subscription_count() > 0, 10.0, 'the controller')
+    commander.publish(setpoint_msg(0, Setpoint(np.array([0.0, 0.0, 1.0]),
+                                               np.array([1.0, 0.0, 0.0])),
+                                   hold_ns=10_000_000))
+    ros.spin_until(lambda: controller.covered_ns == 9_999_999, 10.0, 'the setpoint')
+    for k in range(6):  # 0 .. 10 ms: the last is the next setpoint's time
+        odom.publish(odometry_msg(k * 2_000_000, [0, 0, 1], [0, 0, 0, 1], [0, 0, 0],
+                                  [0, 0, 0]))
+    ros.spin_until(lambda: len(got) >= 5, 10.0, 'five commands')
+    ros.spin_for(0.3)
+    assert [time_ns(m.header.stamp) for m in got] == [0, 2_000_000, 4_000_000, 6_000_000,
+                                                      8_000_000]
+    commander.publish(setpoint_msg(10_000_000, Setpoint(np.array([0.0, 0.0, 1.0])),
+                                   hold_ns=10_000_000))
+    ros.spin_until(lambda: len(got) >= 6, 10.0, 'the command of 10 ms')
+    assert time_ns(got[5].header.stamp) == 10_000_000
+    assert controller.covered_ns == 19_999_999 and controller.setpoint.v_W[0] == 0.0
+
+
 def test_the_controller_holds_a_setpoint_with_the_sim_in_lockstep_and_holds_on_nan(ros):
     rec = Recorder(ros, {'ground_truth/odom': (Odometry, SENSOR_QOS),
                          'motor_commands': (JointState, SENSOR_QOS)})
@@ -164,6 +214,34 @@ def test_the_controller_answers_nan_odometry_with_its_last_command(ros):
         np.testing.assert_allclose(motor_command_arrays(msg), [idle] * 4)
 
 
+def test_the_controller_answers_no_estimate_at_once_with_idle_rotors(ros):
+    """An estimator still initializing says "no estimate" for each IMU sample: the controller
+    answers each at once with idle thrusts, without waiting for a setpoint of that time."""
+    controller = ros.node('controller', ControllerNode)  # sync_setpoint: true
+    got = []
+    probe = ros.node('probe')
+    probe.create_subscription(JointState, 'motor_commands', got.append, SENSOR_QOS)
+    odom = probe.create_publisher(Odometry, 'odom', SENSOR_QOS)
+    commander = probe.create_publisher(MultiDOFJointTrajectory, 'setpoint', SENSOR_QOS)
+    ros.spin_until(lambda: odom.get_subscription_count() > 0
+                   and commander.get_subscription_count() > 0, 10.0, 'the controller')
+    for k in range(1, 4):
+        odom.publish(no_estimate_msg(k * 2_000_000))
+    ros.spin_until(lambda: len(got) >= 3, 10.0, 'three commands')
+    assert [time_ns(m.header.stamp) for m in got] == [2_000_000, 4_000_000, 6_000_000]
+    idle = controller.vehicle.thrust_min_n
+    for msg in got:
+        np.testing.assert_allclose(motor_command_arrays(msg), [idle] * 4)
+    # the first estimate waits for its setpoint (sync_setpoint), then flies
+    odom.publish(odometry_msg(8_000_000, [0, 0, 1], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0]))
+    ros.spin_for(0.3)
+    assert len(got) == 3
+    commander.publish(setpoint_msg(8_000_000, Setpoint(np.array([0.0, 0.0, 2.0]))))
+    ros.spin_until(lambda: len(got) >= 4, 10.0, 'the first real command')
+    assert time_ns(got[3].header.stamp) == 8_000_000
+    assert motor_command_arrays(got[3]).min() > idle + 0.1  # climbing toward 2 m
+
+
 def mission_graph(ros, start, goal, altitude=3.0, empty_plan=False, delay_s=0.0,
                   **mission_params):
     rec = Recorder(ros, {'ground_truth/odom': (Odometry, SENSOR_QOS),
@@ -210,8 +288,10 @@ def test_in_lockstep_a_slow_planner_costs_wall_time_not_simulated_time(ros):
     # 1.5 s of wall time waiting for the plan, and simulated time stood at the goal's time
     assert truth_at_answer == [goal_ns]
     stamps = [time_ns(m.header.stamp) for m in rec.got['setpoint']]
-    assert stamps == sorted(set(stamps))  # one setpoint per period, the withheld one once
-    assert np.all(np.diff(stamps) == 2_000_000)
+    assert stamps == sorted(set(stamps))  # one setpoint per step, the withheld one once
+    assert np.all(np.diff(stamps) == 20_000_000)  # the mission steps every 20 ms
+    holds = [setpoint_hold_ns(m) for m in rec.got['setpoint']]
+    assert [s + h for s, h in zip(stamps, holds, strict=True)][:-1] == stamps[1:]  # to the next
     _, first = setpoint_from_msg(rec.got['setpoint'][stamps.index(goal_ns)])
     assert first is not None and first.p_W[2] == pytest.approx(3.0)  # climbing at once
 

@@ -12,7 +12,13 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, MagneticField, NavSatFix, NavSatStatus
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from quad_common.ros.conversions import imu_msg, odometry_arrays, time_msg, time_ns
+from quad_common.ros.conversions import (
+    has_estimate,
+    imu_msg,
+    odometry_arrays,
+    time_msg,
+    time_ns,
+)
 from quad_common.ros.qos import SENSOR_QOS
 from quad_common.rotations import quat_conjugate, quat_multiply
 from quad_control.cascade import Setpoint
@@ -100,7 +106,14 @@ def test_bad_messages_are_rejected_and_the_estimate_stays_finite(ros):
             fix.publish(f)
         clock.publish(Clock(clock=time_msg(t)))
         ros.spin_for(0.002)
-    ros.spin_until(lambda: ekf.ekf.initialized and len(out) > 10, 20.0, 'initialization')
+    ros.spin_until(lambda: ekf.ekf.initialized and len(out) >= 199, 20.0, 'initialization')
+    # every IMU sample is answered, in order: "no estimate" until the filter initializes
+    assert [time_ns(m.header.stamp) for m in out] == [k * 2_000_000 for k in range(1, 200)]
+    known = [has_estimate(m) for m in out]
+    first = known.index(True)
+    assert 0 < first < 150 and all(known[first:]), first
+    assert all(m.pose.covariance[0] == -1.0 for m in out[:first])
+    assert all(m.pose.covariance[0] > 0.0 for m in out[first:])
     before = len(out)
     # NaN IMU, a sample from the past, a NO_FIX fix, a NaN fix, a NaN magnetometer reading
     imu.publish(imu_msg(500_000_000, [math.nan, 0.0, g], [0.0, 0.0, 0.0]))
@@ -123,7 +136,12 @@ def test_bad_messages_are_rejected_and_the_estimate_stays_finite(ros):
         t = 500_000_000 + k * 2_000_000
         imu.publish(imu_msg(t, [0.0, 0.0, g], [0.0, 0.0, 0.0]))
         clock.publish(Clock(clock=time_msg(t)))
-    ros.spin_until(lambda: len(out) >= before + 19, 10.0, 'estimates after the bad input')
+    ros.spin_until(lambda: len(out) >= before + 21, 10.0, 'estimates after the bad input')
+    # the rejected samples are answered too (with the latest estimate), so a lockstep
+    # controller is never left without odometry for a time
+    assert [time_ns(m.header.stamp) for m in out[before:before + 2]] == [500_000_000,
+                                                                         100_000_000]
+    assert all(has_estimate(m) for m in out[before:])
     for msg in out:
         state = odometry_arrays(msg)
         assert np.isfinite(state['p_W']).all() and np.isfinite(state['q_WB']).all()

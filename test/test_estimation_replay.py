@@ -2,14 +2,15 @@
 fed to a real EKF node, and its /odom is compared with the ground truth in the same bag.
 
 ``quad scenario ... --record`` writes the sensor samples the scenario's EKF was fed, as the sim
-node publishes them, with ``/clock`` and ``/ground_truth/odom`` at every tick. Here a probe node
-publishes the bag's ``/imu/data``, ``/gps/fix``, ``/gps/vel``, ``/magnetic_field`` and
-``/clock`` in file order (= stamp order) into :class:`quad_estimation.ekf_node.EkfNode`, which
+node publishes them, with ``/clock`` and ``/ground_truth/odom`` at every tick. Here
+``harness.replay_ekf_inputs`` publishes the bag's ``/imu/data``, ``/gps/fix``, ``/gps/vel`` and
+``/magnetic_field`` in stamp order into :class:`quad_estimation.ekf_node.EkfNode`, which
 starts from nothing (it initializes from the sensors, unlike the scenario's filter, which
-started from a perturbed truth) and applies its inputs when /clock reaches their stamps. Every
-``BATCH_TICKS`` ticks the test spins until the node has taken the clock and its estimates have
-arrived, so no queue (keep last 100) ever overflows. About 25 s: 10 s to fly and record the
-30 s scenario, 15 s to read 63,000 messages and replay 48,000 of them.
+started from a perturbed truth) and applies its inputs in stamp order as the IMU samples
+arrive; the replay waits for the node to take each sensor message before the next IMU
+sample, as the lockstep simulator does, so no queue (keep last 100) ever overflows. About
+25 s: 10 s to fly and record the 30 s scenario, 15 s to read 63,000 messages and replay
+48,000 of them.
 """
 from __future__ import annotations
 
@@ -18,26 +19,17 @@ import math
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import TwistWithCovarianceStamped
-from nav_msgs.msg import Odometry
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu, MagneticField, NavSatFix
 
-from harness import run_quad
+from harness import replay_ekf_inputs, run_quad
 from quad_bringup.bag.reader import read_messages
-from quad_common.ros.conversions import odometry_arrays, time_ns
-from quad_common.ros.qos import SENSOR_QOS
+from quad_common.ros.conversions import has_estimate, odometry_arrays, time_ns
 from quad_estimation.ekf_node import EkfNode
 from quad_estimation.evaluation import attitude_error
 
 #: The recorded flight: the figure eight, heading through +-pi (``quad scenario ekf-circle``).
 SCENARIO, SEED = 'ekf-circle', 1
-#: The node's inputs, by bag topic: the node's (relative) topic and type.
-INPUTS = {'/imu/data': ('imu/data', Imu), '/gps/fix': ('gps/fix', NavSatFix),
-          '/gps/vel': ('gps/vel', TwistWithCovarianceStamped),
-          '/magnetic_field': ('magnetic_field', MagneticField), '/clock': ('/clock', Clock)}
-#: Ticks (2 ms each) published between spins: 20 IMU samples, a few fixes, readings, clocks.
-BATCH_TICKS = 20
+#: The node's inputs (bag topics).
+INPUTS = ('/imu/data', '/gps/fix', '/gps/vel', '/magnetic_field')
 #: Graded after this [s]: the node initializes from the sensors and converges first.
 SETTLE_S = 5.0
 
@@ -67,25 +59,8 @@ def test_a_recorded_bag_replayed_into_the_ekf_node_follows_its_ground_truth(ros,
     imu_stamps = [time_ns(m.header.stamp) for t, m in inputs if t == '/imu/data']
 
     ekf = ros.node('ekf', EkfNode)
-    probe = ros.node('probe')
-    estimates: dict[int, dict] = {}
-    probe.create_subscription(
-        Odometry, 'odom', lambda m: estimates.__setitem__(time_ns(m.header.stamp),
-                                                          odometry_arrays(m)), SENSOR_QOS)
-    publishers = {topic: probe.create_publisher(cls, name, SENSOR_QOS)
-                  for topic, (name, cls) in INPUTS.items()}
-    ros.spin_until(lambda: all(p.get_subscription_count() > 0 for p in publishers.values())
-                   and probe.count_publishers('odom') > 0, 10.0, 'the ekf node')
-    ticks = 0
-    for topic, msg in inputs:
-        publishers[topic].publish(msg)
-        if topic != '/clock':
-            continue
-        ticks += 1
-        if ticks % BATCH_TICKS == 0 or ticks == len(truth):
-            stamp = time_ns(msg.clock)
-            ros.spin_until(lambda s=stamp: ekf.clock_ns >= s and len(estimates) >= ekf.published,
-                           10.0, f'the estimates up to {stamp / 1e9:.3f} s')
+    estimates = {t: odometry_arrays(m)
+                 for t, m in replay_ekf_inputs(ros, ekf, inputs).items() if has_estimate(m)}
 
     # an estimate for (nearly) every IMU stamp, each at a stamp of the bag's ground truth
     assert len(estimates) >= 0.95 * len(imu_stamps)

@@ -11,13 +11,13 @@ next to the route are missing from the planner's map, and everything is judged f
     A* and D* Lite agree on the first plan's cost;
 (c) the bag's sensors and /clock replayed into a fresh EKF node give the bag's /odom exactly
     (the sim starts the clock once every node listens, so the flight's EKF took every input
-    from time 0 on, in stamp order).
-The determinism check (two flights with the same seed, identical ground truth) is on the branch
-wip-determinism: it does not hold yet (the runs part at start-up; see the session note), and
-a failing test cannot land.
+    from time 0 on, in stamp order);
+(d) a second flight with the same options and seed gives the same ground truth, stamp for
+    stamp; where it does not, the failure says at which stamp and on which topics the two
+    runs part.
 
 The route is short (122 m on the full map, 35-45 s simulated; a flight takes about 1 minute
-of wall time on an idle 2-core machine, 2 on a busy one), so the module takes 2-4 minutes.
+of wall time on an idle 2-core machine, 2 on a busy one), so the module takes 4-8 minutes.
 """
 from __future__ import annotations
 
@@ -42,6 +42,7 @@ from quad_common.citygen import CityConfig, generate_city
 from quad_common.paths import config_dir
 from quad_common.ros.conversions import (
     cloud_points,
+    has_estimate,
     odometry_arrays,
     odometry_msg,
     path_points,
@@ -222,6 +223,8 @@ def planner_inputs(flight):
             plans.append(msg)
         elif topic == '/planner/stats':
             stats.append(msg)
+        elif topic == '/odom' and not has_estimate(msg):
+            continue  # the EKF still initializing: the planner ignores these
         else:
             stamp = time_ns(msg.header.stamp)
             if topic == '/obstacles/detected':
@@ -408,3 +411,83 @@ def test_c_the_ekf_replayed_from_the_bag_gives_the_recorded_odometry(ros, city, 
         pytest.fail(f'{len(bad)} of {len(stamps)} recorded /odom messages differ from the '
                     f'replay by more than 1e-9, the first at {first / 1e9:.3f} s (the first '
                     f'recorded is at {stamps[0] / 1e9:.3f} s), max {gaps.max():.3g}{detail}')
+
+
+
+#: Topics compared message by message when two runs differ (/planner/stats separately: its
+#: time_ms is wall time).
+DIVERGENCE_TOPICS = ('/clock', '/imu/data', '/gps/fix', '/gps/vel', '/magnetic_field',
+                     '/ground_truth/odom', '/odom', '/ekf/diagnostics', '/setpoint',
+                     '/motor_commands', '/scan/points', '/obstacles/detected', '/goal_pose',
+                     '/plan', '/lockstep/scan', '/lockstep/planner')
+
+
+def _stamped(bag: FilePath) -> dict[str, dict[int, set[str]]]:
+    """Every stamped message of a bag as text, by topic and stamp [ns] (the header stamp, or
+    a Clock's time). Decoded, not raw: CDR's alignment padding holds whatever the serializer's
+    buffer held, so equal messages need not be equal bytes."""
+    out: dict[str, dict[int, set[str]]] = {}
+    for topic, _, msg in read_messages(bag, DIVERGENCE_TOPICS):
+        stamp = time_ns(msg.clock if topic.startswith(('/clock', '/lockstep'))
+                        else msg.header.stamp)
+        out.setdefault(topic, {}).setdefault(stamp, set()).add(repr(msg))
+    return out
+
+
+def _seconds(stamps: list[int]) -> str:
+    return f'{stamps[0] / 1e9:.3f} s' if stamps else '-'
+
+
+def _divergence(bag_a: FilePath, bag_b: FilePath, a, b) -> str:
+    """Where two flights' bags part: per topic, the first stamp whose messages differ and the
+    first stamp only one bag has (inside both bags' time span), earliest first."""
+    raw_a, raw_b = _stamped(bag_a), _stamped(bag_b)
+    rows = []
+    for topic in DIVERGENCE_TOPICS:
+        x, y = raw_a.get(topic, {}), raw_b.get(topic, {})
+        if not x or not y:
+            rows.append((-1, f'{topic}: in one bag only ({len(x)} vs {len(y)} stamps)'))
+            continue
+        span = (max(min(x), min(y)), min(max(x), max(y)))
+        differ = sorted(t for t in set(x) & set(y) if x[t] != y[t])
+        lonely = sorted(t for t in set(x) ^ set(y) if span[0] <= t <= span[1])
+        repeats = sum(len(v) > 1 for d in (x, y) for v in d.values())
+        if differ or lonely or repeats:
+            rows.append((min(differ[:1] + lonely[:1] + [span[1]]),
+                         f'{topic}: {len(x)} vs {len(y)} stamps; content differs at '
+                         f'{len(differ)} stamps, first at {_seconds(differ)}; only in one bag '
+                         f'first at {_seconds(lonely)} (the bags start at {min(x) / 1e9:g} '
+                         f'and {min(y) / 1e9:g} s)'
+                         + (f'; {repeats} stamps repeated with other content'
+                            if repeats else '')))
+    decisions = [[(s['stamp_s'], s['event'], s['status'], s.get('cost')) for s in f.stats]
+                 for f in (a, b)]
+    lines = [f'the runs differ: {len(a.truth_t_s)} vs {len(b.truth_t_s)} ground-truth '
+             f'stamps, {a.truth_t_s[-1]:.3f} vs {b.truth_t_s[-1]:.3f} s simulated',
+             *[f'  {text}' for _, text in sorted(rows)],
+             f'  mission states: {[(round(t, 3), s) for t, s in a.states]}',
+             f'              vs  {[(round(t, 3), s) for t, s in b.states]}',
+             f'  planner decisions: {decisions[0]}', f'                 vs  {decisions[1]}']
+    return '\n'.join(lines)
+
+
+def test_d_a_second_flight_with_the_same_seed_has_the_same_ground_truth(city, flight, data,
+                                                                         tmp_path_factory):
+    second = _fly(city, tmp_path_factory.mktemp('flight') / 'second')
+    again = load_flight(second['bag'])
+    print(f'\n[fly again] {_outcome(second)}')
+    # the mission: the same states, to its end (MANUAL after DISARMING)
+    names = [state for _, state in data.states]
+    assert names == [state for _, state in again.states] and names[-2:] == ['DISARMING',
+                                                                           'MANUAL']
+    # one sample per stamp (while lockstep waits the sim repeats the current ground truth
+    # every 0.2 s of wall time, so the number of repeats is not part of the flight), up to
+    # the mission's end: after it the vehicle idles on the ground until the launch has
+    # stopped every node, for as long as that takes in wall time. (A state's time comes
+    # from the log-to-simulated time map, to a few ms: 0.1 s is taken off.)
+    end_s = min(data.states[-1][0], again.states[-1][0]) - 0.1
+    a, b = data.truth_t_s <= end_s, again.truth_t_s <= end_s
+    same = (a.sum() == b.sum() and np.array_equal(data.truth_t_s[a], again.truth_t_s[b])
+            and np.array_equal(data.truth_p_W[a], again.truth_p_W[b]))
+    assert same, (f'first flight: {_outcome(flight)}\nsecond flight: {_outcome(second)}\n'
+                  + _divergence(flight['bag'], second['bag'], data, again))

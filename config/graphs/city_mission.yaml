@@ -11,7 +11,8 @@ nodes:
     parameters:
       - ../vehicle.yaml
       - ../sensors.yaml
-      - {start_position_m: [-160.5, -240.5, 0.0], lockstep_participants: [scan], seed: 1}
+      - {start_position_m: [-160.5, -240.5, 0.0], lockstep_participants: [scan], seed: 1,
+         clock_period_s: 0.01}
   - name: scan
     package: quad_sim
     module: scan_node

@@ -237,7 +237,7 @@ def load_flight(bag_dir: str | os.PathLike[str]) -> FlightData:
     BagError for a missing path or one that is not a bag; ValueError naming the bag when it has
     no ``/ground_truth/odom``.
     """
-    from quad_common.ros.conversions import cloud_points, path_points, pose_point
+    from quad_common.ros.conversions import cloud_points, has_estimate, path_points, pose_point
     from quad_control.conversions import setpoint_from_msg
 
     bag_dir = Path(bag_dir)
@@ -257,6 +257,8 @@ def load_flight(bag_dir: str | os.PathLike[str]) -> FlightData:
         if topic == CLOCK:
             time_pairs.append((log_ns, _time_s(msg.clock)))
         elif topic in (TRUTH, ODOM):
+            if not has_estimate(msg):  # the EKF still initializing
+                continue
             row = _odometry_row(msg)
             (truth if topic == TRUTH else odom).append(row)
             time_pairs.append((log_ns, row[0]))

@@ -43,6 +43,8 @@ START_SUBSCRIBERS = {'imu/data': 2, 'gps/fix': 2, 'magnetic_field': 2,  # EKF
                      'odom': 4,  # controller, mission, planner
                      'setpoint': 2, 'plan': 2, 'goal_pose': 2, 'obstacles/detected': 2,
                      'motor_commands': 2, 'lockstep/planner': 2, 'lockstep/scan': 2}
+#: Simulated time between /clock messages in lockstep [s]: no node needs it per period.
+CLOCK_PERIOD_S = 0.01
 #: Files ``quad fly`` writes next to the bag.
 FLY_JSON, GRAPH_YAML, LAUNCH_LOG = 'fly.json', 'graph.yaml', 'launch.log'
 
@@ -146,6 +148,7 @@ def build_graph(config: FlyConfig, world: Any) -> dict[str, Any]:
                            'stop_on_collision': True}
     if lockstep:  # time starts once every node listens to what it needs (and the recorder)
         sim['lockstep_participants'] = ['scan']
+        sim['clock_period_s'] = CLOCK_PERIOD_S
         sim['start_when_subscribed'] = [f'{topic}:{count}'
                                         for topic, count in START_SUBSCRIBERS.items()]
     return {

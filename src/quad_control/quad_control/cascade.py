@@ -147,6 +147,15 @@ class Setpoint:
     a_W: np.ndarray = field(default_factory=lambda: np.zeros(3))
     yaw_rad: float = 0.0
 
+    def at(self, dt_s: float) -> Setpoint:
+        """This setpoint ``dt_s`` later, moving on with its velocity and acceleration
+        (constant acceleration, heading held): how a setpoint sent at a lower rate than the
+        controller's is followed between its messages. ``dt_s`` <= 0: itself."""
+        if dt_s <= 0.0:
+            return self
+        return Setpoint(self.p_W + self.v_W * dt_s + 0.5 * self.a_W * dt_s * dt_s,
+                        self.v_W + self.a_W * dt_s, self.a_W, self.yaw_rad)
+
 
 def sqrt_rate(error: float, gain: float, decel: float) -> float:
     """The rate that closes ``error`` (>= 0): ``gain * error`` near zero and, beyond

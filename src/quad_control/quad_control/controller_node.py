@@ -7,14 +7,17 @@ advances as soon as the command for its current time arrives: 500 Hz in simulate
 the simulator's ground truth (or the EKF at the IMU rate) drives it.
 
 Setpoints (``setpoint``, trajectory_msgs/MultiDOFJointTrajectory, see
-``quad_control.conversions``): with ``sync_setpoint`` (the default, for the mission node in
-lockstep) the command for time t waits for the setpoint stamped t, so the result does not
-depend on which message arrives first; a setpoint stamped later also releases it. Without it
-the latest setpoint is used. An idle setpoint (no points) or none yet: every rotor at its idle
-thrust and the integrators reset. Until the first odometry arrives (an estimator still
-initializing), ``idle_until_odom`` answers every ``/clock`` with idle thrusts, so a lockstep
-simulator is not stalled by it. Bad input is logged (throttled) and held: a setpoint with
-NaN keeps the last valid setpoint, odometry with NaN or a failing cascade repeats the last
+``quad_control.conversions``): a setpoint that holds (the mission sends one every 20 ms) is
+followed moving on with its velocity and acceleration until its hold ends. With
+``sync_setpoint`` (the default, for the mission node in lockstep) the command for time t
+waits for a setpoint that covers t (stamped t, or holding from before t to after it), so the
+result does not depend on which message arrives first; a setpoint stamped later also
+releases it. Without it the latest setpoint is used. An idle setpoint (no points) or none
+yet: every rotor at its idle thrust and the integrators reset. Odometry saying "no estimate"
+(an estimator still initializing, ``quad_common.ros.conversions.has_estimate``) is
+answered at once with idle thrusts for its time, so a lockstep simulator steps on in one
+ordered stream. Bad input is logged (throttled) and held: a setpoint with NaN keeps the last
+valid setpoint, odometry with NaN or a failing cascade repeats the last
 command for that time.
 """
 from __future__ import annotations
@@ -25,12 +28,12 @@ import numpy as np
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_common.ros.conversions import (
     all_finite,
+    has_estimate,
     motor_command_msg,
     odometry_arrays,
     time_ns,
@@ -40,7 +43,7 @@ from quad_common.ros.params import declare_dataclass
 from quad_common.ros.qos import SENSOR_QOS
 from quad_common.vehicle import VehicleParams
 from quad_control.cascade import Cascade, CascadeConfig, Setpoint
-from quad_control.conversions import setpoint_from_msg
+from quad_control.conversions import setpoint_from_msg, setpoint_hold_ns
 
 WARN_PERIOD_S = 1.0
 NS_PER_S = 1_000_000_000
@@ -56,14 +59,12 @@ class ControllerNode(Node):
         super().__init__(**kwargs)
         self.sync = self.declare_parameter('sync_setpoint', True, ParameterDescriptor(
             description='wait for the setpoint stamped with the odometry\'s time')).value
-        idle_until_odom = self.declare_parameter('idle_until_odom', True, ParameterDescriptor(
-            description='answer /clock with idle commands until the first odometry (an '
-                        'estimator warming up must not stall a lockstep simulator)')).value
         self.vehicle = declare_dataclass(self, 'vehicle', VehicleParams)
         self.cascade = Cascade(self.vehicle, declare_dataclass(self, 'cascade', CascadeConfig))
         self.idle = np.full(4, self.vehicle.thrust_min_n)
         self.setpoint: Setpoint | None = None
-        self.setpoint_ns = -1
+        self.setpoint_ns = -1  # the stamp of the latest setpoint
+        self.covered_ns = -1  # ... and the last time it covers
         self.pending: tuple[int, dict[str, np.ndarray]] | None = None
         self.last_ns: int | None = None
         self.last_command = self.idle
@@ -71,9 +72,6 @@ class ControllerNode(Node):
         self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR_QOS)
         self.create_subscription(MultiDOFJointTrajectory, 'setpoint', self._on_setpoint,
                                  SENSOR_QOS)
-        self.odom_seen = False
-        if idle_until_odom:
-            self.create_subscription(Clock, '/clock', self._on_clock, SENSOR_QOS)
         self.commands = 0
         self.get_logger().info(f'cascade at every odometry message, '
                                f'{"synchronized with" if self.sync else "latest"} setpoint')
@@ -82,30 +80,35 @@ class ControllerNode(Node):
         self.get_logger().warn(text, throttle_duration_sec=WARN_PERIOD_S)
 
     def _on_setpoint(self, msg: MultiDOFJointTrajectory) -> None:
+        stamp = time_ns(msg.header.stamp)
         try:
-            stamp, setpoint = setpoint_from_msg(msg)
-        except ValueError as exc:
+            _, setpoint = setpoint_from_msg(msg)
+            hold = setpoint_hold_ns(msg)
+        except ValueError as exc:  # the last one goes on (and covers this time)
             self._warn(f'setpoint rejected, holding the last one: {exc}')
-            stamp, setpoint = time_ns(msg.header.stamp), self.setpoint
-        self.setpoint, self.setpoint_ns = setpoint, max(self.setpoint_ns, stamp)
-        if self.pending and self.setpoint_ns >= self.pending[0]:
+            self.covered_ns = max(self.covered_ns, stamp)
+        else:
+            if stamp < self.setpoint_ns:
+                return  # older than the one in use
+            self.setpoint, self.setpoint_ns = setpoint, stamp
+            self.covered_ns = max(self.covered_ns, stamp + hold - 1 if hold > 0 else stamp)
+        if self.pending and self.covered_ns >= self.pending[0]:
             self._command(*self.pending)
 
-    def _on_clock(self, msg: Clock) -> None:
-        if not self.odom_seen:  # no estimate yet: motors idle for this time
-            self._publish(time_ns(msg.clock), self.idle)
-
     def _on_odom(self, msg: Odometry) -> None:
-        self.odom_seen = True
         t_ns = time_ns(msg.header.stamp)
+        if not has_estimate(msg):  # no estimate yet: rotors idle for this time
+            self.cascade.reset()
+            self._publish(t_ns, self.idle)
+            return
         state = odometry_arrays(msg)
         if not all_finite(state['p_W'], state['q_WB'], state['v_W'], state['omega_B']):
             self._warn(f'odometry at {t_ns / NS_PER_S:.3f} s has non-finite values: holding '
                        'the last command')
             self._publish(t_ns, self.last_command)
             return
-        if self.sync and self.setpoint_ns < t_ns:
-            self.pending = (t_ns, state)  # released by the setpoint for this time
+        if self.sync and self.covered_ns < t_ns:
+            self.pending = (t_ns, state)  # released by a setpoint covering this time
             return
         self._command(t_ns, state)
 
@@ -118,8 +121,9 @@ class ControllerNode(Node):
         elif dt <= 0:  # the same time again (a heartbeat) or an older one: the same answer
             thrusts = self.last_command
         else:
+            setpoint = self.setpoint.at((t_ns - self.setpoint_ns) / NS_PER_S)
             try:
-                thrusts = self.cascade.update(dt, self.setpoint, state['p_W'], state['v_W'],
+                thrusts = self.cascade.update(dt, setpoint, state['p_W'], state['v_W'],
                                               state['q_WB'], state['omega_B'])
             except ValueError as exc:
                 self._warn(f'cascade failed, holding the last command: {exc}')

@@ -5,15 +5,23 @@ rotors_simulator use for a multicopter's reference): header stamp = the time the
 for, ``frame_id`` ``map``, one joint ``base_link`` and one point whose transform holds the
 position [m] and the heading (a yaw-only quaternion, x, y, z, w), whose velocity the velocity
 feed-forward [m/s] and whose acceleration the acceleration feed-forward [m/s^2], all in
-``map`` ENU. A message with no points means "no setpoint": motors idle (on the ground).
+``map`` ENU. A message with no points, or whose points carry no transform, means "no
+setpoint": motors idle (on the ground).
+
+Hold: a setpoint may be sent at a lower rate than the controller runs. Its last point's
+``time_from_start`` then says how long it holds: until the next one, due at stamp + hold,
+the controller follows it moving on with its velocity and acceleration (a second point holds
+that extrapolated state, so the message is an ordinary two-point trajectory), and an idle one
+stays idle. No hold (one point, or none): the setpoint is for its stamp only.
 """
 from __future__ import annotations
 
 import numpy as np
+from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Transform, Twist
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from quad_common.ros.conversions import time_msg, time_ns
+from quad_common.ros.conversions import NS_PER_S, time_msg, time_ns
 from quad_common.rotations import euler_zyx_from_quat, quat_from_euler_zyx
 from quad_control.cascade import Setpoint
 
@@ -21,14 +29,28 @@ from quad_control.cascade import Setpoint
 JOINT = 'base_link'
 
 
-def setpoint_msg(t_ns: int, setpoint: Setpoint | None,
-                 frame_id: str = 'map') -> MultiDOFJointTrajectory:
-    """The message of a setpoint for time ``t_ns``; ``None`` gives the idle message."""
+def setpoint_msg(t_ns: int, setpoint: Setpoint | None, frame_id: str = 'map',
+                 hold_ns: int = 0) -> MultiDOFJointTrajectory:
+    """The message of a setpoint for time ``t_ns``, holding ``hold_ns`` (see the module
+    docstring); ``None`` gives the idle message."""
     msg = MultiDOFJointTrajectory()
     msg.header.stamp, msg.header.frame_id = time_msg(t_ns), frame_id
     msg.joint_names = [JOINT]
     if setpoint is None:
+        if hold_ns > 0:
+            msg.points.append(MultiDOFJointTrajectoryPoint(time_from_start=_duration(hold_ns)))
         return msg
+    msg.points.append(_point(setpoint))
+    if hold_ns > 0:
+        msg.points.append(_point(setpoint.at(hold_ns / NS_PER_S), hold_ns))
+    return msg
+
+
+def _duration(t_ns: int) -> Duration:
+    return Duration(sec=int(t_ns // NS_PER_S), nanosec=int(t_ns % NS_PER_S))
+
+
+def _point(setpoint: Setpoint, t_ns: int = 0) -> MultiDOFJointTrajectoryPoint:
     transform, velocity, acceleration = Transform(), Twist(), Twist()
     t = transform.translation
     t.x, t.y, t.z = (float(v) for v in setpoint.p_W)
@@ -37,9 +59,21 @@ def setpoint_msg(t_ns: int, setpoint: Setpoint | None,
     v, a = velocity.linear, acceleration.linear
     v.x, v.y, v.z = (float(x) for x in setpoint.v_W)
     a.x, a.y, a.z = (float(x) for x in setpoint.a_W)
-    msg.points.append(MultiDOFJointTrajectoryPoint(
-        transforms=[transform], velocities=[velocity], accelerations=[acceleration]))
-    return msg
+    return MultiDOFJointTrajectoryPoint(transforms=[transform], velocities=[velocity],
+                                        accelerations=[acceleration],
+                                        time_from_start=_duration(t_ns))
+
+
+def setpoint_hold_ns(msg: MultiDOFJointTrajectory) -> int:
+    """How long a setpoint message holds [ns]: its last point's time_from_start (0: for its
+    stamp only); ValueError when negative."""
+    if not msg.points:
+        return 0
+    d = msg.points[-1].time_from_start
+    hold = int(d.sec) * NS_PER_S + int(d.nanosec)
+    if hold < 0:
+        raise ValueError(f'setpoint hold is negative ({hold} ns)')
+    return hold
 
 
 def setpoint_from_msg(msg: MultiDOFJointTrajectory) -> tuple[int, Setpoint | None]:
@@ -48,7 +82,7 @@ def setpoint_from_msg(msg: MultiDOFJointTrajectory) -> tuple[int, Setpoint | Non
     if msg.header.frame_id not in ('', 'map'):
         raise ValueError(f'setpoint in frame {msg.header.frame_id!r}, expected map')
     stamp = time_ns(msg.header.stamp)
-    if not msg.points:
+    if not msg.points or not msg.points[0].transforms:
         return stamp, None
     point = msg.points[0]
     if len(point.transforms) != 1:

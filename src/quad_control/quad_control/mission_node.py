@@ -1,9 +1,13 @@
 """Mission node: arms, asks the planner for a path, takes off, follows it, lands, disarms.
 
-It runs ``quad_control.mission.Mission`` once per ``odom`` message (nav_msgs/Odometry) with
-that message's time and publishes, stamped with it, the ``setpoint`` for the controller
-(trajectory_msgs/MultiDOFJointTrajectory, idle when no point; see ``quad_control.conversions``),
-so the controller can pair each estimate with the setpoint for the same time. It publishes
+It runs ``quad_control.mission.Mission`` every ``setpoint_period_s`` of simulated time (20
+ms, FCND's trajectory rate; 0: at every odometry), at the first ``odom`` message
+(nav_msgs/Odometry) at or after each multiple of it, with that message's time, and publishes,
+stamped with it, the ``setpoint`` for the controller (trajectory_msgs/MultiDOFJointTrajectory,
+idle when no point; see ``quad_control.conversions``) holding until the next multiple, which
+the controller follows moving on with its velocity and acceleration: so the controller pairs
+each estimate with the setpoint that covers its time. The odometry between steps is taken
+raw and not decoded (it comes at 500 Hz). It publishes
 ``goal_pose`` (geometry_msgs/PoseStamped, transient local) when it enters PLANNING,
 ``mission/state`` (std_msgs/String, transient local) on every change, and calls the vehicle's
 ``arm`` service (std_srvs/SetBool) to arm and disarm. Plans arrive on ``plan`` (nav_msgs/Path,
@@ -32,6 +36,7 @@ from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 from std_msgs.msg import String
 from std_srvs.srv import SetBool
@@ -39,11 +44,12 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_common.ros.conversions import (
     all_finite,
+    has_estimate,
     odometry_arrays,
     path_points,
     pose_point,
     pose_stamped_msg,
-    time_ns,
+    raw_stamp_ns,
 )
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
@@ -77,6 +83,13 @@ class MissionNode(Node):
         self.lockstep = self.declare_parameter('lockstep', False, ParameterDescriptor(
             description='withhold the setpoint while the arm service or the planner has not '
                         'answered (lockstep graphs: deterministic timing)')).value
+        period_s = float(self.declare_parameter('setpoint_period_s', 0.02, ParameterDescriptor(
+            description='simulated time between mission steps and setpoints [s] (0: every '
+                        'odometry)')).value)
+        if not period_s >= 0:
+            raise ValueError(f'setpoint_period_s must be >= 0, got {period_s}')
+        self.period_ns = round(period_s * NS_PER_S)
+        self.next_step_ns = -1  # the first odometry at or after this steps the mission
         self.mission = Mission(declare_dataclass(self, 'mission', MissionConfig))
         self.bounds = list(bounds or [])
         if self.bounds and len(self.bounds) != 4:
@@ -100,7 +113,7 @@ class MissionNode(Node):
         self.arm_client = self.create_client(SetBool, 'arm')
         # the plan first: a plan and an odometry ready together are taken in this order
         self.create_subscription(Path, 'plan', self._on_plan, LATCHED_QOS)
-        self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR_QOS)
+        self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR_QOS, raw=True)
         if self.lockstep:  # retries an arm request the service was not ready for
             self.create_timer(0.05, self._release)
         self.create_subscription(PoseStamped, 'mission/goal', self._on_goal, SENSOR_QOS)
@@ -141,14 +154,28 @@ class MissionNode(Node):
         self._log(self.mission.on_plan(points, self.t_ns / NS_PER_S))
         self._release()
 
-    def _on_odom(self, msg: Odometry) -> None:
-        t_ns = time_ns(msg.header.stamp)
+    def _on_odom(self, data: bytes) -> None:
+        try:
+            t_ns = raw_stamp_ns(data)
+        except ValueError as exc:
+            self.get_logger().warn(f'odometry ignored: {exc}',
+                                   throttle_duration_sec=WARN_PERIOD_S)
+            return
+        if t_ns < self.next_step_ns:
+            self.t_ns = max(self.t_ns, t_ns)  # between steps: only the time
+            return
+        msg = deserialize_message(data, Odometry)
+        if not has_estimate(msg):  # an estimator still initializing: nothing to act on
+            self.t_ns = max(self.t_ns, t_ns)
+            return
         state = odometry_arrays(msg)
         if not all_finite(state['p_W'], state['v_W'], state['q_WB']):
             self.get_logger().warn(f'odometry at {t_ns / NS_PER_S:.3f} s has non-finite '
                                    'values: ignored', throttle_duration_sec=WARN_PERIOD_S)
             return
         self.t_ns = max(self.t_ns, t_ns)
+        self.next_step_ns = (t_ns // self.period_ns + 1) * self.period_ns if self.period_ns \
+            else t_ns + 1
         if self.goal is not None and self.mission.state is MissionState.MANUAL and \
                 self.result is None:
             self._log(self.mission.start(self.goal, t_ns / NS_PER_S))
@@ -185,9 +212,15 @@ class MissionNode(Node):
         if self.lockstep and self._waiting():
             self.held = (t_ns, state)  # published once the answer is in
         else:
-            self.pub_setpoint.publish(setpoint_msg(t_ns, out.setpoint))
+            self.pub_setpoint.publish(setpoint_msg(t_ns, out.setpoint,
+                                                   hold_ns=self._hold_ns(t_ns)))
         if out.success is not None:
             self._finish(out.success)
+
+    def _hold_ns(self, t_ns: int) -> int:
+        """How long the setpoint of ``t_ns`` holds: until the next step's multiple (0: the
+        mission steps at every odometry)."""
+        return (t_ns // self.period_ns + 1) * self.period_ns - t_ns if self.period_ns else 0
 
     # -- outputs --------------------------------------------------------------------------------
     def _request_arm(self, arm: bool) -> None:

@@ -3,18 +3,25 @@
 Inputs: ``imu/data`` (sensor_msgs/Imu: specific force and rates in ``base_link``), ``gps/fix``
 (sensor_msgs/NavSatFix), ``gps/vel`` (geometry_msgs/TwistWithCovarianceStamped, ENU),
 ``magnetic_field`` (sensor_msgs/MagneticField). They drive ``quad_estimation.ekf.Ekf`` with
-their own stamps. Output after every IMU sample, stamped with it, once the filter is
-initialized: ``odom`` (nav_msgs/Odometry, ``map`` -> ``base_link``, twist in ``base_link``, the
-filter's covariance; orientation covariance about map's fixed axes). On every GPS fix:
+their own stamps. Output after every IMU sample, stamped with it: ``odom`` (nav_msgs/Odometry,
+``map`` -> ``base_link``, twist in ``base_link``, the filter's covariance; orientation
+covariance about map's fixed axes). Until the filter is initialized the odometry says "no
+estimate" (``quad_common.ros.conversions.no_estimate_msg``: first covariance -1), so the
+consumers of ``odom`` (a lockstep controller answering with idle rotors) hear of every IMU
+sample in one ordered stream; an IMU sample the filter rejects is answered with the latest
+estimate, and one repeated with the same stamp (a lockstep simulator's heartbeat for a late
+joiner) is answered without being applied again. On every GPS fix:
 ``ekf/diagnostics`` (diagnostic_msgs/DiagnosticArray, status ``ekf``: innovations' NIS, gating
 decisions and reasons per sensor, resets, the ``degraded`` flag after 5 s without GPS; level
 WARN while degraded or not initialized).
 
-Ordering (``sync_clock``, the default): messages are buffered and, when ``/clock`` reaches
-their stamps, applied in stamp order (IMU before the other sensors of the same stamp), so the
-result does not depend on which topic's message arrived first: a lockstep run is repeatable.
-A message that arrives after the clock passed its stamp is applied at once. Without
-``sync_clock`` messages are applied as they arrive. The map origin comes from ``world_file``'s
+Ordering (``imu_ordered``, the default): messages are buffered and applied in stamp order
+when the IMU sample of their time or a later one arrives (IMU before the other sensors of
+the same stamp), so the result does not depend on which topic's message arrived first: a
+lockstep run is repeatable, and it needs no ``/clock`` (the simulator publishes a time's
+sensors before it can step to the next IMU sample, which waits for this node's odometry). A
+message older than the latest IMU sample applied is applied at once. Without ``imu_ordered``
+messages are applied as they arrive. The map origin comes from ``world_file``'s
 first line (the sim's world). Bad input (NaN, covariance -1 for unknown, stamps going backwards, a
 fix with status NO_FIX) is rejected or handled by the core and logged, throttled; it never
 produces a NaN estimate.
@@ -31,11 +38,10 @@ from geometry_msgs.msg import TwistWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, MagneticField, NavSatFix, NavSatStatus
 
 from quad_common.geodesy import LocalFrame
-from quad_common.ros.conversions import odometry_msg, time_msg, time_ns
+from quad_common.ros.conversions import no_estimate_msg, odometry_msg, time_msg, time_ns
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
 from quad_common.ros.qos import SENSOR_QOS
@@ -67,14 +73,16 @@ class EkfNode(Node):
         world_file = self.declare_parameter('world_file', '', ParameterDescriptor(
             description='the map whose origin (lat0, lon0) is the map frame\'s (default '
                         'default_city)')).value
-        self.sync = self.declare_parameter('sync_clock', True, ParameterDescriptor(
-            description='apply messages in stamp order when /clock reaches them')).value
+        self.sync = self.declare_parameter('imu_ordered', True, ParameterDescriptor(
+            description='apply messages in stamp order as the IMU samples reach their '
+                        'stamps')).value
         world = load_world(world_file or None)
         self.ekf = Ekf(declare_dataclass(self, 'ekf', EkfConfig),
                        LocalFrame(world.lat0_deg, world.lon0_deg),
                        declare_dataclass(self, 'vehicle', VehicleParams))
         self.queue: list[tuple[int, int, int, str, Any]] = []
-        self.clock_ns = -1
+        self.released_ns = -1  # every message stamped up to this was applied
+        self.received = 0  # messages taken (tests replaying a bag wait on it)
         self.count = itertools.count()
         self.pub_odom = self.create_publisher(Odometry, 'odom', SENSOR_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, 'ekf/diagnostics', SENSOR_QOS)
@@ -83,29 +91,30 @@ class EkfNode(Node):
                                  ('magnetic_field', MagneticField, 'mag')):
             self.create_subscription(cls, topic, lambda m, k=kind: self._on_message(k, m),
                                      SENSOR_QOS)
-        if self.sync:
-            self.create_subscription(Clock, '/clock', self._on_clock, SENSOR_QOS)
         self.published = 0
+        self.last_imu_ns = -1  # the stamp of the latest IMU sample taken
         self.last_gps: Any = None
         self.get_logger().info(f'{self.ekf.dim} error states, map origin '
                                f'{world.lat0_deg:.6f}, {world.lon0_deg:.6f}, '
-                               f'{"clock-ordered" if self.sync else "as received"}')
+                               f'{"IMU-ordered" if self.sync else "as received"}')
 
     # -- inputs ---------------------------------------------------------------------------------
     def _warn(self, text: str) -> None:
         self.get_logger().warn(text, throttle_duration_sec=WARN_PERIOD_S)
 
     def _on_message(self, kind: str, msg: Any) -> None:
+        self.received += 1
         t_ns = time_ns(msg.header.stamp)
         heapq.heappush(self.queue, (t_ns, _ORDER[kind], next(self.count), kind, msg))
-        if not self.sync or t_ns <= self.clock_ns:  # a late message: no reason to wait
-            self._release(self.clock_ns if self.sync else t_ns)
-
-    def _on_clock(self, msg: Clock) -> None:
-        self.clock_ns = max(self.clock_ns, time_ns(msg.clock))
-        self._release(self.clock_ns)
+        if not self.sync:
+            self._release(t_ns)
+        elif kind == 'imu':  # the filter moves on to t_ns: everything up to it, in order
+            self._release(max(t_ns, self.released_ns))
+        elif t_ns < self.released_ns:  # older than the filter's time: no reason to wait
+            self._release(self.released_ns)
 
     def _release(self, now: int) -> None:
+        self.released_ns = max(self.released_ns, now)
         while self.queue and self.queue[0][0] <= now:
             t_ns, _, _, kind, message = heapq.heappop(self.queue)
             self._apply(kind, t_ns, message)
@@ -113,14 +122,15 @@ class EkfNode(Node):
     def _apply(self, kind: str, t_ns: int, msg: Any) -> None:
         ekf = self.ekf
         if kind == 'imu':
+            if t_ns == self.last_imu_ns:  # repeated (a simulator's heartbeat): answer only
+                self._publish_odom(t_ns)
+                return
+            self.last_imu_ns = t_ns
             a, w = msg.linear_acceleration, msg.angular_velocity
-            applied = ekf.stats['imu'].accepted
             reason = ekf.predict_imu(t_ns, [a.x, a.y, a.z], [w.x, w.y, w.z])
-            applied = ekf.stats['imu'].accepted > applied
             if reason:
                 self._warn(f'IMU sample at {t_ns / 1e9:.3f} s: {reason}')
-            if ekf.initialized and applied:
-                self._publish_odom()
+            self._publish_odom(t_ns)
         elif kind == 'gps':
             status = NavSatStatus.STATUS_NO_FIX if msg.status.status < 0 else 0
             cov = (None if msg.position_covariance_type == NavSatFix.COVARIANCE_TYPE_UNKNOWN
@@ -146,12 +156,17 @@ class EkfNode(Node):
                 self._warn(f'magnetometer at {t_ns / 1e9:.3f} s: {result.reason}')
 
     # -- outputs --------------------------------------------------------------------------------
-    def _publish_odom(self) -> None:
+    def _publish_odom(self, t_ns: int) -> None:
+        """The odometry answering the IMU sample of ``t_ns``: the estimate (of that time when
+        the sample was applied, else the latest), or "no estimate" before initialization."""
+        self.published += 1  # odometry messages of either kind
+        if not self.ekf.initialized:
+            self.pub_odom.publish(no_estimate_msg(t_ns))
+            return
         state = self.ekf.state
         pose_cov, twist_cov = self.ekf.odometry_covariances()
-        self.pub_odom.publish(odometry_msg(state.t_ns, state.p_W, state.q_WB, state.v_W,
+        self.pub_odom.publish(odometry_msg(t_ns, state.p_W, state.q_WB, state.v_W,
                                            state.omega_B, pose_cov, twist_cov))
-        self.published += 1
 
     def _publish_diagnostics(self, t_ns: int) -> None:
         ekf = self.ekf

@@ -51,6 +51,7 @@ from sensor_msgs.msg import PointCloud2
 from quad_common.ros.conversions import (
     all_finite,
     cloud_points,
+    has_estimate,
     odometry_arrays,
     path_msg,
     pose_point,
@@ -142,6 +143,8 @@ class PlannerNode(Node):
         self.get_logger().warn(text, throttle_duration_sec=WARN_PERIOD_S)
 
     def _on_odom(self, msg: Odometry) -> None:
+        if not has_estimate(msg):  # an estimator still initializing: no position yet
+            return
         p = odometry_arrays(msg)['p_W']
         if not all_finite(p):
             self._warn('odometry with non-finite position ignored')

@@ -5,9 +5,12 @@ publishes the hits on ``scan/points`` (PointCloud2 in ``map``) and, on ``obstacl
 the centres of occupied voxels never reported before (each once; only when there are new
 ones). The voxels line up with the planner's grid: same world, ``cell_resolution_m`` and origin
 (quad_common.world.grid_origin), ``cell_vertical_m`` from the ground. With ``lockstep_report``
-it reports on ``lockstep/scan`` the time up to which it has processed ground truth, so a
-lockstep simulator waits for its scans; with ``lockstep_wait_for`` (node names) the report for
-a scan that found something waits until each of those nodes has reported that time on
+it reports on ``lockstep/scan`` the time up to which it has nothing left to do: after the
+scan of time t, the instant before its next scan (t + 1 / rate_hz), so a lockstep simulator
+waits for it only at scan times (a report per scan, not per ground-truth message; a repeated
+ground truth, the simulator's heartbeat, is answered with the report again). With
+``lockstep_wait_for`` (node names) the report for a scan that found something waits until
+each of those nodes has reported that time on
 ``lockstep/<name>`` (the planner: "replanned, or no replan needed"), so the simulator waits
 for them too. While it waits it publishes that scan's detections again every
 ``HOLD_REPEAT_S`` of wall time, for a node that joined after they were sent (or whose answer
@@ -21,10 +24,17 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
-from quad_common.ros.conversions import cloud_msg, odometry_arrays, time_msg, time_ns
+from quad_common.ros.conversions import (
+    cloud_msg,
+    odometry_arrays,
+    raw_stamp_ns,
+    time_msg,
+    time_ns,
+)
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
 from quad_common.ros.qos import SENSOR_QOS
@@ -68,7 +78,9 @@ class ScanNode(Node):
         self.pub_points = self.create_publisher(PointCloud2, 'scan/points', SENSOR_QOS)
         self.pub_new = self.create_publisher(PointCloud2, 'obstacles/detected', SENSOR_QOS)
         self.pub_ack = self.create_publisher(Clock, 'lockstep/scan', SENSOR_QOS)
-        self.create_subscription(Odometry, 'ground_truth/odom', self._on_truth, SENSOR_QOS)
+        # raw: only the ground truth of scan times is deserialized (it comes at 500 Hz)
+        self.create_subscription(Odometry, 'ground_truth/odom', self._on_truth, SENSOR_QOS,
+                                 raw=True)
         self.scans = 0
         self.acks = {name: -1 for name in wait_for}
         for name in wait_for:
@@ -77,6 +89,7 @@ class ScanNode(Node):
         self.hold_ns = -1  # a detection's time the listed nodes have still to answer
         self.held: PointCloud2 | None = None  # those detections, repeated while waiting
         self.last_ns = -1  # the latest ground truth processed
+        self.reported_ns = -1  # the latest report sent
         if wait_for:
             self.create_timer(HOLD_REPEAT_S, self._repeat)
 
@@ -88,17 +101,27 @@ class ScanNode(Node):
         self.acks[name] = max(self.acks[name], time_ns(msg.clock))
         self._report()
 
-    def _report(self) -> None:
+    def _report(self, again: bool = False) -> None:
+        """Report the time up to which nothing is left to do, when it moved on (or ``again``)."""
         if self.hold_ns >= 0 and all(t >= self.hold_ns for t in self.acks.values()):
             self.hold_ns, self.held = -1, None
-        if self.report and self.hold_ns < 0 and self.last_ns >= 0:
-            self.pub_ack.publish(Clock(clock=time_msg(self.last_ns)))
+        if not self.report or self.hold_ns >= 0 or self.last_ns < 0:
+            return
+        done_ns = max(self.last_ns, self.next_ns - 1)  # the instant before the next scan
+        if done_ns > self.reported_ns or again:
+            self.reported_ns = done_ns
+            self.pub_ack.publish(Clock(clock=time_msg(done_ns)))
 
-    def _on_truth(self, msg: Odometry) -> None:
-        t = time_ns(msg.header.stamp)
+    def _on_truth(self, data: bytes) -> None:
+        try:
+            t = raw_stamp_ns(data)
+        except ValueError as exc:
+            self.get_logger().warn(f'ground truth ignored: {exc}', throttle_duration_sec=1.0)
+            return
+        repeated = t == self.last_ns
         if t >= self.next_ns:
             self.next_ns = t - t % self.period_ns + self.period_ns
-            state = odometry_arrays(msg)
+            state = odometry_arrays(deserialize_message(data, Odometry))
             scan = self.lidar.scan(state['p_W'], state['q_WB'])
             self.pub_points.publish(cloud_msg(t, scan.points_W))
             new = self.memory.new_cells_of_scan(scan)  # face points nudged into their box
@@ -109,7 +132,7 @@ class ScanNode(Node):
                     self.hold_ns, self.held = t, msg
             self.scans += 1
         self.last_ns = max(self.last_ns, t)
-        self._report()
+        self._report(again=repeated)
 
 
 NODE_CLASS = ScanNode

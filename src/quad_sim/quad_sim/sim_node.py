@@ -5,9 +5,17 @@ after the motor command stamped with the current time has arrived on ``motor_com
 after every node listed in ``lockstep_participants`` has reported on ``lockstep/<name>``
 (rosgraph_msgs/Clock) that it processed its inputs up to the current time. Without a command
 time stands still, and every 0.2 s of wall time the ground truth and clock of the current
-time are published again for nodes that joined late. Real time (``lockstep: false``): a wall
+time are published again for nodes that joined late, and, while no command for the current
+time has come, its IMU sample too (the estimator answers a repeated sample without applying
+it again, and its odometry gets the controller going). Real time (``lockstep: false``): a wall
 timer advances one period each ``control_period_s / realtime_factor`` with the last valid
 command.
+
+Clock: ``/clock`` goes out every ``clock_period_s`` of simulated time (0, the default: every
+control period), and whenever time starts or stands still (the heartbeat). No node of the
+graph needs it per period (the estimator orders its inputs by the IMU samples, lockstep
+answers carry their own stamps); a 10 ms clock spares every node's time source four of five
+messages.
 
 Start: with ``start_when_subscribed`` (entries ``topic:count``, e.g. ``imu/data:2``, any topic
 of the graph) time stands at 0, commands ignored, until each of those topics has that many
@@ -122,6 +130,14 @@ class SimNode(Node):
         stop_on_collision = self.declare_parameter('stop_on_collision', False,
                                                    ParameterDescriptor(
             description='end the node (exit code 3) when the vehicle hits a building')).value
+        clock_period_s = float(self.declare_parameter('clock_period_s', 0.0,
+                                                      ParameterDescriptor(
+            description='simulated time between /clock messages [s] (0: every control '
+                        'period)')).value)
+        if not clock_period_s >= 0:
+            raise ValueError(f'sim: clock_period_s must be >= 0, got {clock_period_s}')
+        self.clock_period_ns = round(clock_period_s * 1e9)
+        self._clock_ns = -1  # the time the last /clock said
         if not self.realtime_factor > 0:
             raise ValueError(f'sim: realtime_factor must be > 0, got {self.realtime_factor}')
         config = declare_dataclass(self, '', SimConfig)
@@ -154,6 +170,7 @@ class SimNode(Node):
             self.create_subscription(Clock, f'lockstep/{name}',
                                      lambda msg, n=name: self._on_ack(n, msg), SENSOR_QOS)
         self._command_ready = False
+        self._last_imu: Output | None = None
         if self.started:
             self._publish(self.sim.outputs_now())
         else:  # the outputs of time 0 once everyone listens; until then the clock
@@ -229,7 +246,8 @@ class SimNode(Node):
     def _step(self) -> None:
         if self.finished is not None and self.finished.done():
             return  # ended by a collision: time stops there
-        self._publish(self.sim.advance())
+        self._publish(self.sim.advance(),
+                      clock=self.sim.t_ns - self._clock_ns >= self.clock_period_ns)
         if self.collided < 0:
             hit = self.sim.collision()
             if hit >= 0:
@@ -255,14 +273,20 @@ class SimNode(Node):
             if not self.started:
                 self.pub_clock.publish(Clock(clock=time_msg(self.sim.t_ns)))
         elif self._last_heartbeat_t == self.sim.t_ns:
-            self._publish([Output('ground_truth', self.sim.t_ns, self.sim.ground_truth())])
+            repeat = [Output('ground_truth', self.sim.t_ns, self.sim.ground_truth())]
+            if not self._command_ready and self._last_imu is not None \
+                    and self._last_imu.t_ns == self.sim.t_ns:
+                repeat.insert(0, self._last_imu)  # nobody answered it: a late estimator
+            self._publish(repeat)
         self._last_heartbeat_t = self.sim.t_ns
 
-    def _publish(self, outputs: list) -> None:
+    def _publish(self, outputs: list, clock: bool = True) -> None:
+        """The outputs as messages, then (with ``clock``) the clock of the current time."""
         sim = self.sim
         for out in outputs:
             data = out.data
             if out.kind == 'imu':
+                self._last_imu = out
                 self.pub_imu.publish(imu_msg(out.t_ns, data.accel_B, data.gyro_B,
                                              np.diag(sim.imu.accel_covariance),
                                              np.diag(sim.imu.gyro_covariance)))
@@ -277,7 +301,9 @@ class SimNode(Node):
             elif out.kind == 'ground_truth':
                 self.pub_truth.publish(odometry_msg(out.t_ns, data['p_W'], data['q_WB'],
                                                     data['v_W'], data['omega_B']))
-        self.pub_clock.publish(Clock(clock=time_msg(sim.t_ns)))
+        if clock:
+            self._clock_ns = sim.t_ns
+            self.pub_clock.publish(Clock(clock=time_msg(sim.t_ns)))
 
 
 NODE_CLASS = SimNode

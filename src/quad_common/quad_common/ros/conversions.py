@@ -1,13 +1,15 @@
 """Conversions between numpy arrays and the standard messages every package uses.
 
 One implementation of each: stamps, Odometry (pose in ``map``, twist in ``base_link`` as
-nav_msgs specifies), PointCloud2 of x, y, z float32 points, poses and paths (positions, a
-heading), motor commands (JointState, one
-entry per rotor, effort = thrust [N]), and finite-value checks. Quaternions
+nav_msgs specifies; "no estimate yet" marked by -1 as the first pose covariance, the
+convention of sensor_msgs for an unknown quantity), PointCloud2 of x, y, z float32 points,
+poses and paths (positions, a heading), motor commands (JointState, one entry per rotor,
+effort = thrust [N]), and finite-value checks. Quaternions
 are (x, y, z, w) everywhere.
 """
 from __future__ import annotations
 
+import struct
 from typing import Any
 
 import numpy as np
@@ -34,6 +36,18 @@ def time_msg(t_ns: int) -> Time:
 def time_ns(stamp: Any) -> int:
     """Integer nanoseconds of a builtin_interfaces/Time."""
     return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+
+
+def raw_stamp_ns(data: bytes) -> int:
+    """The stamp [ns] of a serialized (CDR) message whose first field is a
+    builtin_interfaces/Time (a std_msgs/Header's stamp, a rosgraph_msgs/Clock), read without
+    deserializing it: a node taking a fast stream raw decodes only the messages it uses.
+    ValueError when ``data`` is too short to hold one."""
+    if len(data) < 12:
+        raise ValueError(f'serialized message of {len(data)} bytes has no stamp')
+    order = '>' if data[1] == 0 else '<'  # CDR encapsulation: 0x0000 big, 0x0001 little
+    sec, nanosec = struct.unpack_from(order + 'iI', data, 4)
+    return sec * NS_PER_S + nanosec
 
 
 def rotate_W_to_B(q_WB: np.ndarray, v_W: np.ndarray) -> np.ndarray:
@@ -65,6 +79,25 @@ def odometry_msg(t_ns: int, p_W: np.ndarray, q_WB: np.ndarray, v_W: np.ndarray,
     if twist_cov is not None:
         msg.twist.covariance = [float(v) for v in np.asarray(twist_cov).reshape(36)]
     return msg
+
+
+def no_estimate_msg(t_ns: int, frame_id: str = 'map',
+                    child_frame_id: str = 'base_link') -> Odometry:
+    """nav_msgs/Odometry saying "no estimate at this time" (an estimator still initializing):
+    identity pose, zero twist, the first pose and twist covariances -1. An estimator that
+    answers every input with odometry keeps its consumers in step with its inputs."""
+    msg = Odometry()
+    msg.header.stamp = time_msg(t_ns)
+    msg.header.frame_id, msg.child_frame_id = frame_id, child_frame_id
+    msg.pose.pose.orientation.w = 1.0
+    msg.pose.covariance[0] = -1.0
+    msg.twist.covariance[0] = -1.0
+    return msg
+
+
+def has_estimate(msg: Odometry) -> bool:
+    """Whether an Odometry holds an estimate (not ``no_estimate_msg``'s marker)."""
+    return msg.pose.covariance[0] != -1.0
 
 
 def odometry_arrays(msg: Odometry) -> dict[str, np.ndarray]:
