@@ -110,7 +110,8 @@ def test_largest_torque_is_what_allocate_delivers_in_full(collective_n, shift_n,
         np.testing.assert_allclose(delivered, largest * axis, atol=1e-9)
         beyond = wrench_from_thrusts(P, allocate(P, collective_n, 1.01 * largest * axis,
                                                  shift_n, drop_n))[1:]
-        assert np.linalg.norm(beyond) < 1.01 * largest - 1e-6  # scaled down: no more room
+        # scaled down to exactly the room there is, in the same direction
+        np.testing.assert_allclose(beyond, largest * axis, atol=1e-9)
 
 
 def test_largest_yaw_torque_without_a_rise_is_what_allocate_delivers():

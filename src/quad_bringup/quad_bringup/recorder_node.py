@@ -33,9 +33,12 @@ def default_bag_name() -> str:
 class RecorderNode(Node):
     """Subscribes to topics and writes what arrives; see the module docstring."""
 
-    #: Its callbacks take the message info (receive and source stamps), which rclpy's
-    #: EventsExecutor cannot pass: spun by the SingleThreadedExecutor (quad_common.ros.node_main).
-    executor_kind = 'single'
+    #: rclpy's EventsExecutor: the SingleThreadedExecutor rebuilt its wait set for nearly
+    #: every message, two thirds of the recorder's time at 2,000 messages per simulated
+    #: second. It cannot pass the message info, so a message's log time is its receive time
+    #: taken in the callback (rosbag2's too), on the node's clock (simulated time with
+    #: use_sim_time).
+    executor_kind = 'events'
 
     def __init__(self, **kwargs: Any) -> None:
         kwargs.setdefault('node_name', 'recorder')
@@ -104,7 +107,7 @@ class RecorderNode(Node):
             self._recorded[topic] = None
             return
         self._recorded[topic] = self.create_subscription(
-            msg_class, topic, lambda data, info, t=topic: self._on_message(t, data, info),
+            msg_class, topic, lambda data, t=topic: self._on_message(t, data),
             adapted_qos(offered, self.queue_depth), raw=True)
         self.get_logger().info(f'Subscribed to {topic} ({type_name})')
 
@@ -113,10 +116,9 @@ class RecorderNode(Node):
         """Messages written so far (run_node drains while this keeps changing)."""
         return self.writer.message_count
 
-    def _on_message(self, topic: str, data: bytes, info: dict[str, Any]) -> None:
-        received = (self.get_clock().now().nanoseconds if self._use_sim_time
-                    else info.get('received_timestamp') or time.time_ns())
-        self.writer.write(topic, data, received, info.get('source_timestamp') or received)
+    def _on_message(self, topic: str, data: bytes) -> None:
+        received = self.get_clock().now().nanoseconds if self._use_sim_time else time.time_ns()
+        self.writer.write(topic, data, received, received)
 
     def destroy_node(self) -> None:
         """Finalize the bag, then destroy the node."""

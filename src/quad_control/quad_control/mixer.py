@@ -28,9 +28,6 @@ import numpy as np
 
 from quad_common.vehicle import VehicleParams, mixer_matrix
 
-#: Bisection steps on a torque scale (2^-40 of the torque: far below any rotor's resolution).
-BISECTION_STEPS = 40
-
 
 @functools.lru_cache(maxsize=16)
 def _inverse_mixer(params: VehicleParams) -> np.ndarray:
@@ -79,14 +76,21 @@ def allocate(params: VehicleParams, collective_n: float, torques_nm: np.ndarray,
         return low <= high + 1e-12
 
     def largest_scale(fixed: np.ndarray, part: np.ndarray, band: tuple[float, float]) -> float:
-        """The largest k in [0, 1] with ``fixed + k * part`` fitting."""
+        """The largest k in [0, 1] with ``fixed + k * part`` fitting (``fixed`` fits).
+
+        Fitting is linear in k: every pair of rotors within the range's width, (f_i - f_j)
+        + k (p_i - p_j) <= hi - lo; every rotor above the floor with the highest mean,
+        -f_i - k p_i <= band[1] - lo; and below the ceiling with the lowest, f_i + k p_i <=
+        hi - band[0]. Each holds at k = 0, so k is bounded by the constraints whose
+        left side grows with k: the smallest of their (c - a) / b."""
         if fits(fixed + part, band):
             return 1.0
-        low, high = 0.0, 1.0
-        for _ in range(BISECTION_STEPS):
-            mid = 0.5 * (low + high)
-            low, high = (mid, high) if fits(fixed + mid * part, band) else (low, mid)
-        return low
+        a = np.concatenate([(fixed[:, None] - fixed[None, :]).ravel(), -fixed, fixed])
+        b = np.concatenate([(part[:, None] - part[None, :]).ravel(), -part, part])
+        c = np.concatenate([np.full(16, hi - lo), np.full(4, band[1] - lo),
+                            np.full(4, hi - band[0])])
+        growing = b > 0.0
+        return float(min(1.0, max(0.0, ((c - a)[growing] / b[growing]).min())))
 
     if not fits(roll_pitch, band):
         yaw[:] = 0.0

@@ -41,7 +41,7 @@ def dump_qos_profiles(profiles: list[dict[str, Any]]) -> str:
     """The YAML text stored in an MCAP channel's ``offered_qos_profiles`` metadata."""
     if not profiles:
         return ''
-    return yaml.safe_dump(profiles, default_flow_style=False, sort_keys=False).rstrip('\n')
+    return _yaml(profiles).rstrip('\n')
 
 
 def load_qos_profiles(value: str | list | None) -> list[dict[str, Any]]:
@@ -104,17 +104,25 @@ def build_metadata(file_name: str, topics: list[TopicRecord], start_ns: int,
     }
 
 
+#: libyaml's emitter when PyYAML has it: the recorder rewrites metadata.yaml at every flush,
+#: and the pure-Python emitter took a third of its time (about 50 ms a file).
+_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)
+
+
+def _yaml(data: Any) -> str:
+    return yaml.dump(data, Dumper=_DUMPER, default_flow_style=False, sort_keys=False)
+
+
 def dump_metadata(info: dict[str, Any]) -> str:
     """The YAML body of ``rosbag2_bagfile_information`` (as embedded in the MCAP too)."""
-    return yaml.safe_dump(info, default_flow_style=False, sort_keys=False)
+    return _yaml(info)
 
 
 def write_metadata_file(bag_dir: Path, info: dict[str, Any]) -> None:
     """Write ``metadata.yaml`` atomically, so a crash never leaves half a file."""
     path = bag_dir / METADATA_FILE
     tmp = path.with_suffix('.yaml.tmp')
-    tmp.write_text(yaml.safe_dump({'rosbag2_bagfile_information': info},
-                                  default_flow_style=False, sort_keys=False), encoding='utf-8')
+    tmp.write_text(_yaml({'rosbag2_bagfile_information': info}), encoding='utf-8')
     os.replace(tmp, path)
 
 

@@ -17,6 +17,10 @@ EXIT_STARTUP_FAILURE = 2
 SPIN_PERIOD_S = 0.1
 #: Environment variable choosing the executor: ``events`` (default) or ``single``.
 EXECUTOR_ENV = 'QUAD_EXECUTOR'
+#: Environment variable naming a directory: each node's spin is profiled (cProfile, in CPU
+#: time: on a busy machine wall time is mostly other processes') into ``<dir>/<node
+#: name>.prof`` (``python -m pstats`` reads it), for finding where time goes.
+PROFILE_ENV = 'QUAD_PROFILE_DIR'
 
 
 def make_executor(context: Any = None, kind: str | None = None) -> Any:
@@ -40,6 +44,25 @@ def make_executor(context: Any = None, kind: str | None = None) -> Any:
 
 
 def _spin(node: Any, drain_s: float) -> int:
+    """``_spin_node``, profiled when ``QUAD_PROFILE_DIR`` is set (see PROFILE_ENV)."""
+    import os
+
+    directory = os.environ.get(PROFILE_ENV)
+    if not directory:
+        return _spin_node(node, drain_s)
+    import cProfile
+    import time
+    from pathlib import Path
+
+    profile = cProfile.Profile(time.process_time)
+    try:
+        return profile.runcall(_spin_node, node, drain_s)
+    finally:
+        Path(directory).mkdir(parents=True, exist_ok=True)
+        profile.dump_stats(str(Path(directory) / f'{node.get_name()}.prof'))
+
+
+def _spin_node(node: Any, drain_s: float) -> int:
     """Spin until SIGINT or SIGTERM (or the node's ``finished`` future); with ``drain_s`` > 0
     then keep taking what is still arriving until it has been quiet for a while (at most
     ``drain_s``), so a recorder loses nothing in flight. Returns the node's exit code.
