@@ -52,6 +52,10 @@
                                             # chi2.ppf(0.999, dof) (10.83, 13.82, 16.27) rejected
       degraded_after_s: 5.0                 # no accepted GPS position or velocity for this long
                                             # flags the horizontal solution degraded [s] (PX4)
+      accel_clip_mps2: 58.8399              # accelerometer full scale (sensors.yaml): a reading
+                                            # at it was clipped (a hard touchdown) [m/s^2]
+      clip_velocity_sigma_mps: 1.0          # ... and raises the velocity sigma by this [m/s]
+                                            # (PX4 EKF2 on clipping); 0 for the range: off
       max_imu_dt_s: 0.02                    # a longer IMU gap is bridged in steps of this [s]
       max_imu_gap_s: 1.0                    # an IMU time jump longer than this either way (a
                                             # dropout, a restarted clock) restarts the filter,

@@ -347,6 +347,33 @@ def test_bad_imu_samples_are_rejected_and_leave_the_state_alone():
     assert_healthy(ekf)
 
 
+def test_a_clipped_accelerometer_reading_raises_the_velocity_uncertainty():
+    """A hard touchdown clips the accelerometer: the velocity change beyond the range is
+    lost, so the filter must stop trusting its velocity (and take the GPS's again)."""
+    still = Still(4)
+    ekf = started(still)
+    still.run(ekf, 1.0)
+    config = EkfConfig()
+    before = np.diag(ekf.covariance)[IDX_V:IDX_V + 3].copy()
+    still.t_ns += IMU_NS
+    note = ekf.predict_imu(still.t_ns, (0.0, 0.0, config.accel_clip_mps2), (0.0, 0.0, 0.0))
+    assert note and 'clipped' in note
+    after = np.diag(ekf.covariance)[IDX_V:IDX_V + 3]
+    # along the clipped axis (body z, level: map z) the clip's (1 m/s)^2; the propagation
+    # itself adds far less, and the horizontal velocity stays as certain as it was
+    assert after[2] - before[2] == pytest.approx(config.clip_velocity_sigma_mps ** 2, rel=0.01)
+    assert np.all(after[:2] - before[:2] < 0.01 * config.clip_velocity_sigma_mps ** 2)
+    assert ekf.diagnostics['accel_clipped'] == 1
+    still.run(ekf, 0.2)  # readings inside the range raise nothing
+    assert ekf.diagnostics['accel_clipped'] == 1
+    assert_healthy(ekf)
+    # with the check off, the same reading is an ordinary one
+    off = started(Still(4), dataclasses.replace(EkfConfig(), accel_clip_mps2=0.0))
+    assert off.predict_imu(IMU_NS, (0.0, 0.0, config.accel_clip_mps2), (0.0, 0.0, 0.0)) \
+        is None
+    assert off.diagnostics['accel_clipped'] == 0
+
+
 def test_an_imu_gap_is_bridged_honestly():
     still = Still(10)
     ekf = started(still)

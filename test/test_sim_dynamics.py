@@ -204,6 +204,33 @@ def test_free_fall_matches_closed_form():
     np.testing.assert_allclose(quad.specific_force_B(), 0.0, atol=1e-12)  # weightless
 
 
+def test_the_integrating_accelerometer_sees_the_touchdown_the_instant_one_misses():
+    """Dropped from 0.5 m (disarmed): in free fall both readings are zero; the ground stops the
+    vehicle within one 1 ms step, which the instantaneous specific force never shows (it reads
+    g, resting) while the mean over the reading's interval carries the whole stop: its
+    integral is the velocity the ground took away."""
+    quad = Quadrotor(NO_DRAG, p_W=(0.0, 0.0, 0.5))
+    dt = 0.002  # one IMU period: two physics steps
+    readings, instants, v_before = [], [], []
+    quad.mean_specific_force_B()  # the first reading starts the integration
+    for _ in range(300):
+        v_before.append(quad.v_W[2])
+        quad.step(quad.time_s, dt, [0.0] * 4)
+        readings.append(quad.mean_specific_force_B())
+        instants.append(quad.specific_force_B())
+    landed = next(i for i, r in enumerate(readings) if quad.landed and r[2] > 1.0)
+    np.testing.assert_allclose(readings[landed - 1], 0.0, atol=1e-9)  # still falling
+    impact_speed = -v_before[landed]
+    assert impact_speed == pytest.approx(math.sqrt(2 * G * 0.5), abs=0.03)
+    # the reading of the impact interval: (delta v / dt + g), delta v = the impact speed
+    # minus what gravity added within the interval before the contact
+    spike = readings[landed][2]
+    assert spike > 500.0  # about 1,600 m/s^2: no real 6 g accelerometer keeps that (it clips)
+    assert (spike - G) * dt == pytest.approx(impact_speed, abs=G * dt)
+    assert instants[landed][2] == pytest.approx(G)  # the instant reading: resting already
+    np.testing.assert_allclose(readings[-1], [0.0, 0.0, G], atol=1e-9)  # then resting
+
+
 def test_hover_holds_position_for_ten_seconds():
     params = VehicleParams()  # with drag: it does nothing at zero air-relative velocity
     p0 = np.array([5.0, -7.0, 10.0])

@@ -64,9 +64,13 @@ def test_rates_in_simulated_time(ros):
     def after_start(topic):  # t = 0 may come before the subscriptions match: count from there
         return [time_ns(m.header.stamp) for m in got[topic] if time_ns(m.header.stamp) > 0]
 
-    # while waiting, the sim repeats the last ground truth (a heartbeat): count each time once
-    got['ground_truth/odom'] = list({time_ns(m.header.stamp): m
-                                     for m in got['ground_truth/odom']}.values())
+    # while waiting (for the pilot's first command at 0, after it stopped at 1 s) the sim
+    # repeats the last ground truth and, as nobody answered it, the last IMU sample (a
+    # heartbeat): only those, and each time once
+    for topic in ('ground_truth/odom', 'imu/data'):
+        stamps = [time_ns(m.header.stamp) for m in got[topic]]
+        assert {t for t in stamps if stamps.count(t) > 1} <= {0, 1_000_000_000}, topic
+        got[topic] = list({time_ns(m.header.stamp): m for m in got[topic]}.values())
 
     assert after_start('imu/data') == [2_000_000 * k for k in range(1, 501)]  # 500 Hz
     assert after_start('magnetic_field') == [10_000_000 * k for k in range(1, 101)]  # 100 Hz

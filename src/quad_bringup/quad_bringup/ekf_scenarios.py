@@ -159,7 +159,7 @@ def flight(duration_s: float = FLIGHT_S, path: str = 'lap') -> Flight:
     steps = round(duration_s / dt)
     rows = []
     for k in range(steps + 1):
-        rows.append((k * TICK_NS, quad.p_W, quad.v_W, quad.q_WB, quad.specific_force_B(),
+        rows.append((k * TICK_NS, quad.p_W, quad.v_W, quad.q_WB, quad.mean_specific_force_B(),
                      quad.omega_B))
         if k == steps:
             break

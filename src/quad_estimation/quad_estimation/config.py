@@ -41,7 +41,8 @@ _POSITIVE = ('gravity_mps2', 'mag_noise_tesla', 'baro_sigma_m', 'gate_probabilit
              'init_velocity_sigma_mps', 'init_tilt_sigma_rad', 'init_yaw_sigma_rad',
              'init_accel_bias_sigma_mps2', 'init_gyro_bias_sigma_radps', 'init_wind_sigma_mps',
              'init_baro_bias_sigma_m')
-_NON_NEGATIVE = ('wind_rw', 'baro_bias_rw', 'drag_model_sigma_mps2')
+_NON_NEGATIVE = ('wind_rw', 'baro_bias_rw', 'drag_model_sigma_mps2', 'accel_clip_mps2',
+                 'clip_velocity_sigma_mps')
 
 
 @dataclass(frozen=True)
@@ -107,6 +108,16 @@ class EkfConfig:
     degraded_after_s: float = 5.0
     """Without an accepted GPS position or velocity for this long [s], the horizontal solution
     is flagged degraded (PX4: 5 s without aiding); the covariance keeps growing."""
+    accel_clip_mps2: float = 58.8399
+    """The accelerometer's full scale [m/s^2] (the simulator's 6 g, config/sensors.yaml): a
+    reading at it on any axis was clipped, and the velocity change it lost is unknown (a hard
+    touchdown: the ground stops the vehicle within milliseconds), so the velocity covariance
+    along each clipped body axis grows by ``clip_velocity_sigma_mps`` squared and the GPS
+    velocity is trusted again (PX4's EKF2 raises its process noise on clipping the same
+    way). 0: no check."""
+    clip_velocity_sigma_mps: float = 1.0
+    """Velocity uncertainty added by one clipped accelerometer reading [m/s]: about the
+    descent speed a touchdown stops."""
     max_imu_dt_s: float = 0.02
     """Longest IMU interval integrated in one step [s]; a longer gap is bridged in steps of
     this length with the new sample held (and reported)."""

@@ -295,6 +295,7 @@ class Ekf:
                                              'magnetometer', 'barometer', 'drag')}
         self._drift_alarms = 0
         self._restarts = 0
+        self._clipped = 0  # accelerometer readings at its full scale
 
     # -- outputs ----------------------------------------------------------------------------
     @property
@@ -344,6 +345,7 @@ class Ekf:
         out['gps_drift_alarm'] = self._drift_alarm
         out['gps_drift_alarms'] = self._drift_alarms
         out['restarts'] = self._restarts
+        out['accel_clipped'] = self._clipped
         out['gates'] = {str(dof): gate for dof, gate in self._gates.items()}
         return out
 
@@ -531,6 +533,18 @@ class Ekf:
         if not math.isfinite(float(self._kf.P.trace())):  # cannot happen with finite input
             self._kf.P = previous
             return self._reject_imu('covariance became non-finite; step undone')
+        clip = self.config.accel_clip_mps2 * (1.0 - 1e-9)
+        if clip > 0.0 and max(abs(ax), abs(ay), abs(az)) >= clip:
+            # the lost velocity change lies along the clipped body axes: uncertain there only
+            self._clipped += 1
+            sigma2 = self.config.clip_velocity_sigma_mps ** 2
+            lost_B = np.diag([sigma2 if abs(a) >= clip else 0.0 for a in (ax, ay, az)])
+            R_WB = _rotation(self._q)
+            P = self._kf.P.copy()
+            P[IDX_V:IDX_V + 3, IDX_V:IDX_V + 3] += R_WB @ lost_B @ R_WB.T
+            self._kf.P = P
+            note = (f'accelerometer clipped at {clip:g} m/s^2 (reading {(ax, ay, az)}): '
+                    'velocity uncertainty raised')
         stats.accepted += 1
         self._omega = [gx - self._bg[0], gy - self._bg[1], gz - self._bg[2]]
         if self.idx_wind >= 0:

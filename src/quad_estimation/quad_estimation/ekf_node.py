@@ -172,7 +172,8 @@ class EkfNode(Node):
         ekf = self.ekf
         diag = ekf.diagnostics
         values = {'initialized': diag['initialized'], 'degraded': diag['degraded'],
-                  'gps_drift_alarm': diag['gps_drift_alarm']}
+                  'gps_drift_alarm': diag['gps_drift_alarm'],
+                  'accel_clipped': diag['accel_clipped']}
         for sensor in ('gps_position', 'gps_velocity', 'magnetometer', 'drag', 'imu'):
             stats = diag[sensor]
             for key in ('accepted', 'rejected', 'last_nis', 'resets'):

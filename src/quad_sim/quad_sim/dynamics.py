@@ -208,6 +208,8 @@ class Quadrotor:
         self._decay: tuple[float, ...] = ()
         self._armed = False
         self._landed = False
+        self._dv_v0: list[float] | None = None  # velocity at the last accelerometer reading
+        self._dv_dt = 0.0  # time since it [s]
         self._t_s = 0.0
         self._wind = (0.0, 0.0, 0.0)
         self._cmd = [0.0, 0.0, 0.0, 0.0]
@@ -248,6 +250,7 @@ class Quadrotor:
         if s[2] < 0.0:
             raise ValueError(f'p_W: z = {s[2]!r} m is below the ground (z = 0)')
         self._s = s
+        self._dv_v0 = None  # a new state: the next reading starts afresh
         self._landed = s[2] == 0.0 and s[9] <= 0.0 and self._rest_force_z(s) <= 0.0
         if self._landed:
             s[9] = 0.0
@@ -346,6 +349,21 @@ class Quadrotor:
         a_W[2] += self._g
         return self.R_WB.T @ a_W
 
+    def mean_specific_force_B(self) -> np.ndarray:
+        """What an accelerometer that integrates between readings reads [m/s^2; base_link]:
+        the mean specific force since the previous call, R_WB^T (delta v / delta t - g_W)
+        (rotated with the attitude now). Unlike ``specific_force_B`` it sees impulses: a
+        touchdown stopping the vehicle within one physics step shows as the spike a real
+        IMU's delta-velocity records. The first call after construction or ``set_state``, or
+        one with no time passed since the last: ``specific_force_B``."""
+        v = self._s[7:10]
+        v0, dt = self._dv_v0, self._dv_dt
+        self._dv_v0, self._dv_dt = list(v), 0.0
+        if v0 is None or dt <= 0.0:
+            return self.specific_force_B()
+        a_W = np.array([(v[0] - v0[0]) / dt, (v[1] - v0[1]) / dt, (v[2] - v0[2]) / dt + self._g])
+        return self.R_WB.T @ a_W
+
     # -- dynamics -------------------------------------------------------------------------------
     def _wrench(self, thrust: list[float]) -> tuple[float, float, float, float]:
         """(collective [N], torques [N m; FLU]) about the centre of mass of rotor thrusts [N]."""
@@ -412,6 +430,7 @@ class Quadrotor:
             else:
                 self._substep(h, cmd, self._wind)
         self._t_s = t_s + dt_s
+        self._dv_dt += dt_s
 
     def _next_noise(self) -> list[float]:
         if not self._noise:  # draw in blocks: one numpy call per 1,000 substeps

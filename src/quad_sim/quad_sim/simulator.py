@@ -150,7 +150,7 @@ class Simulator:
         q = self.quad.q_WB
         for kind in self.schedule.due(t_ns):
             if kind == 'imu':
-                data = self.imu.sample(t_s, self.quad.specific_force_B(), self.quad.omega_B)
+                data = self.imu.sample(t_s, self.quad.mean_specific_force_B(), self.quad.omega_B)
             elif kind == 'gps':
                 data = self.gps.sample(t_s, self.quad.p_W, self.quad.v_W)
             elif kind == 'magnetometer':
