@@ -61,6 +61,29 @@ def test_an_existing_record_directory_is_refused(tmp_path):
     assert (tmp_path / 'earlier.mcap').read_bytes() == b'recorded before'  # nothing lost
 
 
+def test_a_flight_is_refused_while_another_simulation_runs_on_the_domain(tmp_path, ros):
+    """Two graphs on one ROS domain take each other's clocks and sensors: a second flight is
+    refused (exit 2, nothing recorded) while a /clock publisher is up, and starts once it is
+    gone."""
+    from rosgraph_msgs.msg import Clock
+
+    from quad_bringup.fly_command import busy_topics
+    from quad_common.ros.qos import SENSOR_QOS
+
+    probe = ros.node('other_simulation')
+    probe.create_publisher(Clock, '/clock', SENSOR_QOS)
+    bag = tmp_path / 'bag'
+    done = run_quad('fly', '--record', str(bag), timeout_s=60.0)
+    assert done.returncode == 2, (done.stdout, done.stderr)
+    assert 'another simulation is running on ROS domain' in done.stderr
+    assert '/clock' in done.stderr and 'ROS_DOMAIN_ID' in done.stderr
+    assert not bag.exists()
+    ros.executor.remove_node(probe)
+    ros.nodes.remove(probe)
+    probe.destroy_node()
+    assert busy_topics(wait_s=0.5) == []  # the domain is free again
+
+
 def test_the_default_mission_is_on_the_default_city_and_crosses_hidden_buildings():
     config = config_from_args(_args())
     world = check_config(config)

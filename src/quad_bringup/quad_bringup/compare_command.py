@@ -149,7 +149,7 @@ def _names(option: str, text: str, allowed: tuple[str, ...]) -> list[str]:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """Fly every configuration, tabulate, plot."""
-    from quad_bringup.fly_command import FlyConfig, check_config, fly, load_mission
+    from quad_bringup.fly_command import FlyConfig, check_config, check_domain, fly, load_mission
 
     if args.runs < 1:
         raise usage_error(f'--runs must be >= 1, got {args.runs}')
@@ -161,6 +161,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     settings = load_mission()
     first_seed = settings.get('seed', 0) if args.seed is None else args.seed
     world = check_config(FlyConfig(**settings))
+    check_domain()
     progress = Progress(quiet=args.json)
     out.mkdir(parents=True)
     rows, runs_by = [], {}

@@ -45,6 +45,12 @@ START_SUBSCRIBERS = {'imu/data': 2, 'gps/fix': 2, 'magnetic_field': 2,  # EKF
                      'motor_commands': 2, 'lockstep/planner': 2, 'lockstep/scan': 2}
 #: Simulated time between /clock messages in lockstep [s]: no node needs it per period.
 CLOCK_PERIOD_S = 0.01
+#: Topics whose publishers mean another simulation runs on this ROS domain: a flight there
+#: would take its messages (two sims' clocks and sensors mixed) and lose its own.
+GRAPH_TOPICS = ('/clock', '/imu/data', '/motor_commands')
+#: How long the check listens for them [s]: Fast DDS finds a running graph within 0.2-1.8 s
+#: (measured), up to its 3 s announcement period; a busy domain ends the wait at once.
+DOMAIN_CHECK_S = 3.5
 #: Files ``quad fly`` writes next to the bag.
 FLY_JSON, GRAPH_YAML, LAUNCH_LOG = 'fly.json', 'graph.yaml', 'launch.log'
 
@@ -129,6 +135,41 @@ def check_config(config: FlyConfig) -> Any:
     if missing:
         raise usage_error(f'--hide-ids: no building with id {missing[0]} in {config.world}')
     return world
+
+
+def busy_topics(wait_s: float = DOMAIN_CHECK_S) -> list[str]:
+    """The ``GRAPH_TOPICS`` that already have publishers on this ROS domain (another flight,
+    a simulation or a stray node still running), listening up to ``wait_s`` for discovery."""
+    import rclpy
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node('quad_fly_domain_check', context=context,
+                                 start_parameter_services=False, enable_rosout=False)
+        deadline = time.monotonic() + wait_s
+        while True:
+            found = [topic for topic in GRAPH_TOPICS if node.count_publishers(topic) > 0]
+            if found or time.monotonic() >= deadline:
+                break
+            time.sleep(0.05)
+        node.destroy_node()
+        return found
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def check_domain() -> None:
+    """UsageError (exit 2) when another graph already runs on this ROS domain."""
+    import os
+
+    found = busy_topics()
+    if found:
+        domain = os.environ.get('ROS_DOMAIN_ID', '0')
+        raise usage_error(f'another simulation is running on ROS domain {domain}: '
+                          f'{", ".join(found)} already have publishers (a flight still '
+                          'running, or a stray node); stop it, or set ROS_DOMAIN_ID to a free '
+                          'domain (0-101)')
 
 
 def build_graph(config: FlyConfig, world: Any) -> dict[str, Any]:
@@ -354,6 +395,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
         check_new_bag_dir(record)
     except (OSError, ValueError) as exc:
         raise usage_error(f'--record: {exc}') from exc
+    check_domain()
     record.parent.mkdir(parents=True, exist_ok=True)
     document = fly(config, record, Progress(quiet=args.json), world)
     if args.json:
