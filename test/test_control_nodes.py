@@ -135,10 +135,9 @@ def test_a_held_setpoint_moves_on_with_its_velocity_and_acceleration_until_the_n
     assert setpoint_hold_ns(setpoint_msg(7, sp)) == 0 == setpoint_hold_ns(setpoint_msg(7, None))
 
 
-def test_the_controller_follows_a_held_setpoint_and_waits_for_the_next(ros):
-    """With sync_setpoint, odometry inside a setpoint's hold is answered at once (the
-    setpoint moved on to its time); at the hold's end the controller waits for the next."""
-    controller = ros.node('controller', ControllerNode)
+def controller_probe(ros):
+    """The motor commands a controller node sends (a list that fills) and publishers of its
+    odometry and setpoints, once the controller is subscribed to both."""
     got = []
     probe = ros.node('probe')
     probe.create_subscription(JointState, 'motor_commands', got.append, SENSOR_QOS)
@@ -146,6 +145,14 @@ def test_the_controller_follows_a_held_setpoint_and_waits_for_the_next(ros):
     commander = probe.create_publisher(MultiDOFJointTrajectory, 'setpoint', SENSOR_QOS)
     ros.spin_until(lambda: odom.get_subscription_count() > 0
                    and commander.get_subscription_count() > 0, 10.0, 'the controller')
+    return got, odom, commander
+
+
+def test_the_controller_follows_a_held_setpoint_and_waits_for_the_next(ros):
+    """With sync_setpoint, odometry inside a setpoint's hold is answered at once (the
+    setpoint moved on to its time); at the hold's end the controller waits for the next."""
+    controller = ros.node('controller', ControllerNode)
+    got, odom, commander = controller_probe(ros)
     commander.publish(setpoint_msg(0, Setpoint(np.array([0.0, 0.0, 1.0]),
                                                np.array([1.0, 0.0, 0.0])),
                                    hold_ns=10_000_000))
@@ -218,13 +225,7 @@ def test_the_controller_answers_no_estimate_at_once_with_idle_rotors(ros):
     """An estimator still initializing says "no estimate" for each IMU sample: the controller
     answers each at once with idle thrusts, without waiting for a setpoint of that time."""
     controller = ros.node('controller', ControllerNode)  # sync_setpoint: true
-    got = []
-    probe = ros.node('probe')
-    probe.create_subscription(JointState, 'motor_commands', got.append, SENSOR_QOS)
-    odom = probe.create_publisher(Odometry, 'odom', SENSOR_QOS)
-    commander = probe.create_publisher(MultiDOFJointTrajectory, 'setpoint', SENSOR_QOS)
-    ros.spin_until(lambda: odom.get_subscription_count() > 0
-                   and commander.get_subscription_count() > 0, 10.0, 'the controller')
+    got, odom, commander = controller_probe(ros)
     for k in range(1, 4):
         odom.publish(no_estimate_msg(k * 2_000_000))
     ros.spin_until(lambda: len(got) >= 3, 10.0, 'three commands')
