@@ -174,8 +174,7 @@ class MissionNode(Node):
                                    'values: ignored', throttle_duration_sec=WARN_PERIOD_S)
             return
         self.t_ns = max(self.t_ns, t_ns)
-        self.next_step_ns = (t_ns // self.period_ns + 1) * self.period_ns if self.period_ns \
-            else t_ns + 1
+        self.next_step_ns = t_ns + (self._hold_ns(t_ns) or 1)
         if self.goal is not None and self.mission.state is MissionState.MANUAL and \
                 self.result is None:
             self._log(self.mission.start(self.goal, t_ns / NS_PER_S))
