@@ -140,23 +140,9 @@ def check_config(config: FlyConfig) -> Any:
 def busy_topics(wait_s: float = DOMAIN_CHECK_S) -> list[str]:
     """The ``GRAPH_TOPICS`` that already have publishers on this ROS domain (another flight,
     a simulation or a stray node still running), listening up to ``wait_s`` for discovery."""
-    import rclpy
+    from quad_common.ros.discovery import published_topics
 
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    try:
-        node = rclpy.create_node('quad_fly_domain_check', context=context,
-                                 start_parameter_services=False, enable_rosout=False)
-        deadline = time.monotonic() + wait_s
-        while True:
-            found = [topic for topic in GRAPH_TOPICS if node.count_publishers(topic) > 0]
-            if found or time.monotonic() >= deadline:
-                break
-            time.sleep(0.05)
-        node.destroy_node()
-        return found
-    finally:
-        rclpy.try_shutdown(context=context)
+    return published_topics(GRAPH_TOPICS, wait_s)
 
 
 def check_domain() -> None:
