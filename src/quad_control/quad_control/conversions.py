@@ -17,11 +17,10 @@ stays idle. No hold (one point, or none): the setpoint is for its stamp only.
 from __future__ import annotations
 
 import numpy as np
-from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Transform, Twist
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from quad_common.ros.conversions import NS_PER_S, time_msg, time_ns
+from quad_common.ros.conversions import NS_PER_S, duration_msg, time_msg, time_ns
 from quad_common.rotations import euler_zyx_from_quat, quat_from_euler_zyx
 from quad_control.cascade import Setpoint
 
@@ -38,16 +37,12 @@ def setpoint_msg(t_ns: int, setpoint: Setpoint | None, frame_id: str = 'map',
     msg.joint_names = [JOINT]
     if setpoint is None:
         if hold_ns > 0:
-            msg.points.append(MultiDOFJointTrajectoryPoint(time_from_start=_duration(hold_ns)))
+            msg.points.append(MultiDOFJointTrajectoryPoint(time_from_start=duration_msg(hold_ns)))
         return msg
     msg.points.append(_point(setpoint))
     if hold_ns > 0:
         msg.points.append(_point(setpoint.at(hold_ns / NS_PER_S), hold_ns))
     return msg
-
-
-def _duration(t_ns: int) -> Duration:
-    return Duration(sec=int(t_ns // NS_PER_S), nanosec=int(t_ns % NS_PER_S))
 
 
 def _point(setpoint: Setpoint, t_ns: int = 0) -> MultiDOFJointTrajectoryPoint:
@@ -61,7 +56,7 @@ def _point(setpoint: Setpoint, t_ns: int = 0) -> MultiDOFJointTrajectoryPoint:
     a.x, a.y, a.z = (float(x) for x in setpoint.a_W)
     return MultiDOFJointTrajectoryPoint(transforms=[transform], velocities=[velocity],
                                         accelerations=[acceleration],
-                                        time_from_start=_duration(t_ns))
+                                        time_from_start=duration_msg(t_ns))
 
 
 def setpoint_hold_ns(msg: MultiDOFJointTrajectory) -> int:
@@ -69,8 +64,7 @@ def setpoint_hold_ns(msg: MultiDOFJointTrajectory) -> int:
     stamp only); ValueError when negative."""
     if not msg.points:
         return 0
-    d = msg.points[-1].time_from_start
-    hold = int(d.sec) * NS_PER_S + int(d.nanosec)
+    hold = time_ns(msg.points[-1].time_from_start)
     if hold < 0:
         raise ValueError(f'setpoint hold is negative ({hold} ns)')
     return hold

@@ -13,7 +13,7 @@ import struct
 from typing import Any
 
 import numpy as np
-from builtin_interfaces.msg import Time
+from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from sensor_msgs.msg import Imu, JointState, PointCloud2, PointField
@@ -33,8 +33,13 @@ def time_msg(t_ns: int) -> Time:
     return Time(sec=int(t_ns // NS_PER_S), nanosec=int(t_ns % NS_PER_S))
 
 
+def duration_msg(t_ns: int) -> Duration:
+    """builtin_interfaces/Duration of a span in integer nanoseconds (``time_ns`` reads it)."""
+    return Duration(sec=int(t_ns // NS_PER_S), nanosec=int(t_ns % NS_PER_S))
+
+
 def time_ns(stamp: Any) -> int:
-    """Integer nanoseconds of a builtin_interfaces/Time."""
+    """Integer nanoseconds of a builtin_interfaces/Time (or Duration)."""
     return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
 
 
