@@ -5,8 +5,9 @@ transport: the floor under any lockstep graph. Prints one JSON document (microse
 
 Timed: the simulator's ``advance`` (physics at 1 kHz, sensors, ground truth), the EKF's IMU
 prediction and its odometry covariances, a whole period of simulator plus EKF (with the GPS and
-magnetometer updates when due), one cascade update, and building, serializing and decoding
-the Imu and Odometry messages (rclpy's serialization, as a subscriber pays it).
+magnetometer updates when due), one cascade update, and building and decoding the period's
+Imu, Odometry and motor command as the nodes do (CDR bytes, ``quad_common.ros.cdr``), with
+rclpy's deserialization of the same bytes into message objects for comparison.
 """
 from __future__ import annotations
 
@@ -19,11 +20,18 @@ from typing import Any
 
 import numpy as np
 from nav_msgs.msg import Odometry
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 
 from quad_common.geodesy import LocalFrame
-from quad_common.ros.conversions import imu_msg, odometry_arrays, odometry_msg
+from quad_common.ros.cdr import decode_imu
+from quad_common.ros.conversions import (
+    imu_bytes,
+    motor_command_arrays,
+    motor_command_bytes,
+    odometry_arrays,
+    odometry_bytes,
+)
 from quad_common.vehicle import VehicleParams
 from quad_common.world_io import load_world
 from quad_control.cascade import Cascade, CascadeConfig, Setpoint
@@ -80,21 +88,25 @@ def measure(calls: int) -> dict[str, Any]:
     result['cascade_update_us'] = _us(lambda: cascade.update(
         0.002, target, truth['p_W'], truth['v_W'], truth['q_WB'], truth['omega_B']), calls)
     accel_var, gyro_var = np.diag(sim.imu.accel_covariance), np.diag(sim.imu.gyro_covariance)
-    build_imu = lambda: imu_msg(imu.t_ns, imu.data.accel_B, imu.data.gyro_B,  # noqa: E731
-                                accel_var, gyro_var)
-    result['imu_msg_build_us'] = _us(build_imu, calls)
-    data = serialize_message(build_imu())
-    result['imu_serialize_us'] = _us(lambda: serialize_message(build_imu()), calls) \
-        - result['imu_msg_build_us']
-    result['imu_deserialize_us'] = _us(lambda: deserialize_message(data, Imu), calls)
+    build_imu = lambda: imu_bytes(imu.t_ns, imu.data.accel_B, imu.data.gyro_B,  # noqa: E731
+                                  accel_var, gyro_var)
+    result['imu_bytes_build_us'] = _us(build_imu, calls)
+    data = build_imu()
+    result['imu_decode_us'] = _us(lambda: decode_imu(data), calls)
+    result['imu_rclpy_deserialize_us'] = _us(lambda: deserialize_message(data, Imu), calls)
     pose_cov = twist_cov = np.eye(6)
-    build_odom = lambda: odometry_msg(sim.t_ns, truth['p_W'], truth['q_WB'],  # noqa: E731
-                                      truth['v_W'], truth['omega_B'], pose_cov, twist_cov)
-    result['odometry_msg_build_us'] = _us(build_odom, calls)
-    data = serialize_message(build_odom())
-    result['odometry_deserialize_us'] = _us(lambda: deserialize_message(data, Odometry), calls)
-    msg = build_odom()
-    result['odometry_arrays_us'] = _us(lambda: odometry_arrays(msg), calls)
+    build_odom = lambda: odometry_bytes(sim.t_ns, truth['p_W'], truth['q_WB'],  # noqa: E731
+                                        truth['v_W'], truth['omega_B'], pose_cov, twist_cov)
+    result['odometry_bytes_build_us'] = _us(build_odom, calls)
+    data = build_odom()
+    result['odometry_arrays_from_bytes_us'] = _us(lambda: odometry_arrays(data), calls)
+    result['odometry_rclpy_deserialize_us'] = _us(lambda: deserialize_message(data, Odometry),
+                                                  calls)
+    thrusts = np.full(4, vehicle.hover_thrust_n)
+    result['motor_command_bytes_build_us'] = _us(lambda: motor_command_bytes(sim.t_ns, thrusts),
+                                                 calls)
+    data = motor_command_bytes(sim.t_ns, thrusts)
+    result['motor_command_arrays_from_bytes_us'] = _us(lambda: motor_command_arrays(data), calls)
     return {'benchmark': 'period_cost', 'calls': calls, 'python': platform.python_version(),
             'machine': platform.machine(),
             **{k: round(v, 1) for k, v in result.items()}}

@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
-    from quad_common.ros.node_main import SPIN_PERIOD_S, make_executor
+    from quad_common.ros.node_main import SPIN_PERIOD_S, make_executor, profiled
 
     # signals end the spin between callbacks (see quad_common.ros.node_main)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
@@ -71,8 +71,9 @@ def main(argv: list[str] | None = None) -> int:
                 if spec.required and getattr(node, 'finished', None) is not None:
                     jobs.append(node)
             # as in separate processes, a required node that finishes its job ends the graph
-            while not stop.is_set() and not any(job.finished.done() for job in jobs):
-                executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+            with profiled('composed'):
+                while not stop.is_set() and not any(job.finished.done() for job in jobs):
+                    executor.spin_once(timeout_sec=SPIN_PERIOD_S)
             done = [job for job in jobs if job.finished.done()]
             code = int(getattr(done[0], 'exit_code', 0)) if done else 0
         except (KeyboardInterrupt, ExternalShutdownException):

@@ -33,8 +33,9 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_common.ros.conversions import (
     all_finite,
+    decode_odometry,
     has_estimate,
-    motor_command_msg,
+    motor_command_bytes,
     odometry_arrays,
     time_ns,
 )
@@ -69,7 +70,8 @@ class ControllerNode(Node):
         self.last_ns: int | None = None
         self.last_command = self.idle
         self.pub = self.create_publisher(JointState, 'motor_commands', SENSOR_QOS)
-        self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR_QOS)
+        # the 500 Hz streams come in and go out as CDR bytes (quad_common.ros.cdr)
+        self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR_QOS, raw=True)
         self.create_subscription(MultiDOFJointTrajectory, 'setpoint', self._on_setpoint,
                                  SENSOR_QOS)
         self.commands = 0
@@ -95,8 +97,13 @@ class ControllerNode(Node):
         if self.pending and self.covered_ns >= self.pending[0]:
             self._command(*self.pending)
 
-    def _on_odom(self, msg: Odometry) -> None:
-        t_ns = time_ns(msg.header.stamp)
+    def _on_odom(self, data: bytes) -> None:
+        try:
+            msg = decode_odometry(data)
+        except ValueError as exc:
+            self._warn(f'odometry unreadable, ignored: {exc}')
+            return
+        t_ns = msg.stamp_ns
         if not has_estimate(msg):  # no estimate yet: rotors idle for this time
             self.cascade.reset()
             self._publish(t_ns, self.idle)
@@ -134,7 +141,7 @@ class ControllerNode(Node):
         self._publish(t_ns, thrusts)
 
     def _publish(self, t_ns: int, thrusts: np.ndarray) -> None:
-        self.pub.publish(motor_command_msg(t_ns, thrusts))
+        self.pub.publish(motor_command_bytes(t_ns, thrusts))
         self.commands += 1
 
 

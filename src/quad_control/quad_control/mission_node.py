@@ -36,20 +36,20 @@ from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 from std_msgs.msg import String
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from quad_common.ros.cdr import decode_stamp
 from quad_common.ros.conversions import (
     all_finite,
+    decode_odometry,
     has_estimate,
     odometry_arrays,
     path_points,
     pose_point,
     pose_stamped_msg,
-    raw_stamp_ns,
 )
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
@@ -156,7 +156,7 @@ class MissionNode(Node):
 
     def _on_odom(self, data: bytes) -> None:
         try:
-            t_ns = raw_stamp_ns(data)
+            t_ns = decode_stamp(data)
         except ValueError as exc:
             self.get_logger().warn(f'odometry ignored: {exc}',
                                    throttle_duration_sec=WARN_PERIOD_S)
@@ -164,7 +164,12 @@ class MissionNode(Node):
         if t_ns < self.next_step_ns:
             self.t_ns = max(self.t_ns, t_ns)  # between steps: only the time
             return
-        msg = deserialize_message(data, Odometry)
+        try:
+            msg = decode_odometry(data)
+        except ValueError as exc:
+            self.get_logger().warn(f'odometry ignored: {exc}',
+                                   throttle_duration_sec=WARN_PERIOD_S)
+            return
         if not has_estimate(msg):  # an estimator still initializing: nothing to act on
             self.t_ns = max(self.t_ns, t_ns)
             return

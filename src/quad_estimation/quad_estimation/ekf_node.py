@@ -41,7 +41,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu, MagneticField, NavSatFix, NavSatStatus
 
 from quad_common.geodesy import LocalFrame
-from quad_common.ros.conversions import no_estimate_msg, odometry_msg, time_msg, time_ns
+from quad_common.ros.cdr import decode_imu
+from quad_common.ros.conversions import no_estimate_bytes, odometry_bytes, time_msg, time_ns
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
 from quad_common.ros.qos import SENSOR_QOS
@@ -86,7 +87,9 @@ class EkfNode(Node):
         self.count = itertools.count()
         self.pub_odom = self.create_publisher(Odometry, 'odom', SENSOR_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, 'ekf/diagnostics', SENSOR_QOS)
-        for topic, cls, kind in (('imu/data', Imu, 'imu'), ('gps/fix', NavSatFix, 'gps'),
+        # the 500 Hz streams come in and go out as CDR bytes (quad_common.ros.cdr)
+        self.create_subscription(Imu, 'imu/data', self._on_imu, SENSOR_QOS, raw=True)
+        for topic, cls, kind in (('gps/fix', NavSatFix, 'gps'),
                                  ('gps/vel', TwistWithCovarianceStamped, 'gps_vel'),
                                  ('magnetic_field', MagneticField, 'mag')):
             self.create_subscription(cls, topic, lambda m, k=kind: self._on_message(k, m),
@@ -102,9 +105,19 @@ class EkfNode(Node):
     def _warn(self, text: str) -> None:
         self.get_logger().warn(text, throttle_duration_sec=WARN_PERIOD_S)
 
-    def _on_message(self, kind: str, msg: Any) -> None:
+    def _on_imu(self, data: bytes) -> None:
+        try:
+            imu = decode_imu(data)
+        except ValueError as exc:
+            self.received += 1
+            self._warn(f'IMU sample unreadable, ignored: {exc}')
+            return
+        self._on_message('imu', imu, imu.stamp_ns)
+
+    def _on_message(self, kind: str, msg: Any, t_ns: int | None = None) -> None:
         self.received += 1
-        t_ns = time_ns(msg.header.stamp)
+        if t_ns is None:
+            t_ns = time_ns(msg.header.stamp)
         heapq.heappush(self.queue, (t_ns, _ORDER[kind], next(self.count), kind, msg))
         if not self.sync:
             self._release(t_ns)
@@ -126,8 +139,7 @@ class EkfNode(Node):
                 self._publish_odom(t_ns)
                 return
             self.last_imu_ns = t_ns
-            a, w = msg.linear_acceleration, msg.angular_velocity
-            reason = ekf.predict_imu(t_ns, [a.x, a.y, a.z], [w.x, w.y, w.z])
+            reason = ekf.predict_imu(t_ns, msg.linear_acceleration, msg.angular_velocity)
             if reason:
                 self._warn(f'IMU sample at {t_ns / 1e9:.3f} s: {reason}')
             self._publish_odom(t_ns)
@@ -161,12 +173,12 @@ class EkfNode(Node):
         the sample was applied, else the latest), or "no estimate" before initialization."""
         self.published += 1  # odometry messages of either kind
         if not self.ekf.initialized:
-            self.pub_odom.publish(no_estimate_msg(t_ns))
+            self.pub_odom.publish(no_estimate_bytes(t_ns))
             return
         state = self.ekf.state
         pose_cov, twist_cov = self.ekf.odometry_covariances()
-        self.pub_odom.publish(odometry_msg(t_ns, state.p_W, state.q_WB, state.v_W,
-                                           state.omega_B, pose_cov, twist_cov))
+        self.pub_odom.publish(odometry_bytes(t_ns, state.p_W, state.q_WB, state.v_W,
+                                             state.omega_B, pose_cov, twist_cov))
 
     def _publish_diagnostics(self, t_ns: int) -> None:
         ekf = self.ekf

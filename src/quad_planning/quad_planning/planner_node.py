@@ -51,8 +51,8 @@ from sensor_msgs.msg import PointCloud2
 from quad_common.ros.conversions import (
     all_finite,
     cloud_points,
+    decode_odometry,
     has_estimate,
-    odometry_arrays,
     path_msg,
     pose_point,
     time_msg,
@@ -126,7 +126,7 @@ class PlannerNode(Node):
         self.pub_plan = self.create_publisher(Path, 'plan', HISTORY_QOS)
         self.pub_stats = self.create_publisher(DiagnosticArray, 'planner/stats', HISTORY_QOS)
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, LATCHED_QOS)
-        self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR_QOS)
+        self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR_QOS, raw=True)
         self.create_subscription(PointCloud2, 'obstacles/detected', self._on_detected,
                                  SENSOR_QOS)
         self.pub_ack = self.create_publisher(Clock, 'lockstep/planner', SENSOR_QOS) \
@@ -142,15 +142,21 @@ class PlannerNode(Node):
     def _warn(self, text: str) -> None:
         self.get_logger().warn(text, throttle_duration_sec=WARN_PERIOD_S)
 
-    def _on_odom(self, msg: Odometry) -> None:
+    def _on_odom(self, data: bytes) -> None:
+        # 500 Hz: taken raw, decoded without a message object (quad_common.ros.cdr)
+        try:
+            msg = decode_odometry(data)
+        except ValueError as exc:
+            self._warn(f'odometry ignored: {exc}')
+            return
         if not has_estimate(msg):  # an estimator still initializing: no position yet
             return
-        p = odometry_arrays(msg)['p_W']
+        p = np.array(msg.position)
         if not all_finite(p):
             self._warn('odometry with non-finite position ignored')
             return
         self.position = p
-        self.t_ns = max(self.t_ns, time_ns(msg.header.stamp))
+        self.t_ns = max(self.t_ns, msg.stamp_ns)
         if self.pending_goal is not None:  # a goal that came before the first odometry
             goal, self.pending_goal = self.pending_goal, None
             self._plan(goal)

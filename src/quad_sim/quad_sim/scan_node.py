@@ -24,14 +24,13 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
+from quad_common.ros.cdr import decode_stamp
 from quad_common.ros.conversions import (
     cloud_msg,
     odometry_arrays,
-    raw_stamp_ns,
     time_msg,
     time_ns,
 )
@@ -114,14 +113,19 @@ class ScanNode(Node):
 
     def _on_truth(self, data: bytes) -> None:
         try:
-            t = raw_stamp_ns(data)
+            t = decode_stamp(data)
         except ValueError as exc:
             self.get_logger().warn(f'ground truth ignored: {exc}', throttle_duration_sec=1.0)
             return
         repeated = t == self.last_ns
         if t >= self.next_ns:
             self.next_ns = t - t % self.period_ns + self.period_ns
-            state = odometry_arrays(deserialize_message(data, Odometry))
+            try:
+                state = odometry_arrays(data)
+            except ValueError as exc:
+                self.get_logger().warn(f'ground truth ignored: {exc}',
+                                       throttle_duration_sec=1.0)
+                return
             scan = self.lidar.scan(state['p_W'], state['q_WB'])
             self.pub_points.publish(cloud_msg(t, scan.points_W))
             new = self.memory.new_cells_of_scan(scan)  # face points nudged into their box

@@ -49,12 +49,11 @@ from sensor_msgs.msg import Imu, JointState, MagneticField, NavSatFix
 from std_srvs.srv import SetBool
 from visualization_msgs.msg import MarkerArray
 
+from quad_common.ros.cdr import clock_cdr, decode_stamp
 from quad_common.ros.conversions import (
-    imu_msg,
+    imu_bytes,
     motor_command_arrays,
-    odometry_msg,
-    time_msg,
-    time_ns,
+    odometry_bytes,
 )
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
@@ -163,18 +162,21 @@ class SimNode(Node):
         self.pub_truth = self.create_publisher(Odometry, 'ground_truth/odom', SENSOR_QOS)
         self.pub_markers = self.create_publisher(MarkerArray, 'world/markers', LATCHED_QOS)
         self.pub_markers.publish(world_markers(self.sim.world))
-        self.create_subscription(JointState, 'motor_commands', self._on_command, SENSOR_QOS)
+        # the 500 Hz streams go out and come in as CDR bytes (quad_common.ros.cdr)
+        self.create_subscription(JointState, 'motor_commands', self._on_command, SENSOR_QOS,
+                                 raw=True)
         self.create_service(SetBool, 'arm', self._on_arm)
         self._acks = {name: -1 for name in participants}
         for name in participants:
             self.create_subscription(Clock, f'lockstep/{name}',
-                                     lambda msg, n=name: self._on_ack(n, msg), SENSOR_QOS)
+                                     lambda data, n=name: self._on_ack(n, data), SENSOR_QOS,
+                                     raw=True)
         self._command_ready = False
         self._last_imu: Output | None = None
         if self.started:
             self._publish(self.sim.outputs_now())
         else:  # the outputs of time 0 once everyone listens; until then the clock
-            self.pub_clock.publish(Clock(clock=time_msg(self.sim.t_ns)))
+            self.pub_clock.publish(clock_cdr(self.sim.t_ns))
         if not self.lockstep:
             self.create_timer(config.control_period_s / self.realtime_factor, self._step)
         else:  # while waiting, repeat the clock so late joiners learn where time stands
@@ -185,14 +187,20 @@ class SimNode(Node):
             f', control period {config.control_period_s * 1e3:g} ms')
 
     # -- inputs -------------------------------------------------------------------------------
-    def _on_command(self, msg: JointState) -> None:
-        stamp = time_ns(msg.header.stamp)
+    def _on_command(self, data: bytes) -> None:
+        try:
+            stamp = decode_stamp(data)  # the header's stamp comes first
+            thrusts = motor_command_arrays(data)
+        except ValueError as exc:
+            self.get_logger().warn(f'motor command unreadable, ignored: {exc}',
+                                   throttle_duration_sec=WARN_PERIOD_S)
+            return
         if self.lockstep and stamp < self.sim.t_ns:
             self.get_logger().warn(f'motor command for {stamp} ns ignored: time is already '
                                    f'{self.sim.t_ns} ns', throttle_duration_sec=WARN_PERIOD_S)
             return
         try:
-            reason = self.sim.set_command(motor_command_arrays(msg))
+            reason = self.sim.set_command(thrusts)
         except ValueError as exc:
             reason = str(exc)
         if reason:
@@ -202,8 +210,14 @@ class SimNode(Node):
             self._command_ready = True
             self._advance_while_ready()
 
-    def _on_ack(self, name: str, msg: Clock) -> None:
-        self._acks[name] = max(self._acks[name], time_ns(msg.clock))
+    def _on_ack(self, name: str, data: bytes) -> None:
+        try:
+            stamp = decode_stamp(data)
+        except ValueError as exc:
+            self.get_logger().warn(f'lockstep/{name} unreadable, ignored: {exc}',
+                                   throttle_duration_sec=WARN_PERIOD_S)
+            return
+        self._acks[name] = max(self._acks[name], stamp)
         self._advance_while_ready()
 
     def _on_arm(self, request: SetBool.Request, response: SetBool.Response) -> Any:
@@ -271,7 +285,7 @@ class SimNode(Node):
         if not self.started:
             self._check_start()  # also when no controller answers the clock yet
             if not self.started:
-                self.pub_clock.publish(Clock(clock=time_msg(self.sim.t_ns)))
+                self.pub_clock.publish(clock_cdr(self.sim.t_ns))
         elif self._last_heartbeat_t == self.sim.t_ns:
             repeat = [Output('ground_truth', self.sim.t_ns, self.sim.ground_truth())]
             if not self._command_ready and self._last_imu is not None \
@@ -287,9 +301,9 @@ class SimNode(Node):
             data = out.data
             if out.kind == 'imu':
                 self._last_imu = out
-                self.pub_imu.publish(imu_msg(out.t_ns, data.accel_B, data.gyro_B,
-                                             np.diag(sim.imu.accel_covariance),
-                                             np.diag(sim.imu.gyro_covariance)))
+                self.pub_imu.publish(imu_bytes(out.t_ns, data.accel_B, data.gyro_B,
+                                               np.diag(sim.imu.accel_covariance),
+                                               np.diag(sim.imu.gyro_covariance)))
             elif out.kind == 'gps':
                 self.pub_fix.publish(navsatfix_msg(out.t_ns, data.lat_deg, data.lon_deg,
                                                    data.alt_m, data.position_covariance_enu))
@@ -299,11 +313,11 @@ class SimNode(Node):
                 self.pub_mag.publish(magnetic_field_msg(out.t_ns, data.field_B,
                                                         data.field_covariance))
             elif out.kind == 'ground_truth':
-                self.pub_truth.publish(odometry_msg(out.t_ns, data['p_W'], data['q_WB'],
-                                                    data['v_W'], data['omega_B']))
+                self.pub_truth.publish(odometry_bytes(out.t_ns, data['p_W'], data['q_WB'],
+                                                      data['v_W'], data['omega_B']))
         if clock:
             self._clock_ns = sim.t_ns
-            self.pub_clock.publish(Clock(clock=time_msg(sim.t_ns)))
+            self.pub_clock.publish(clock_cdr(sim.t_ns))
 
 
 NODE_CLASS = SimNode

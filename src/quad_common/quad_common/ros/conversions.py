@@ -4,20 +4,27 @@ One implementation of each: stamps, Odometry (pose in ``map``, twist in ``base_l
 nav_msgs specifies; "no estimate yet" marked by -1 as the first pose covariance, the
 convention of sensor_msgs for an unknown quantity), PointCloud2 of x, y, z float32 points,
 poses and paths (positions, a heading), motor commands (JointState, one entry per rotor,
-effort = thrust [N]), and finite-value checks. Quaternions
-are (x, y, z, w) everywhere.
+effort = thrust [N]), and finite-value checks. Quaternions are (x, y, z, w) everywhere.
+
+The streams of every control period (Imu, Odometry, motor commands) are built as serialized
+bytes (``*_bytes``, through ``quad_common.ros.cdr``), which a publisher sends as they are and
+a raw subscription reads back with ``decode_odometry``, ``odometry_arrays`` and
+``motor_command_arrays`` without message objects; the ``*_msg`` functions give the same
+message as an object (tests, bag tools) by deserializing those bytes, so both forms come from
+one implementation.
 """
 from __future__ import annotations
 
-import struct
 from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, JointState, PointCloud2, PointField
 
+from quad_common.ros import cdr
 from quad_common.rotations import quat_from_euler_zyx, rotation_matrix
 from quad_common.vehicle import ROTOR_NAMES as VEHICLE_ROTORS
 
@@ -43,84 +50,102 @@ def time_ns(stamp: Any) -> int:
     return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
 
 
-def raw_stamp_ns(data: bytes) -> int:
-    """The stamp [ns] of a serialized (CDR) message whose first field is a
-    builtin_interfaces/Time (a std_msgs/Header's stamp, a rosgraph_msgs/Clock), read without
-    deserializing it: a node taking a fast stream raw decodes only the messages it uses.
-    ValueError when ``data`` is too short to hold one."""
-    if len(data) < 12:
-        raise ValueError(f'serialized message of {len(data)} bytes has no stamp')
-    order = '>' if data[1] == 0 else '<'  # CDR encapsulation: 0x0000 big, 0x0001 little
-    sec, nanosec = struct.unpack_from(order + 'iI', data, 4)
-    return sec * NS_PER_S + nanosec
-
-
 def rotate_W_to_B(q_WB: np.ndarray, v_W: np.ndarray) -> np.ndarray:
     """``R_WB^T v_W``: a world vector in body axes, for a quaternion (x, y, z, w)."""
     return rotation_matrix(q_WB).T @ np.asarray(v_W, dtype=float)
+
+
+def odometry_bytes(t_ns: int, p_W: np.ndarray, q_WB: np.ndarray, v_W: np.ndarray,
+                   omega_B: np.ndarray, pose_cov: np.ndarray | None = None,
+                   twist_cov: np.ndarray | None = None, frame_id: str = 'map',
+                   child_frame_id: str = 'base_link') -> bytes:
+    """nav_msgs/Odometry, serialized (``quad_common.ros.cdr``): pose [m; map ENU], twist in
+    the child frame [m/s, rad/s; FLU]. A publisher publishes the bytes as they are.
+
+    ``pose_cov``/``twist_cov`` are 6x6 (x, y, z, rot x, rot y, rot z); zero when not given.
+    """
+    v_B = rotate_W_to_B(np.asarray(q_WB, float), np.asarray(v_W, float))
+    return cdr.odometry_cdr(t_ns, _floats(p_W, 3), _floats(q_WB, 4), _covariance36(pose_cov),
+                            v_B.tolist(), _floats(omega_B, 3), _covariance36(twist_cov),
+                            frame_id, child_frame_id)
 
 
 def odometry_msg(t_ns: int, p_W: np.ndarray, q_WB: np.ndarray, v_W: np.ndarray,
                  omega_B: np.ndarray, pose_cov: np.ndarray | None = None,
                  twist_cov: np.ndarray | None = None, frame_id: str = 'map',
                  child_frame_id: str = 'base_link') -> Odometry:
-    """nav_msgs/Odometry: pose [m; map ENU], twist in the child frame [m/s, rad/s; FLU].
+    """``odometry_bytes`` as a nav_msgs/Odometry object."""
+    return deserialize_message(odometry_bytes(t_ns, p_W, q_WB, v_W, omega_B, pose_cov,
+                                              twist_cov, frame_id, child_frame_id), Odometry)
 
-    ``pose_cov``/``twist_cov`` are 6x6 (x, y, z, rot x, rot y, rot z); zero when not given.
-    """
-    msg = Odometry()
-    msg.header.stamp = time_msg(t_ns)
-    msg.header.frame_id, msg.child_frame_id = frame_id, child_frame_id
-    pose = msg.pose.pose
-    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in p_W)
-    (pose.orientation.x, pose.orientation.y, pose.orientation.z,
-     pose.orientation.w) = (float(v) for v in q_WB)
-    v_B = rotate_W_to_B(np.asarray(q_WB, float), np.asarray(v_W, float))
-    twist = msg.twist.twist
-    twist.linear.x, twist.linear.y, twist.linear.z = (float(v) for v in v_B)
-    twist.angular.x, twist.angular.y, twist.angular.z = (float(v) for v in omega_B)
-    if pose_cov is not None:
-        msg.pose.covariance = [float(v) for v in np.asarray(pose_cov).reshape(36)]
-    if twist_cov is not None:
-        msg.twist.covariance = [float(v) for v in np.asarray(twist_cov).reshape(36)]
-    return msg
+
+_NO_COVARIANCE = (0.0,) * 36
+_UNKNOWN_COVARIANCE = (-1.0,) + (0.0,) * 35
+
+
+def _floats(values: Any, n: int) -> list[float]:
+    return np.asarray(values, dtype=float).reshape(n).tolist()
+
+
+def _covariance36(cov: np.ndarray | None) -> Any:
+    return _NO_COVARIANCE if cov is None else np.asarray(cov, dtype=float).reshape(36).tolist()
+
+
+def no_estimate_bytes(t_ns: int, frame_id: str = 'map',
+                      child_frame_id: str = 'base_link') -> bytes:
+    """nav_msgs/Odometry, serialized, saying "no estimate at this time" (an estimator still
+    initializing): identity pose, zero twist, the first pose and twist covariances -1. An
+    estimator that answers every input with odometry keeps its consumers in step with its
+    inputs."""
+    return cdr.odometry_cdr(t_ns, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), _UNKNOWN_COVARIANCE,
+                            (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), _UNKNOWN_COVARIANCE, frame_id,
+                            child_frame_id)
 
 
 def no_estimate_msg(t_ns: int, frame_id: str = 'map',
                     child_frame_id: str = 'base_link') -> Odometry:
-    """nav_msgs/Odometry saying "no estimate at this time" (an estimator still initializing):
-    identity pose, zero twist, the first pose and twist covariances -1. An estimator that
-    answers every input with odometry keeps its consumers in step with its inputs."""
-    msg = Odometry()
-    msg.header.stamp = time_msg(t_ns)
-    msg.header.frame_id, msg.child_frame_id = frame_id, child_frame_id
-    msg.pose.pose.orientation.w = 1.0
-    msg.pose.covariance[0] = -1.0
-    msg.twist.covariance[0] = -1.0
-    return msg
+    """``no_estimate_bytes`` as a nav_msgs/Odometry object."""
+    return deserialize_message(no_estimate_bytes(t_ns, frame_id, child_frame_id), Odometry)
 
 
-def has_estimate(msg: Odometry) -> bool:
-    """Whether an Odometry holds an estimate (not ``no_estimate_msg``'s marker)."""
-    return msg.pose.covariance[0] != -1.0
-
-
-def odometry_arrays(msg: Odometry) -> dict[str, np.ndarray]:
-    """The arrays of an Odometry: p_W, q_WB (x, y, z, w), v_B, omega_B, v_W, covariances."""
+def decode_odometry(msg: Odometry | bytes | cdr.OdometryData) -> cdr.OdometryData:
+    """The fields of an Odometry given as a message object, its serialized bytes (a raw
+    subscription's) or already decoded; ValueError for malformed bytes."""
+    if isinstance(msg, cdr.OdometryData):
+        return msg
+    if isinstance(msg, bytes | bytearray | memoryview):
+        return cdr.decode_odometry(msg)
     pose, twist = msg.pose.pose, msg.twist.twist
-    q = np.array([pose.orientation.x, pose.orientation.y, pose.orientation.z,
-                  pose.orientation.w])
-    v_B = np.array([twist.linear.x, twist.linear.y, twist.linear.z])
+    p, o, lin, ang = pose.position, pose.orientation, twist.linear, twist.angular
+    return cdr.OdometryData(time_ns(msg.header.stamp), msg.header.frame_id, msg.child_frame_id,
+                            (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), tuple(msg.pose.covariance),
+                            (lin.x, lin.y, lin.z), (ang.x, ang.y, ang.z),
+                            tuple(msg.twist.covariance))
+
+
+def has_estimate(msg: Odometry | bytes | cdr.OdometryData) -> bool:
+    """Whether an Odometry (object, bytes or decoded) holds an estimate (not
+    ``no_estimate_bytes``' marker)."""
+    if isinstance(msg, Odometry):
+        return msg.pose.covariance[0] != -1.0
+    return decode_odometry(msg).pose_covariance[0] != -1.0
+
+
+def odometry_arrays(msg: Odometry | bytes | cdr.OdometryData) -> dict[str, np.ndarray]:
+    """The arrays of an Odometry (object, bytes or decoded): p_W, q_WB (x, y, z, w), v_B,
+    omega_B, v_W, covariances."""
+    data = decode_odometry(msg)
+    q = np.array(data.orientation)
+    v_B = np.array(data.linear)
     try:
         v_W = rotation_matrix(q) @ v_B
     except ValueError:  # a malformed orientation: callers check all_finite
         v_W = np.full(3, np.nan)
     return {
-        'p_W': np.array([pose.position.x, pose.position.y, pose.position.z]),
-        'q_WB': q, 'v_B': v_B, 'v_W': v_W,
-        'omega_B': np.array([twist.angular.x, twist.angular.y, twist.angular.z]),
-        'pose_cov': np.array(msg.pose.covariance).reshape(6, 6),
-        'twist_cov': np.array(msg.twist.covariance).reshape(6, 6),
+        'p_W': np.array(data.position), 'q_WB': q, 'v_B': v_B, 'v_W': v_W,
+        'omega_B': np.array(data.angular),
+        'pose_cov': np.array(data.pose_covariance).reshape(6, 6),
+        'twist_cov': np.array(data.twist_covariance).reshape(6, 6),
     }
 
 
@@ -155,32 +180,36 @@ def cloud_points(msg: PointCloud2) -> np.ndarray:
                             for a in 'xyz']).astype(np.float64)
 
 
+def imu_bytes(t_ns: int, accel_B: np.ndarray, gyro_B: np.ndarray,
+              accel_var: np.ndarray | None = None, gyro_var: np.ndarray | None = None,
+              q_WB: np.ndarray | None = None, frame_id: str = 'base_link') -> bytes:
+    """sensor_msgs/Imu, serialized (``quad_common.ros.cdr``): specific force [m/s^2] and
+    rates [rad/s] in FLU, variances on the covariance diagonals; without ``q_WB`` the
+    orientation is marked unknown (-1)."""
+    if q_WB is None:
+        orientation, orientation_cov = (0.0, 0.0, 0.0, 0.0), _UNKNOWN_ORIENTATION
+    else:
+        orientation, orientation_cov = _floats(q_WB, 4), _NO_COVARIANCE[:9]
+    return cdr.imu_cdr(t_ns, orientation, orientation_cov, _floats(gyro_B, 3),
+                       _diagonal(gyro_var), _floats(accel_B, 3), _diagonal(accel_var), frame_id)
+
+
 def imu_msg(t_ns: int, accel_B: np.ndarray, gyro_B: np.ndarray,
             accel_var: np.ndarray | None = None, gyro_var: np.ndarray | None = None,
             q_WB: np.ndarray | None = None, frame_id: str = 'base_link') -> Imu:
-    """sensor_msgs/Imu: specific force [m/s^2] and rates [rad/s] in FLU, variances on the
-    covariance diagonals; without ``q_WB`` the orientation is marked unknown (-1)."""
-    msg = Imu()
-    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), frame_id
-    a, w = msg.linear_acceleration, msg.angular_velocity
-    a.x, a.y, a.z = (float(v) for v in accel_B)
-    w.x, w.y, w.z = (float(v) for v in gyro_B)
-    if accel_var is not None:
-        msg.linear_acceleration_covariance = _diagonal(accel_var)
-    if gyro_var is not None:
-        msg.angular_velocity_covariance = _diagonal(gyro_var)
-    if q_WB is None:
-        msg.orientation_covariance[0] = -1.0
-    else:
-        o = msg.orientation
-        o.x, o.y, o.z, o.w = (float(v) for v in q_WB)
-    return msg
+    """``imu_bytes`` as a sensor_msgs/Imu object."""
+    return deserialize_message(imu_bytes(t_ns, accel_B, gyro_B, accel_var, gyro_var, q_WB,
+                                         frame_id), Imu)
 
 
-def _diagonal(values: np.ndarray) -> list[float]:
+_UNKNOWN_ORIENTATION = (-1.0,) + (0.0,) * 8
+
+
+def _diagonal(values: np.ndarray | None) -> list[float]:
     out = [0.0] * 9
-    for i, v in enumerate(np.asarray(values, dtype=float).reshape(3)):
-        out[4 * i] = float(v)
+    if values is not None:
+        for i, v in enumerate(np.asarray(values, dtype=float).reshape(3)):
+            out[4 * i] = float(v)
     return out
 
 
@@ -189,29 +218,39 @@ def all_finite(*values: Any) -> bool:
     return all(np.isfinite(np.asarray(v, dtype=float)).all() for v in values)
 
 
+def motor_command_bytes(t_ns: int, thrusts_n: np.ndarray) -> bytes:
+    """sensor_msgs/JointState, serialized: one entry per rotor, ``effort`` = commanded thrust
+    [N]."""
+    return cdr.joint_state_cdr(t_ns, ROTOR_NAMES, effort=_floats(thrusts_n, len(ROTOR_NAMES)))
+
+
 def motor_command_msg(t_ns: int, thrusts_n: np.ndarray) -> JointState:
-    """sensor_msgs/JointState: one entry per rotor, ``effort`` = commanded thrust [N]."""
-    msg = JointState()
-    msg.header.stamp = time_msg(t_ns)
-    msg.name = list(ROTOR_NAMES)
-    msg.effort = [float(v) for v in thrusts_n]
-    return msg
+    """``motor_command_bytes`` as a sensor_msgs/JointState object."""
+    return deserialize_message(motor_command_bytes(t_ns, thrusts_n), JointState)
 
 
-def motor_command_arrays(msg: JointState) -> np.ndarray:
-    """The four thrusts [N] of a motor command, in rotor order; ValueError naming what is wrong
-    (missing rotors, wrong lengths). Values are not range-checked here."""
-    if len(msg.effort) != len(msg.name) and msg.name:
-        raise ValueError(f'{len(msg.name)} names but {len(msg.effort)} efforts')
-    if msg.name:
-        index = {n: i for i, n in enumerate(msg.name)}
+def motor_command_arrays(msg: JointState | bytes) -> np.ndarray:
+    """The four thrusts [N] of a motor command (object or serialized), in rotor order;
+    ValueError naming what is wrong (malformed bytes, missing rotors, wrong lengths). Values
+    are not range-checked here."""
+    if isinstance(msg, bytes | bytearray | memoryview):
+        data = cdr.decode_joint_state(msg)
+        names, effort = data.name, data.effort
+    else:
+        names, effort = msg.name, msg.effort
+    if len(effort) != len(names) and names:
+        raise ValueError(f'{len(names)} names but {len(effort)} efforts')
+    if names:
+        if tuple(names) == ROTOR_NAMES:
+            return np.array(effort, dtype=float)
+        index = {n: i for i, n in enumerate(names)}
         missing = [n for n in ROTOR_NAMES if n not in index]
         if missing:
             raise ValueError(f'missing rotors {", ".join(missing)}')
-        return np.array([msg.effort[index[n]] for n in ROTOR_NAMES], dtype=float)
-    if len(msg.effort) != len(ROTOR_NAMES):
-        raise ValueError(f'expected {len(ROTOR_NAMES)} efforts, got {len(msg.effort)}')
-    return np.array(msg.effort, dtype=float)
+        return np.array([effort[index[n]] for n in ROTOR_NAMES], dtype=float)
+    if len(effort) != len(ROTOR_NAMES):
+        raise ValueError(f'expected {len(ROTOR_NAMES)} efforts, got {len(effort)}')
+    return np.array(effort, dtype=float)
 
 
 def pose_stamped_msg(t_ns: int, p_W: np.ndarray, yaw_rad: float = 0.0,

@@ -7,8 +7,9 @@ shut down, and ``rclpy.try_shutdown`` tolerates a context already shut down by a
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 #: Exit code of a node that failed at start-up (bad parameter, missing file, ...).
@@ -45,21 +46,32 @@ def make_executor(context: Any = None, kind: str | None = None) -> Any:
 
 def _spin(node: Any, drain_s: float) -> int:
     """``_spin_node``, profiled when ``QUAD_PROFILE_DIR`` is set (see PROFILE_ENV)."""
+    with profiled(node.get_name()):
+        return _spin_node(node, drain_s)
+
+
+@contextlib.contextmanager
+def profiled(name: str) -> Iterator[None]:
+    """Profile the block into ``$QUAD_PROFILE_DIR/<name>.prof`` when that variable is set
+    (cProfile in CPU time, see PROFILE_ENV); otherwise just run it."""
     import os
 
     directory = os.environ.get(PROFILE_ENV)
     if not directory:
-        return _spin_node(node, drain_s)
+        yield
+        return
     import cProfile
     import time
     from pathlib import Path
 
     profile = cProfile.Profile(time.process_time)
+    profile.enable()
     try:
-        return profile.runcall(_spin_node, node, drain_s)
+        yield
     finally:
+        profile.disable()
         Path(directory).mkdir(parents=True, exist_ok=True)
-        profile.dump_stats(str(Path(directory) / f'{node.get_name()}.prof'))
+        profile.dump_stats(str(Path(directory) / f'{name}.prof'))
 
 
 def _spin_node(node: Any, drain_s: float) -> int:

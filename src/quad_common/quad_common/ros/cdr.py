@@ -1,0 +1,255 @@
+"""CDR bytes of the 500 Hz streams, without message objects (ROS-free: ``struct`` only).
+
+A publisher may publish serialized bytes and a raw subscription hands them over undecoded;
+for the streams the lockstep loop exchanges every control period (``/imu/data``, ``/odom``,
+``/ground_truth/odom``, ``/motor_commands``, ``/clock``) building and decoding rosidl
+message objects cost more than the simulation, the filter and the controller together
+(``scripts/period_cost.py``). These functions write and read the same bytes with one
+``struct`` call each: ``sensor_msgs/Imu``, ``nav_msgs/Odometry``, ``sensor_msgs/JointState``
+and ``rosgraph_msgs/Clock`` (``builtin_interfaces/Time`` first).
+
+The format is what rmw_fastrtps sends: a 4-byte encapsulation header (``00 01 00 00``: CDR,
+little endian; ``00 00`` big endian is read too), then the fields in order, each aligned to
+its size counted from the end of the header, strings as a uint32 length that counts a
+terminating NUL, sequences as a uint32 count (a sequence of doubles is aligned to 8 only
+when it is not empty). The tests check every function against
+``rclpy.serialization`` both ways. Decoders raise ``ValueError`` naming what is wrong with
+bytes that are too short or malformed; values are not checked (NaN passes: the consumers
+check finiteness, as they do for message objects).
+"""
+from __future__ import annotations
+
+import struct
+from collections.abc import Sequence
+from functools import lru_cache
+from typing import NamedTuple
+
+NS_PER_S = 1_000_000_000
+#: The encapsulation header of little-endian plain CDR (what rmw_fastrtps writes here).
+HEADER_LE = b'\x00\x01\x00\x00'
+#: Doubles in an Imu after its header: orientation 4, its covariance 9, angular velocity 3,
+#: covariance 9, linear acceleration 3, covariance 9.
+IMU_DOUBLES = 37
+#: Doubles in an Odometry after its header and child frame: pose (3 + 4), covariance 36,
+#: twist (3 + 3), covariance 36.
+ODOMETRY_DOUBLES = 85
+
+
+class ImuData(NamedTuple):
+    """The fields of a sensor_msgs/Imu as plain tuples (covariances row-major)."""
+
+    stamp_ns: int
+    frame_id: str
+    orientation: tuple[float, ...]
+    orientation_covariance: tuple[float, ...]
+    angular_velocity: tuple[float, ...]
+    angular_velocity_covariance: tuple[float, ...]
+    linear_acceleration: tuple[float, ...]
+    linear_acceleration_covariance: tuple[float, ...]
+
+
+class OdometryData(NamedTuple):
+    """The fields of a nav_msgs/Odometry as plain tuples (covariances row-major, 36 each)."""
+
+    stamp_ns: int
+    frame_id: str
+    child_frame_id: str
+    position: tuple[float, ...]
+    orientation: tuple[float, ...]
+    pose_covariance: tuple[float, ...]
+    linear: tuple[float, ...]
+    angular: tuple[float, ...]
+    twist_covariance: tuple[float, ...]
+
+
+class JointStateData(NamedTuple):
+    """The fields of a sensor_msgs/JointState."""
+
+    stamp_ns: int
+    frame_id: str
+    name: tuple[str, ...]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+    effort: tuple[float, ...]
+
+
+def _pad(offset: int, size: int) -> int:
+    """Padding bytes that align ``offset`` (counted from the end of the header) to ``size``."""
+    return -offset % size
+
+
+def _stamp(t_ns: int) -> tuple[int, int]:
+    t_ns = int(t_ns)
+    return t_ns // NS_PER_S, t_ns % NS_PER_S
+
+
+@lru_cache(maxsize=64)
+def _header_format(frame_id: str) -> tuple[str, int, bytes]:
+    """The struct format of a std_msgs/Header (after the encapsulation), the offset after it
+    and the frame id's bytes with their NUL."""
+    text = frame_id.encode() + b'\x00'
+    return f'iII{len(text)}s', 12 + len(text), text
+
+
+@lru_cache(maxsize=64)
+def _imu_struct(frame_id: str) -> tuple[struct.Struct, bytes]:
+    fmt, end, text = _header_format(frame_id)
+    return struct.Struct(f'<4s{fmt}{_pad(end, 8)}x{IMU_DOUBLES}d'), text
+
+
+@lru_cache(maxsize=64)
+def _odometry_struct(frame_id: str, child_frame_id: str) -> tuple[struct.Struct, bytes, bytes]:
+    fmt, end, text = _header_format(frame_id)
+    child = child_frame_id.encode() + b'\x00'
+    pad = _pad(end, 4)
+    end += pad + 4 + len(child)
+    return (struct.Struct(f'<4s{fmt}{pad}xI{len(child)}s{_pad(end, 8)}x{ODOMETRY_DOUBLES}d'),
+            text, child)
+
+
+def clock_cdr(t_ns: int) -> bytes:
+    """A rosgraph_msgs/Clock (or a bare builtin_interfaces/Time) of ``t_ns``."""
+    return struct.pack('<4siI', HEADER_LE, *_stamp(t_ns))
+
+
+def imu_cdr(t_ns: int, orientation: Sequence[float], orientation_covariance: Sequence[float],
+            angular_velocity: Sequence[float], angular_velocity_covariance: Sequence[float],
+            linear_acceleration: Sequence[float],
+            linear_acceleration_covariance: Sequence[float],
+            frame_id: str = 'base_link') -> bytes:
+    """A sensor_msgs/Imu: quaternion (x, y, z, w) 4, the three vectors 3 each, the three
+    covariances 9 each (row-major)."""
+    layout, text = _imu_struct(frame_id)
+    return layout.pack(HEADER_LE, *_stamp(t_ns), len(text), text, *orientation,
+                       *orientation_covariance, *angular_velocity, *angular_velocity_covariance,
+                       *linear_acceleration, *linear_acceleration_covariance)
+
+
+def odometry_cdr(t_ns: int, position: Sequence[float], orientation: Sequence[float],
+                 pose_covariance: Sequence[float], linear: Sequence[float],
+                 angular: Sequence[float], twist_covariance: Sequence[float],
+                 frame_id: str = 'map', child_frame_id: str = 'base_link') -> bytes:
+    """A nav_msgs/Odometry: position 3, quaternion (x, y, z, w) 4, twist linear and angular 3
+    each (in the child frame), covariances 36 each (row-major)."""
+    layout, text, child = _odometry_struct(frame_id, child_frame_id)
+    return layout.pack(HEADER_LE, *_stamp(t_ns), len(text), text, len(child), child,
+                       *position, *orientation, *pose_covariance, *linear, *angular,
+                       *twist_covariance)
+
+
+def joint_state_cdr(t_ns: int, name: Sequence[str], position: Sequence[float] = (),
+                    velocity: Sequence[float] = (), effort: Sequence[float] = (),
+                    frame_id: str = '') -> bytes:
+    """A sensor_msgs/JointState."""
+    fmt, end, text = _header_format(frame_id)
+    parts = [fmt]
+    values: list = [*_stamp(t_ns), len(text), text]
+    pad = _pad(end, 4)
+    parts.append(f'{pad}xI')
+    values.append(len(name))
+    end += pad + 4
+    for entry in name:
+        data = entry.encode() + b'\x00'
+        pad = _pad(end, 4)
+        parts.append(f'{pad}xI{len(data)}s')
+        values += [len(data), data]
+        end += pad + 4 + len(data)
+    for seq in (position, velocity, effort):
+        pad = _pad(end, 4)
+        parts.append(f'{pad}xI')
+        values.append(len(seq))
+        end += pad + 4
+        if len(seq):
+            pad = _pad(end, 8)
+            parts.append(f'{pad}x{len(seq)}d')
+            values += [float(v) for v in seq]
+            end += pad + 8 * len(seq)
+    return struct.pack('<4s' + ''.join(parts), HEADER_LE, *values)
+
+
+class _Reader:
+    """A cursor over CDR bytes (offsets from the end of the encapsulation header)."""
+
+    __slots__ = ('data', 'order', 'offset', 'what')
+
+    def __init__(self, data: bytes, what: str) -> None:
+        if len(data) < 4:
+            raise ValueError(f'{what}: {len(data)} bytes hold no CDR header')
+        if data[0] != 0 or data[1] not in (0, 1):
+            raise ValueError(f'{what}: not plain CDR (encapsulation {bytes(data[:2]).hex()})')
+        self.data, self.what = data, what
+        self.order = '<' if data[1] == 1 else '>'
+        self.offset = 0
+
+    def take(self, fmt: str, size: int, align: int) -> tuple:
+        self.offset += _pad(self.offset, align)
+        start = 4 + self.offset
+        if start + size > len(self.data):
+            raise ValueError(f'{self.what}: {len(self.data)} bytes end inside a field at byte '
+                             f'{start}')
+        self.offset += size
+        return struct.unpack_from(self.order + fmt, self.data, start)
+
+    def uint32(self) -> int:
+        return self.take('I', 4, 4)[0]
+
+    def string(self) -> str:
+        length = self.uint32()
+        if length == 0:
+            return ''  # some writers send no NUL for an empty string
+        (raw,) = self.take(f'{length}s', length, 1)
+        if raw[-1:] != b'\x00':
+            raise ValueError(f'{self.what}: a string of {length} bytes has no NUL')
+        try:
+            return raw[:-1].decode()
+        except UnicodeDecodeError as exc:
+            raise ValueError(f'{self.what}: a string is not UTF-8 ({exc})') from None
+
+    def count(self) -> int:
+        n = self.uint32()
+        if 4 + self.offset + n > len(self.data) + 1:  # every element takes a byte at least
+            raise ValueError(f'{self.what}: a sequence of {n} elements in '
+                             f'{len(self.data)} bytes')
+        return n
+
+    def doubles(self, n: int) -> tuple[float, ...]:
+        return self.take(f'{n}d', 8 * n, 8) if n else ()
+
+    def header(self) -> tuple[int, str]:
+        sec, nanosec = self.take('iI', 8, 4)
+        return sec * NS_PER_S + nanosec, self.string()
+
+
+def decode_stamp(data: bytes) -> int:
+    """The time [ns] of a serialized message whose first field is a builtin_interfaces/Time:
+    a rosgraph_msgs/Clock, or any message with a std_msgs/Header (a node taking a fast
+    stream raw reads every stamp and decodes only the messages it uses)."""
+    sec, nanosec = _Reader(data, 'stamp').take('iI', 8, 4)
+    return sec * NS_PER_S + nanosec
+
+
+def decode_imu(data: bytes) -> ImuData:
+    """The fields of a serialized sensor_msgs/Imu."""
+    reader = _Reader(data, 'Imu')
+    stamp, frame = reader.header()
+    v = reader.doubles(IMU_DOUBLES)
+    return ImuData(stamp, frame, v[0:4], v[4:13], v[13:16], v[16:25], v[25:28], v[28:37])
+
+
+def decode_odometry(data: bytes) -> OdometryData:
+    """The fields of a serialized nav_msgs/Odometry."""
+    reader = _Reader(data, 'Odometry')
+    stamp, frame = reader.header()
+    child = reader.string()
+    v = reader.doubles(ODOMETRY_DOUBLES)
+    return OdometryData(stamp, frame, child, v[0:3], v[3:7], v[7:43], v[43:46], v[46:49],
+                        v[49:85])
+
+
+def decode_joint_state(data: bytes) -> JointStateData:
+    """The fields of a serialized sensor_msgs/JointState."""
+    reader = _Reader(data, 'JointState')
+    stamp, frame = reader.header()
+    names = tuple(reader.string() for _ in range(reader.count()))
+    position, velocity, effort = (reader.doubles(reader.count()) for _ in range(3))
+    return JointStateData(stamp, frame, names, position, velocity, effort)

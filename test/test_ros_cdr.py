@@ -1,0 +1,166 @@
+"""quad_common.ros.cdr against rclpy's own serialization, both ways, for any values (property
+tests with a fixed seed and budget), and what it says about malformed bytes."""
+from __future__ import annotations
+
+import math
+import struct
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+
+from quad_common.ros import cdr
+from quad_common.ros.conversions import (
+    decode_odometry,
+    has_estimate,
+    imu_bytes,
+    motor_command_arrays,
+    motor_command_bytes,
+    no_estimate_bytes,
+    odometry_arrays,
+    odometry_bytes,
+    odometry_msg,
+    time_msg,
+)
+
+PROPERTY = settings(max_examples=150, derandomize=True, deadline=None)
+#: Any double, NaN and infinities included.
+DOUBLES = st.floats(allow_nan=True, allow_infinity=True, width=64)
+#: Frame ids and names: any text without NUL (a CDR string ends at one).
+TEXT = st.text(st.characters(blacklist_characters='\x00', blacklist_categories=('Cs',)),
+               max_size=12)
+STAMPS = st.integers(min_value=0, max_value=2**31 * 10**9 - 1)
+
+
+def same(a, b) -> bool:
+    """Equal doubles, NaN equal to NaN."""
+    a, b = tuple(a), tuple(b)
+    return len(a) == len(b) and all(x == y or (math.isnan(x) and math.isnan(y))
+                                    for x, y in zip(a, b, strict=True))
+
+
+def vec(msg, fields: str) -> tuple[float, ...]:
+    return tuple(getattr(msg, f) for f in fields)
+
+
+@PROPERTY
+@given(STAMPS, TEXT, TEXT, st.lists(DOUBLES, min_size=85, max_size=85))
+def test_odometry_both_ways(stamp, frame, child, v):
+    data = cdr.odometry_cdr(stamp, v[0:3], v[3:7], v[7:43], v[43:46], v[46:49], v[49:85],
+                            frame, child)
+    msg = deserialize_message(data, Odometry)
+    assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == stamp
+    assert (msg.header.frame_id, msg.child_frame_id) == (frame, child)
+    pose, twist = msg.pose.pose, msg.twist.twist
+    assert same(vec(pose.position, 'xyz') + vec(pose.orientation, 'xyzw'), v[0:7])
+    assert same(msg.pose.covariance, v[7:43]) and same(msg.twist.covariance, v[49:85])
+    assert same(vec(twist.linear, 'xyz') + vec(twist.angular, 'xyz'), v[43:49])
+    back = cdr.decode_odometry(serialize_message(msg))
+    assert (back.stamp_ns, back.frame_id, back.child_frame_id) == (stamp, frame, child)
+    assert same(back.position + back.orientation + back.pose_covariance + back.linear +
+                back.angular + back.twist_covariance, v)
+
+
+@PROPERTY
+@given(STAMPS, TEXT, st.lists(DOUBLES, min_size=37, max_size=37))
+def test_imu_both_ways(stamp, frame, v):
+    data = cdr.imu_cdr(stamp, v[0:4], v[4:13], v[13:16], v[16:25], v[25:28], v[28:37], frame)
+    msg = deserialize_message(data, Imu)
+    assert msg.header.frame_id == frame
+    assert same(vec(msg.orientation, 'xyzw'), v[0:4])
+    assert same(msg.orientation_covariance, v[4:13])
+    assert same(vec(msg.angular_velocity, 'xyz'), v[13:16])
+    assert same(msg.angular_velocity_covariance, v[16:25])
+    assert same(vec(msg.linear_acceleration, 'xyz'), v[25:28])
+    assert same(msg.linear_acceleration_covariance, v[28:37])
+    back = cdr.decode_imu(serialize_message(msg))
+    assert (back.stamp_ns, back.frame_id) == (stamp, frame)
+    assert same(back.orientation + back.orientation_covariance + back.angular_velocity +
+                back.angular_velocity_covariance + back.linear_acceleration +
+                back.linear_acceleration_covariance, v)
+
+
+@PROPERTY
+@given(STAMPS, TEXT, st.lists(TEXT, max_size=5), st.lists(DOUBLES, max_size=5),
+       st.lists(DOUBLES, max_size=5), st.lists(DOUBLES, max_size=5))
+def test_joint_state_both_ways(stamp, frame, names, position, velocity, effort):
+    data = cdr.joint_state_cdr(stamp, names, position, velocity, effort, frame)
+    msg = deserialize_message(data, JointState)
+    assert msg.header.frame_id == frame and list(msg.name) == names
+    assert same(msg.position, position) and same(msg.velocity, velocity)
+    assert same(msg.effort, effort)
+    back = cdr.decode_joint_state(serialize_message(msg))
+    assert (back.stamp_ns, back.frame_id, back.name) == (stamp, frame, tuple(names))
+    assert same(back.position, position) and same(back.velocity, velocity)
+    assert same(back.effort, effort)
+
+
+@PROPERTY
+@given(STAMPS)
+def test_clock_both_ways(stamp):
+    assert cdr.decode_stamp(serialize_message(Clock(clock=time_msg(stamp)))) == stamp
+    msg = deserialize_message(cdr.clock_cdr(stamp), Clock)
+    assert msg.clock.sec * 10**9 + msg.clock.nanosec == stamp
+
+
+@pytest.mark.parametrize('decode, data', [
+    (cdr.decode_odometry, odometry_bytes(5, [1, 2, 3], [0, 0, 0, 1], [4, 5, 6], [7, 8, 9])),
+    (cdr.decode_imu, imu_bytes(5, [1, 2, 3], [4, 5, 6])),
+    (cdr.decode_joint_state, motor_command_bytes(5, [1, 2, 3, 4])),
+    (cdr.decode_stamp, cdr.clock_cdr(5)),
+])
+def test_every_truncation_is_a_value_error_naming_the_type(decode, data):
+    name = {cdr.decode_odometry: 'Odometry', cdr.decode_imu: 'Imu',
+            cdr.decode_joint_state: 'JointState', cdr.decode_stamp: 'stamp'}[decode]
+    decode(data)
+    for n in range(len(data)):  # none of these ends in padding: every cut loses a field
+        with pytest.raises(ValueError, match=name):
+            decode(data[:n])
+
+
+@PROPERTY
+@given(st.binary(max_size=300))
+def test_random_bytes_decode_or_raise_value_error(data):
+    for decode in (cdr.decode_odometry, cdr.decode_imu, cdr.decode_joint_state,
+                   cdr.decode_stamp):
+        try:
+            decode(data)
+        except ValueError:
+            pass
+
+
+def test_a_huge_sequence_count_is_refused_before_anything_is_allocated():
+    data = bytearray(motor_command_bytes(5, [1, 2, 3, 4]))
+    struct.pack_into('<I', data, 4 + 12 + 4, 2**31)  # the name sequence's count ('' frame)
+    with pytest.raises(ValueError, match='sequence of 2147483648'):
+        cdr.decode_joint_state(bytes(data))
+
+
+def test_big_endian_cdr_is_read_too():
+    data = b'\x00\x00\x00\x00' + struct.pack('>iI', 3, 7)
+    assert cdr.decode_stamp(data) == 3 * 10**9 + 7
+    with pytest.raises(ValueError, match='not plain CDR'):
+        cdr.decode_stamp(b'\x00\x07\x00\x00' + bytes(8))
+
+
+def test_the_conversions_agree_in_both_forms():
+    q = np.array([0.1, -0.2, 0.3, 0.9]) / np.linalg.norm([0.1, -0.2, 0.3, 0.9])
+    args = (1_500_000_000, [1.0, 2.0, 3.0], q, [4.0, -5.0, 6.0], [0.1, 0.2, 0.3],
+            np.arange(36.0).reshape(6, 6), -np.arange(36.0).reshape(6, 6))
+    from_bytes = odometry_arrays(odometry_bytes(*args))
+    from_msg = odometry_arrays(odometry_msg(*args))
+    for key, value in from_bytes.items():
+        np.testing.assert_allclose(value, from_msg[key], atol=1e-12, err_msg=key)
+    np.testing.assert_allclose(from_bytes['v_W'], [4.0, -5.0, 6.0], atol=1e-12)
+    assert has_estimate(odometry_bytes(*args))
+    assert not has_estimate(no_estimate_bytes(5))
+    assert not has_estimate(decode_odometry(no_estimate_bytes(5)))
+    thrusts = motor_command_arrays(motor_command_bytes(5, [1.0, 2.0, 3.0, 4.5]))
+    np.testing.assert_array_equal(thrusts, [1.0, 2.0, 3.0, 4.5])
+    with pytest.raises(ValueError, match='missing rotors'):
+        motor_command_arrays(cdr.joint_state_cdr(5, ['a', 'b', 'c', 'd'], effort=[1.0] * 4))
