@@ -12,9 +12,11 @@ next to the route are missing from the planner's map, and everything is judged f
 (c) the bag's sensors and /clock replayed into a fresh EKF node give the bag's /odom exactly
     (the sim starts the clock once every node listens, so the flight's EKF took every input
     from time 0 on, in stamp order);
-(d) a second flight with the same options and seed gives the same ground truth, stamp for
-    stamp; where it does not, the failure says at which stamp and on which topics the two
-    runs part.
+(d) a second flight with the same options and seed, but every node composed in one process
+    (``--composed``: the control loop's streams over the intra-process bus instead of DDS),
+    gives the same ground truth, stamp for stamp: lockstep makes the flight independent of
+    the process layout and of the order messages arrive in; where it does not, the failure
+    says at which stamp and on which topics the two runs part.
 
 The route is short (122 m on the full map, 35-45 s simulated; a flight takes about 1 minute
 of wall time on an idle 2-core machine, 2 on a busy one), so the module takes 4-8 minutes.
@@ -123,14 +125,16 @@ def city(tmp_path_factory):
             'hidden': hidden}
 
 
-def _fly(city, bag: FilePath) -> dict:
-    """``quad fly`` on the city, recorded to ``bag``: its exit, JSON document, wall time."""
+def _fly(city, bag: FilePath, *options: str) -> dict:
+    """``quad fly`` on the city, recorded to ``bag`` (and ``options``): its exit, JSON
+    document, wall time."""
     (e0, n0), (e1, n1) = city['start'][:2], city['goal'][:2]
     t0 = time.monotonic()
     done = run_quad('fly', '--world', city['file'], f'--start={e0:g},{n0:g},0',
                     f'--goal={e1:g},{n1:g},0', '--hide-ids', ','.join(map(str, city['hidden'])),
                     '--seed', str(SEED), '--record', str(bag), '--json',
-                    '--timeout', f'{FLY_TIMEOUT_S:g}', timeout_s=FLY_TIMEOUT_S + 120.0)
+                    '--timeout', f'{FLY_TIMEOUT_S:g}', *options,
+                    timeout_s=FLY_TIMEOUT_S + 120.0)
     wall_s = time.monotonic() - t0
     assert (bag / 'fly.json').is_file(), (done.returncode, done.stderr[-3000:])
     return {'bag': bag, 'returncode': done.returncode, 'stderr': done.stderr,
@@ -471,11 +475,11 @@ def _divergence(bag_a: FilePath, bag_b: FilePath, a, b) -> str:
     return '\n'.join(lines)
 
 
-def test_d_a_second_flight_with_the_same_seed_has_the_same_ground_truth(city, flight, data,
-                                                                         tmp_path_factory):
-    second = _fly(city, tmp_path_factory.mktemp('flight') / 'second')
+def test_d_a_composed_flight_with_the_same_seed_has_the_same_ground_truth(city, flight, data,
+                                                                           tmp_path_factory):
+    second = _fly(city, tmp_path_factory.mktemp('flight') / 'second', '--composed')
     again = load_flight(second['bag'])
-    print(f'\n[fly again] {_outcome(second)}')
+    print(f'\n[fly again, composed] {_outcome(second)}')
     # the mission: the same states, to its end (MANUAL after DISARMING)
     names = [state for _, state in data.states]
     assert names == [state for _, state in again.states] and names[-2:] == ['DISARMING',

@@ -4,6 +4,10 @@ Each node module exposes its Node class as ``NODE_CLASS``; every node gets exact
 arguments it would get in its own process (name, namespace, parameter files, remappings).
 A required node whose ``finished`` future completes ends the process, as its own process would,
 with that node's ``exit_code``.
+
+The control loop's streams pass between the nodes directly (``quad_common.ros.intra``: the
+process installs a bus before it creates the nodes and runs its queue between executor
+steps), and still go out on DDS for the recorder and any other process.
 """
 from __future__ import annotations
 
@@ -16,6 +20,8 @@ from pathlib import Path
 from quad_bringup.graph import GraphError, load_graph, ros_arguments
 
 EXIT_BAD_INPUT = 2
+#: Bus deliveries between two executor steps (about eight control periods).
+BUS_BATCH = 50
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -36,6 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
+    from quad_common.ros.intra import install_bus, uninstall_bus
     from quad_common.ros.node_main import SPIN_PERIOD_S, make_executor, profiled
 
     # signals end the spin between callbacks (see quad_common.ros.node_main)
@@ -44,6 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     executor = None
+    bus = install_bus()
     nodes = []
     jobs = []
     code = 0
@@ -73,7 +81,9 @@ def main(argv: list[str] | None = None) -> int:
             # as in separate processes, a required node that finishes its job ends the graph
             with profiled('composed'):
                 while not stop.is_set() and not any(job.finished.done() for job in jobs):
-                    executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+                    # DDS (timers, services, the slower topics) between batches of the bus
+                    executor.spin_once(timeout_sec=0.0 if bus.queue else SPIN_PERIOD_S)
+                    bus.drain(BUS_BATCH)
             done = [job for job in jobs if job.finished.done()]
             code = int(getattr(done[0], 'exit_code', 0)) if done else 0
         except (KeyboardInterrupt, ExternalShutdownException):
@@ -87,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
                 node.destroy_node()
             if executor is not None:
                 executor.shutdown()
+            uninstall_bus()
             rclpy.try_shutdown()
     return code
 

@@ -39,6 +39,7 @@ from quad_common.ros.conversions import (
     odometry_arrays,
     time_ns,
 )
+from quad_common.ros.intra import StreamPublisher, stream_subscription
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
 from quad_common.ros.qos import SENSOR_QOS
@@ -69,9 +70,10 @@ class ControllerNode(Node):
         self.pending: tuple[int, dict[str, np.ndarray]] | None = None
         self.last_ns: int | None = None
         self.last_command = self.idle
-        self.pub = self.create_publisher(JointState, 'motor_commands', SENSOR_QOS)
-        # the 500 Hz streams come in and go out as CDR bytes (quad_common.ros.cdr)
-        self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR_QOS, raw=True)
+        # the control loop's streams: CDR bytes (quad_common.ros.cdr), in a composed process
+        # straight from and to its nodes (quad_common.ros.intra)
+        self.pub = StreamPublisher(self, JointState, 'motor_commands', SENSOR_QOS)
+        stream_subscription(self, Odometry, 'odom', self._on_odom, SENSOR_QOS)
         self.create_subscription(MultiDOFJointTrajectory, 'setpoint', self._on_setpoint,
                                  SENSOR_QOS)
         self.commands = 0

@@ -36,6 +36,7 @@ from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 from std_msgs.msg import String
 from std_srvs.srv import SetBool
@@ -51,6 +52,7 @@ from quad_common.ros.conversions import (
     pose_point,
     pose_stamped_msg,
 )
+from quad_common.ros.intra import stream_subscription
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
 from quad_common.ros.qos import LATCHED_QOS, SENSOR_QOS
@@ -112,8 +114,8 @@ class MissionNode(Node):
         self.pub_state = self.create_publisher(String, 'mission/state', LATCHED_QOS)
         self.arm_client = self.create_client(SetBool, 'arm')
         # the plan first: a plan and an odometry ready together are taken in this order
-        self.create_subscription(Path, 'plan', self._on_plan, LATCHED_QOS)
-        self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR_QOS, raw=True)
+        stream_subscription(self, Path, 'plan', self._on_plan_bytes, LATCHED_QOS)
+        stream_subscription(self, Odometry, 'odom', self._on_odom, SENSOR_QOS)  # bytes
         if self.lockstep:  # retries an arm request the service was not ready for
             self.create_timer(0.05, self._release)
         self.create_subscription(PoseStamped, 'mission/goal', self._on_goal, SENSOR_QOS)
@@ -141,6 +143,14 @@ class MissionNode(Node):
         else:
             self.goal = goal
             self._log(self.mission.start(goal, self.t_ns / NS_PER_S))
+
+    def _on_plan_bytes(self, data: bytes) -> None:
+        try:
+            msg = deserialize_message(data, Path)
+        except RuntimeError as exc:  # rclpy: RMWError for malformed CDR
+            self.get_logger().error(f'plan unreadable, ignored: {exc}')
+            return
+        self._on_plan(msg)
 
     def _on_plan(self, msg: Path) -> None:
         if msg.header.frame_id not in ('', 'map'):

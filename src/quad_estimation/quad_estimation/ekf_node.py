@@ -38,11 +38,13 @@ from geometry_msgs.msg import TwistWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, MagneticField, NavSatFix, NavSatStatus
 
 from quad_common.geodesy import LocalFrame
 from quad_common.ros.cdr import decode_imu
 from quad_common.ros.conversions import no_estimate_bytes, odometry_bytes, time_msg, time_ns
+from quad_common.ros.intra import StreamPublisher, stream_subscription
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
 from quad_common.ros.qos import SENSOR_QOS
@@ -85,15 +87,18 @@ class EkfNode(Node):
         self.released_ns = -1  # every message stamped up to this was applied
         self.received = 0  # messages taken (tests replaying a bag wait on it)
         self.count = itertools.count()
-        self.pub_odom = self.create_publisher(Odometry, 'odom', SENSOR_QOS)
+        self.pub_odom = StreamPublisher(self, Odometry, 'odom', SENSOR_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, 'ekf/diagnostics', SENSOR_QOS)
-        # the 500 Hz streams come in and go out as CDR bytes (quad_common.ros.cdr)
-        self.create_subscription(Imu, 'imu/data', self._on_imu, SENSOR_QOS, raw=True)
+        # the control loop's streams: CDR bytes (quad_common.ros.cdr), in a composed process
+        # straight from and to its nodes (quad_common.ros.intra)
+        # (the slower sensors too: in a composed process every sensor in publish order)
+        stream_subscription(self, Imu, 'imu/data', self._on_imu, SENSOR_QOS)
         for topic, cls, kind in (('gps/fix', NavSatFix, 'gps'),
                                  ('gps/vel', TwistWithCovarianceStamped, 'gps_vel'),
                                  ('magnetic_field', MagneticField, 'mag')):
-            self.create_subscription(cls, topic, lambda m, k=kind: self._on_message(k, m),
-                                     SENSOR_QOS)
+            stream_subscription(self, cls, topic,
+                                lambda data, k=kind, c=cls: self._on_serialized(k, c, data),
+                                SENSOR_QOS)
         self.published = 0
         self.last_imu_ns = -1  # the stamp of the latest IMU sample taken
         self.last_gps: Any = None
@@ -113,6 +118,15 @@ class EkfNode(Node):
             self._warn(f'IMU sample unreadable, ignored: {exc}')
             return
         self._on_message('imu', imu, imu.stamp_ns)
+
+    def _on_serialized(self, kind: str, cls: Any, data: bytes) -> None:
+        try:
+            msg = deserialize_message(data, cls)
+        except RuntimeError as exc:  # rclpy: RMWError for malformed CDR
+            self.received += 1
+            self._warn(f'{kind} message unreadable, ignored: {exc}')
+            return
+        self._on_message(kind, msg)
 
     def _on_message(self, kind: str, msg: Any, t_ns: int | None = None) -> None:
         self.received += 1

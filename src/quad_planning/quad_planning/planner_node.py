@@ -45,9 +45,11 @@ from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
+from quad_common.ros.cdr import clock_cdr
 from quad_common.ros.conversions import (
     all_finite,
     cloud_points,
@@ -58,6 +60,7 @@ from quad_common.ros.conversions import (
     time_msg,
     time_ns,
 )
+from quad_common.ros.intra import StreamPublisher, stream_subscription
 from quad_common.ros.node_main import run_node
 from quad_common.ros.qos import HISTORY_QOS, LATCHED_QOS, SENSOR_QOS
 from quad_common.world_io import load_world
@@ -123,13 +126,15 @@ class PlannerNode(Node):
         self.waiting: list[tuple[int, str, Any]] = []  # lockstep: (stamp, kind, data) ahead
         self.answered_ns = -1  # lockstep: the latest detection answered
         # the whole history for a late joiner (the recorder): every plan, every report
-        self.pub_plan = self.create_publisher(Path, 'plan', HISTORY_QOS)
+        # (serialized, and in a composed process straight to the mission: a plan reaches it
+        # before this node's lockstep answer reaches the simulator)
+        self.pub_plan = StreamPublisher(self, Path, 'plan', HISTORY_QOS)
         self.pub_stats = self.create_publisher(DiagnosticArray, 'planner/stats', HISTORY_QOS)
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, LATCHED_QOS)
-        self.create_subscription(Odometry, 'odom', self._on_odom, SENSOR_QOS, raw=True)
+        stream_subscription(self, Odometry, 'odom', self._on_odom, SENSOR_QOS)  # bytes
         self.create_subscription(PointCloud2, 'obstacles/detected', self._on_detected,
                                  SENSOR_QOS)
-        self.pub_ack = self.create_publisher(Clock, 'lockstep/planner', SENSOR_QOS) \
+        self.pub_ack = StreamPublisher(self, Clock, 'lockstep/planner', SENSOR_QOS) \
             if self.lockstep else None
         self._waiting_since: tuple[tuple[int, str], float] | None = None
         if self.lockstep:
@@ -184,7 +189,7 @@ class PlannerNode(Node):
             if stamp <= self.answered_ns or any(w[:2] == (stamp, 'detected')
                                                 for w in self.waiting):
                 if stamp <= self.answered_ns:  # a repeat of one answered: answer again
-                    self.pub_ack.publish(Clock(clock=time_msg(self.answered_ns)))
+                    self.pub_ack.publish(clock_cdr(self.answered_ns))
                 return
             self._wait(stamp, 'detected', points)
         elif len(points):
@@ -229,7 +234,7 @@ class PlannerNode(Node):
             if len(data):
                 self._detected(data)
             self.answered_ns = max(self.answered_ns, stamp)
-            self.pub_ack.publish(Clock(clock=time_msg(stamp)))  # answered, replan or not
+            self.pub_ack.publish(clock_cdr(stamp))  # answered, replan or not
 
     def _detected(self, points: np.ndarray) -> None:
         changed = self.planner.add_points(points)
@@ -324,7 +329,7 @@ class PlannerNode(Node):
 
     # -- outputs --------------------------------------------------------------------------------
     def _publish_path(self, waypoints: np.ndarray) -> None:
-        self.pub_plan.publish(path_msg(max(self.t_ns, 0), waypoints))
+        self.pub_plan.publish(serialize_message(path_msg(max(self.t_ns, 0), waypoints)))
 
     def _report(self, event: str, status: str, reason: str,
                 result: PlanResult | None = None) -> None:

@@ -27,13 +27,12 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
-from quad_common.ros.cdr import decode_stamp
+from quad_common.ros.cdr import clock_cdr, decode_stamp
 from quad_common.ros.conversions import (
     cloud_msg,
     odometry_arrays,
-    time_msg,
-    time_ns,
 )
+from quad_common.ros.intra import StreamPublisher, stream_subscription
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
 from quad_common.ros.qos import SENSOR_QOS
@@ -76,15 +75,15 @@ class ScanNode(Node):
         self.next_ns = 0
         self.pub_points = self.create_publisher(PointCloud2, 'scan/points', SENSOR_QOS)
         self.pub_new = self.create_publisher(PointCloud2, 'obstacles/detected', SENSOR_QOS)
-        self.pub_ack = self.create_publisher(Clock, 'lockstep/scan', SENSOR_QOS)
+        self.pub_ack = StreamPublisher(self, Clock, 'lockstep/scan', SENSOR_QOS)
         # raw: only the ground truth of scan times is deserialized (it comes at 500 Hz)
-        self.create_subscription(Odometry, 'ground_truth/odom', self._on_truth, SENSOR_QOS,
-                                 raw=True)
+        stream_subscription(self, Odometry, 'ground_truth/odom', self._on_truth,
+                            SENSOR_QOS)  # bytes
         self.scans = 0
         self.acks = {name: -1 for name in wait_for}
         for name in wait_for:
-            self.create_subscription(Clock, f'lockstep/{name}',
-                                     lambda msg, n=name: self._on_ack(n, msg), SENSOR_QOS)
+            stream_subscription(self, Clock, f'lockstep/{name}',
+                                lambda data, n=name: self._on_ack(n, data), SENSOR_QOS)
         self.hold_ns = -1  # a detection's time the listed nodes have still to answer
         self.held: PointCloud2 | None = None  # those detections, repeated while waiting
         self.last_ns = -1  # the latest ground truth processed
@@ -96,8 +95,13 @@ class ScanNode(Node):
         if self.hold_ns >= 0 and self.held is not None:
             self.pub_new.publish(self.held)
 
-    def _on_ack(self, name: str, msg: Clock) -> None:
-        self.acks[name] = max(self.acks[name], time_ns(msg.clock))
+    def _on_ack(self, name: str, data: bytes) -> None:
+        try:
+            stamp = decode_stamp(data)
+        except ValueError as exc:
+            self.get_logger().warn(f'lockstep/{name} ignored: {exc}', throttle_duration_sec=1.0)
+            return
+        self.acks[name] = max(self.acks[name], stamp)
         self._report()
 
     def _report(self, again: bool = False) -> None:
@@ -109,7 +113,7 @@ class ScanNode(Node):
         done_ns = max(self.last_ns, self.next_ns - 1)  # the instant before the next scan
         if done_ns > self.reported_ns or again:
             self.reported_ns = done_ns
-            self.pub_ack.publish(Clock(clock=time_msg(done_ns)))
+            self.pub_ack.publish(clock_cdr(done_ns))
 
     def _on_truth(self, data: bytes) -> None:
         try:

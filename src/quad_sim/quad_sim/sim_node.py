@@ -43,6 +43,7 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, MagneticField, NavSatFix
@@ -55,6 +56,7 @@ from quad_common.ros.conversions import (
     motor_command_arrays,
     odometry_bytes,
 )
+from quad_common.ros.intra import StreamPublisher, local_subscriber_count, stream_subscription
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
 from quad_common.ros.qos import LATCHED_QOS, SENSOR_QOS
@@ -155,22 +157,22 @@ class SimNode(Node):
         self.collided = -1  # the id of the building hit first
 
         self.pub_clock = self.create_publisher(Clock, '/clock', 10)
-        self.pub_imu = self.create_publisher(Imu, 'imu/data', SENSOR_QOS)
-        self.pub_fix = self.create_publisher(NavSatFix, 'gps/fix', SENSOR_QOS)
-        self.pub_vel = self.create_publisher(TwistWithCovarianceStamped, 'gps/vel', SENSOR_QOS)
-        self.pub_mag = self.create_publisher(MagneticField, 'magnetic_field', SENSOR_QOS)
-        self.pub_truth = self.create_publisher(Odometry, 'ground_truth/odom', SENSOR_QOS)
+        # the control loop's streams: CDR bytes (quad_common.ros.cdr), in a composed process
+        # straight to its nodes (quad_common.ros.intra)
+        self.pub_imu = StreamPublisher(self, Imu, 'imu/data', SENSOR_QOS)
+        # (the slower sensors too, serialized: the estimator gets every sensor in publish order)
+        self.pub_fix = StreamPublisher(self, NavSatFix, 'gps/fix', SENSOR_QOS)
+        self.pub_vel = StreamPublisher(self, TwistWithCovarianceStamped, 'gps/vel', SENSOR_QOS)
+        self.pub_mag = StreamPublisher(self, MagneticField, 'magnetic_field', SENSOR_QOS)
+        self.pub_truth = StreamPublisher(self, Odometry, 'ground_truth/odom', SENSOR_QOS)
         self.pub_markers = self.create_publisher(MarkerArray, 'world/markers', LATCHED_QOS)
         self.pub_markers.publish(world_markers(self.sim.world))
-        # the 500 Hz streams go out and come in as CDR bytes (quad_common.ros.cdr)
-        self.create_subscription(JointState, 'motor_commands', self._on_command, SENSOR_QOS,
-                                 raw=True)
+        stream_subscription(self, JointState, 'motor_commands', self._on_command, SENSOR_QOS)
         self.create_service(SetBool, 'arm', self._on_arm)
         self._acks = {name: -1 for name in participants}
         for name in participants:
-            self.create_subscription(Clock, f'lockstep/{name}',
-                                     lambda data, n=name: self._on_ack(n, data), SENSOR_QOS,
-                                     raw=True)
+            stream_subscription(self, Clock, f'lockstep/{name}',
+                                lambda data, n=name: self._on_ack(n, data), SENSOR_QOS)
         self._command_ready = False
         self._last_imu: Output | None = None
         if self.started:
@@ -235,7 +237,7 @@ class SimNode(Node):
         """Whether time may start (see the module docstring)."""
         if self.started:
             return True
-        met = all(self.count_subscribers(topic) >= count  # any topic of the graph
+        met = all(self.count_subscribers(topic) + local_subscriber_count(self, topic) >= count
                   for topic, count in self.start_when.items())
         now = time.monotonic()
         if not met:
@@ -305,13 +307,14 @@ class SimNode(Node):
                                                np.diag(sim.imu.accel_covariance),
                                                np.diag(sim.imu.gyro_covariance)))
             elif out.kind == 'gps':
-                self.pub_fix.publish(navsatfix_msg(out.t_ns, data.lat_deg, data.lon_deg,
-                                                   data.alt_m, data.position_covariance_enu))
-                self.pub_vel.publish(gps_velocity_msg(out.t_ns, data.v_enu,
-                                                      data.velocity_covariance))
+                self.pub_fix.publish(serialize_message(navsatfix_msg(
+                    out.t_ns, data.lat_deg, data.lon_deg, data.alt_m,
+                    data.position_covariance_enu)))
+                self.pub_vel.publish(serialize_message(gps_velocity_msg(
+                    out.t_ns, data.v_enu, data.velocity_covariance)))
             elif out.kind == 'magnetometer':
-                self.pub_mag.publish(magnetic_field_msg(out.t_ns, data.field_B,
-                                                        data.field_covariance))
+                self.pub_mag.publish(serialize_message(magnetic_field_msg(
+                    out.t_ns, data.field_B, data.field_covariance)))
             elif out.kind == 'ground_truth':
                 self.pub_truth.publish(odometry_bytes(out.t_ns, data['p_W'], data['q_WB'],
                                                       data['v_W'], data['omega_B']))
