@@ -164,3 +164,16 @@ def test_the_conversions_agree_in_both_forms():
     np.testing.assert_array_equal(thrusts, [1.0, 2.0, 3.0, 4.5])
     with pytest.raises(ValueError, match='missing rotors'):
         motor_command_arrays(cdr.joint_state_cdr(5, ['a', 'b', 'c', 'd'], effort=[1.0] * 4))
+
+
+def test_a_stream_of_joint_states_reads_right_when_its_names_repeat_and_when_they_change():
+    first = cdr.decode_joint_state(motor_command_bytes(1, [1.0, 2.0, 3.0, 4.0]))
+    again = cdr.decode_joint_state(motor_command_bytes(2, [5.0, 6.0, 7.0, 8.0]))
+    assert again.name == first.name and again.effort == (5.0, 6.0, 7.0, 8.0)
+    assert again.stamp_ns == 2
+    other = cdr.decode_joint_state(cdr.joint_state_cdr(3, ['a'], [1.5], [], [2.5], 'f'))
+    assert (other.frame_id, other.name, other.position, other.effort) == ('f', ('a',), (1.5,),
+                                                                          (2.5,))
+    big = b'\x00\x00\x00\x00' + bytes(motor_command_bytes(4, [1.0] * 4))[4:]  # same bytes, BE
+    with pytest.raises(ValueError, match='JointState'):
+        cdr.decode_joint_state(big)

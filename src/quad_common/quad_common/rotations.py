@@ -8,6 +8,7 @@ Euler angles are ZYX (yaw about world z up, then pitch about the new y, then rol
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -59,21 +60,44 @@ def quat_from_rotation_vector(rotvec: np.ndarray) -> np.ndarray:
     return np.array([*(scale * rotvec), math.cos(half)])
 
 
+def rotation_rows(q: Any, name: str = 'q_WB') -> tuple[tuple[float, float, float], ...]:
+    """The rows of ``rotation_matrix(q)`` as Python floats (for 3-vector work on floats,
+    several times faster than numpy calls). ValueError as ``rotation_matrix``."""
+    values = np.asarray(q, dtype=float).reshape(-1).tolist()
+    if len(values) == 4:
+        x, y, z, w = values
+        norm = math.sqrt(x * x + y * y + z * z + w * w)
+    else:
+        norm = 0.0
+    if not (math.isfinite(norm) and norm > 1e-12):
+        raise ValueError(f'{name} must be four finite numbers (x, y, z, w), not all zero, '
+                         f'got {values}')
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    return ((1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)),
+            (2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)),
+            (2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)))
+
+
 def rotation_matrix(q: np.ndarray, name: str = 'q_WB') -> np.ndarray:
     """Rotation matrix of a quaternion (x, y, z, w), normalized here; for q_WB it is R_WB
     (body to world). ValueError naming ``name`` if it is not four finite numbers with a
     non-zero norm."""
-    q = np.asarray(q, dtype=float).reshape(-1)
-    norm = float(np.linalg.norm(q)) if q.shape == (4,) else 0.0
-    if not (math.isfinite(norm) and norm > 1e-12):
-        raise ValueError(f'{name} must be four finite numbers (x, y, z, w), not all zero, '
-                         f'got {q.tolist()}')
-    x, y, z, w = q / norm
-    return np.array([
-        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
-        [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
-        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
-    ])
+    return np.array(rotation_rows(q, name))
+
+
+def rotate(q: Any, v: Any) -> tuple[float, float, float]:
+    """``R(q) v`` on floats (q x, y, z, w; normalized): a body vector in world axes for
+    q_WB. ValueError as ``rotation_matrix``."""
+    (a, b, c), (d, e, f), (g, h, i) = rotation_rows(q)
+    x, y, z = (float(value) for value in v)
+    return a * x + b * y + c * z, d * x + e * y + f * z, g * x + h * y + i * z
+
+
+def rotate_inverse(q: Any, v: Any) -> tuple[float, float, float]:
+    """``R(q)^T v`` on floats: a world vector in body axes for q_WB."""
+    (a, b, c), (d, e, f), (g, h, i) = rotation_rows(q)
+    x, y, z = (float(value) for value in v)
+    return a * x + d * y + g * z, b * x + e * y + h * z, c * x + f * y + i * z
 
 
 def quat_from_euler_zyx(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.ndarray:

@@ -111,8 +111,9 @@ class World:
     def boxes_containing(self, point: np.ndarray, margin: float = 0.0) -> np.ndarray:
         """Rows of the boxes that, grown by ``margin``, contain ``point`` [m; map ENU]."""
         p = np.asarray(point, dtype=float).reshape(3)
-        return np.flatnonzero(((p >= self.lower - margin) & (p <= self.upper + margin))
-                              .all(axis=1))
+        lo, hi = (self.lower, self.upper) if margin == 0 else (self.lower - margin,
+                                                               self.upper + margin)
+        return np.flatnonzero(((p >= lo) & (p <= hi)).all(axis=1))
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """Distance from each point [m; map ENU] to the nearest box (0 inside one) [m]."""

@@ -228,28 +228,56 @@ def decode_stamp(data: bytes) -> int:
     return sec * NS_PER_S + nanosec
 
 
+@lru_cache(maxsize=64)
+def _tail_struct(order: str, start: int, doubles: int) -> struct.Struct:
+    """``doubles`` doubles aligned to 8 after byte ``start`` (counted from the header's end)."""
+    return struct.Struct(f'{order}{_pad(start, 8)}x{doubles}d')
+
+
+def _fixed_tail(data: bytes, what: str, strings: int, doubles: int) -> tuple:
+    """The stamp, ``strings`` strings and then ``doubles`` doubles of a message laid out so
+    (Imu, Odometry): the strings read with the general reader, the doubles with one cached
+    struct."""
+    reader = _Reader(data, what)
+    stamp, *texts = reader.header(), *(reader.string() for _ in range(strings - 1))
+    tail = _tail_struct(reader.order, reader.offset, doubles)
+    if 4 + reader.offset + tail.size > len(data):
+        raise ValueError(f'{what}: {len(data)} bytes end inside its {doubles} numbers')
+    return stamp, texts, tail.unpack_from(data, 4 + reader.offset)
+
+
 def decode_imu(data: bytes) -> ImuData:
     """The fields of a serialized sensor_msgs/Imu."""
-    reader = _Reader(data, 'Imu')
-    stamp, frame = reader.header()
-    v = reader.doubles(IMU_DOUBLES)
+    (stamp, frame), _, v = _fixed_tail(data, 'Imu', 1, IMU_DOUBLES)
     return ImuData(stamp, frame, v[0:4], v[4:13], v[13:16], v[16:25], v[25:28], v[28:37])
 
 
 def decode_odometry(data: bytes) -> OdometryData:
     """The fields of a serialized nav_msgs/Odometry."""
-    reader = _Reader(data, 'Odometry')
-    stamp, frame = reader.header()
-    child = reader.string()
-    v = reader.doubles(ODOMETRY_DOUBLES)
+    (stamp, frame), (child,), v = _fixed_tail(data, 'Odometry', 2, ODOMETRY_DOUBLES)
     return OdometryData(stamp, frame, child, v[0:3], v[3:7], v[7:43], v[43:46], v[46:49],
                         v[49:85])
 
 
+#: The frame and names of the last JointState layout read, with the bytes they came from:
+#: a stream of motor commands repeats them, and comparing bytes is cheaper than reading them.
+_last_names: tuple[str, bytes, str, tuple[str, ...], int] | None = None
+
+
 def decode_joint_state(data: bytes) -> JointStateData:
     """The fields of a serialized sensor_msgs/JointState."""
+    global _last_names
     reader = _Reader(data, 'JointState')
-    stamp, frame = reader.header()
-    names = tuple(reader.string() for _ in range(reader.count()))
+    stamp = reader.take('iI', 8, 4)
+    last = _last_names
+    if last is not None and last[0] == reader.order and \
+            data[12:12 + len(last[1])] == last[1]:
+        _, _, frame, names, reader.offset = last
+    else:
+        frame = reader.string()
+        names = tuple(reader.string() for _ in range(reader.count()))
+        _last_names = (reader.order, bytes(data[12:4 + reader.offset]), frame, names,
+                       reader.offset)
     position, velocity, effort = (reader.doubles(reader.count()) for _ in range(3))
-    return JointStateData(stamp, frame, names, position, velocity, effort)
+    return JointStateData(stamp[0] * NS_PER_S + stamp[1], frame, names, position, velocity,
+                          effort)

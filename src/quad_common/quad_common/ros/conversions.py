@@ -25,7 +25,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, JointState, PointCloud2, PointField
 
 from quad_common.ros import cdr
-from quad_common.rotations import quat_from_euler_zyx, rotation_matrix
+from quad_common.rotations import quat_from_euler_zyx, rotate, rotate_inverse
 from quad_common.vehicle import ROTOR_NAMES as VEHICLE_ROTORS
 
 NS_PER_S = 1_000_000_000
@@ -52,7 +52,7 @@ def time_ns(stamp: Any) -> int:
 
 def rotate_W_to_B(q_WB: np.ndarray, v_W: np.ndarray) -> np.ndarray:
     """``R_WB^T v_W``: a world vector in body axes, for a quaternion (x, y, z, w)."""
-    return rotation_matrix(q_WB).T @ np.asarray(v_W, dtype=float)
+    return np.array(rotate_inverse(q_WB, v_W))
 
 
 def odometry_bytes(t_ns: int, p_W: np.ndarray, q_WB: np.ndarray, v_W: np.ndarray,
@@ -64,9 +64,9 @@ def odometry_bytes(t_ns: int, p_W: np.ndarray, q_WB: np.ndarray, v_W: np.ndarray
 
     ``pose_cov``/``twist_cov`` are 6x6 (x, y, z, rot x, rot y, rot z); zero when not given.
     """
-    v_B = rotate_W_to_B(np.asarray(q_WB, float), np.asarray(v_W, float))
     return cdr.odometry_cdr(t_ns, _floats(p_W, 3), _floats(q_WB, 4), _covariance36(pose_cov),
-                            v_B.tolist(), _floats(omega_B, 3), _covariance36(twist_cov),
+                            rotate_inverse(q_WB, v_W), _floats(omega_B, 3),
+                            _covariance36(twist_cov),
                             frame_id, child_frame_id)
 
 
@@ -138,7 +138,7 @@ def odometry_arrays(msg: Odometry | bytes | cdr.OdometryData) -> dict[str, np.nd
     q = np.array(data.orientation)
     v_B = np.array(data.linear)
     try:
-        v_W = rotation_matrix(q) @ v_B
+        v_W = np.array(rotate(data.orientation, data.linear))
     except ValueError:  # a malformed orientation: callers check all_finite
         v_W = np.full(3, np.nan)
     return {
