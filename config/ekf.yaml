@@ -45,6 +45,8 @@
                                             # the horizontal drift when GPS is lost
       drag_window_samples: 10               # IMU samples averaged per drag update [1] (50 Hz)
       drag_model_sigma_mps2: 0.02           # drag model error per body axis [m/s^2]
+      drag_min_height_m: 0.5                # fused only above this height [m]: on the
+                                            # ground the drag model does not hold (PX4)
       wind_rw: 0.01                         # horizontal wind random walk [m/s/sqrt(s)]: steady
                                             # wind; 0.05 (PX4's default) for gusty air
       # gates and timeouts

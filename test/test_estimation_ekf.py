@@ -189,6 +189,20 @@ def test_transition_matrix_propagates_small_errors():
     np.testing.assert_allclose(e1, a._F @ e0, atol=2e-9)  # noqa: SLF001 (the filter's F)
 
 
+def test_drag_is_fused_in_the_air_and_not_on_the_ground():
+    """On the ground the ground holds the vehicle, not drag (drag_min_height_m)."""
+    air, ground = Still(4), Still(4, p_W=(0.0, 0.0, 0.0))
+    flying, resting = started(air), started(ground)
+    air.run(flying, 2.0)
+    ground.run(resting, 2.0)
+    assert flying.stats['drag'].accepted >= 90  # 50 Hz for 2 s, a few gated
+    assert resting.stats['drag'].accepted + resting.stats['drag'].rejected == 0
+    assert 'not fused below 0.5 m' in resting.stats['drag'].last_reason
+    anywhere = started(Still(4, p_W=(0.0, 0.0, 0.0)), EkfConfig(drag_min_height_m=0.0))
+    Still(4, p_W=(0.0, 0.0, 0.0)).run(anywhere, 2.0)
+    assert anywhere.stats['drag'].accepted >= 90
+
+
 # -- filterpy usage -------------------------------------------------------------------------
 def test_error_state_stays_a_zero_1d_vector():
     """filterpy's x is the error state: 1-D (no (n, 1) broadcasting), zero between steps."""

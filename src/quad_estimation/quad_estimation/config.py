@@ -42,7 +42,7 @@ _POSITIVE = ('gravity_mps2', 'mag_noise_tesla', 'baro_sigma_m', 'gate_probabilit
              'init_accel_bias_sigma_mps2', 'init_gyro_bias_sigma_radps', 'init_wind_sigma_mps',
              'init_baro_bias_sigma_m')
 _NON_NEGATIVE = ('wind_rw', 'baro_bias_rw', 'drag_model_sigma_mps2', 'accel_clip_mps2',
-                 'clip_velocity_sigma_mps')
+                 'clip_velocity_sigma_mps', 'drag_min_height_m')
 
 
 @dataclass(frozen=True)
@@ -99,6 +99,11 @@ class EkfConfig:
     drag_model_sigma_mps2: float = 0.02
     """Error of the drag model per body axis (rotor drag, unmodelled aerodynamics) [m/s^2],
     added to the averaged accelerometer noise."""
+    drag_min_height_m: float = 0.5
+    """Drag is fused only while the estimated height is at least this above the map's
+    ground plane (z = 0) [m]: on the ground the ground holds the vehicle, not its drag, and
+    the model would read the wind as calm (PX4 fuses drag only in the air). 0: at any
+    height."""
     wind_rw: float = 0.01
     """Random walk of the horizontal wind [m/s/sqrt(s)]: a steady wind (0.1 m/s in 100 s);
     PX4's EKF2_WIND_NSD default, 0.05, suits gusty air."""

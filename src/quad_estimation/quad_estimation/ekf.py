@@ -903,6 +903,11 @@ class Ekf:
         self._drag_t = 0.0
         if span <= 0.0:
             return
+        floor = self.config.drag_min_height_m
+        if floor > 0.0 and self._p[2] < floor:
+            self.stats['drag'].last_reason = (f'not fused below {floor:g} m (on the ground '
+                                              'the drag model does not hold)')
+            return
         av = self._accel_var
         model = self.config.drag_model_sigma_mps2 ** 2
         R_noise = np.diag([av[0] / span + model, av[1] / span + model])
