@@ -59,10 +59,13 @@ def processes():
 
 @pytest.fixture(scope='session', autouse=True)
 def _clean_shared_memory():
-    """A SIGKILLed node leaves Fast DDS segments in /dev/shm (ROS_NOTES pitfall 5)."""
+    """A SIGKILLed node leaves Fast DDS files in /dev/shm (ROS_NOTES pitfall 5)."""
     yield
     fastdds = Path(sys.executable).parent / 'fastdds'
     if fastdds.exists():
         subprocess.run([str(fastdds), 'shm', 'clean'], capture_output=True, timeout=60,
                        check=False)
+    from quad_common.dds_shm import remove_stale
+
+    remove_stale()  # what shm clean leaves: ports without a lock file, port semaphores
     shutil.rmtree(os.environ['ROS_LOG_DIR'], ignore_errors=True)

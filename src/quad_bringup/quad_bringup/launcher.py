@@ -29,6 +29,7 @@ import yaml
 
 from quad_bringup.bag.metadata import METADATA_FILE
 from quad_bringup.graph import Graph, NodeSpec, ros_arguments
+from quad_common.dds_shm import remove_stale
 
 _PR_SET_PDEATHSIG = 1  # from <sys/prctl.h>
 POLL_PERIOD_S = 0.05
@@ -238,6 +239,9 @@ class Launcher:
 
     def run(self) -> LaunchResult:
         """Start the graph, supervise it until it ends, stop everything, return the result."""
+        removed = remove_stale()  # left by killed processes: they push Fast DDS onto UDP
+        if removed:
+            self._log(f'removed {removed} stale Fast DDS shared-memory files from /dev/shm')
         previous = self._install_signal_handlers()
         try:
             result = self._start() or self._supervise()
