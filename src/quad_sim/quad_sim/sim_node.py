@@ -156,7 +156,7 @@ class SimNode(Node):
         self.exit_code = 0
         self.collided = -1  # the id of the building hit first
 
-        self.pub_clock = self.create_publisher(Clock, '/clock', 10)
+        self.pub_clock = StreamPublisher(self, Clock, '/clock', 10)  # bytes, acknowledged
         # the control loop's streams: CDR bytes (quad_common.ros.cdr), in a composed process
         # straight to its nodes (quad_common.ros.intra)
         self.pub_imu = StreamPublisher(self, Imu, 'imu/data', SENSOR_QOS)

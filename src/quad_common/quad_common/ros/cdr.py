@@ -234,12 +234,14 @@ def _tail_struct(order: str, start: int, doubles: int) -> struct.Struct:
     return struct.Struct(f'{order}{_pad(start, 8)}x{doubles}d')
 
 
-def _fixed_tail(data: bytes, what: str, strings: int, doubles: int) -> tuple:
-    """The stamp, ``strings`` strings and then ``doubles`` doubles of a message laid out so
-    (Imu, Odometry): the strings read with the general reader, the doubles with one cached
-    struct."""
+def _fixed_tail(data: bytes, what: str, strings: int,
+                doubles: int) -> tuple[int, tuple[str, ...], tuple[float, ...]]:
+    """The stamp, the header's frame and ``strings`` more strings, then ``doubles`` doubles:
+    a message laid out so (Imu, Odometry). The strings are read with the general reader, the
+    doubles with one cached struct."""
     reader = _Reader(data, what)
-    stamp, *texts = reader.header(), *(reader.string() for _ in range(strings - 1))
+    stamp, frame = reader.header()
+    texts = (frame, *(reader.string() for _ in range(strings)))
     tail = _tail_struct(reader.order, reader.offset, doubles)
     if 4 + reader.offset + tail.size > len(data):
         raise ValueError(f'{what}: {len(data)} bytes end inside its {doubles} numbers')
@@ -248,13 +250,13 @@ def _fixed_tail(data: bytes, what: str, strings: int, doubles: int) -> tuple:
 
 def decode_imu(data: bytes) -> ImuData:
     """The fields of a serialized sensor_msgs/Imu."""
-    (stamp, frame), _, v = _fixed_tail(data, 'Imu', 1, IMU_DOUBLES)
+    stamp, (frame,), v = _fixed_tail(data, 'Imu', 0, IMU_DOUBLES)
     return ImuData(stamp, frame, v[0:4], v[4:13], v[13:16], v[16:25], v[25:28], v[28:37])
 
 
 def decode_odometry(data: bytes) -> OdometryData:
     """The fields of a serialized nav_msgs/Odometry."""
-    (stamp, frame), (child,), v = _fixed_tail(data, 'Odometry', 2, ODOMETRY_DOUBLES)
+    stamp, (frame, child), v = _fixed_tail(data, 'Odometry', 1, ODOMETRY_DOUBLES)
     return OdometryData(stamp, frame, child, v[0:3], v[3:7], v[7:43], v[43:46], v[46:49],
                         v[49:85])
 

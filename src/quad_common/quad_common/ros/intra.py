@@ -27,6 +27,8 @@ from collections.abc import Callable
 from typing import Any
 
 _BUS: IntraProcessBus | None = None
+#: Messages a StreamPublisher's DDS history keeps at least (for the recorder's repairs).
+WRITER_DEPTH = 1000
 
 
 class IntraProcessBus:
@@ -106,10 +108,22 @@ def stream_subscription(node: Any, msg_type: Any, topic: str,
 
 
 class StreamPublisher:
-    """A publisher of serialized messages that also feeds the process's bus, if any."""
+    """A publisher of serialized messages that also feeds the process's bus, if any.
+
+    Its DDS history keeps at least ``WRITER_DEPTH`` messages (depth is not part of QoS
+    matching: subscribers keep theirs). A reliable writer repairs what a reader missed only
+    from its history, and a graph on the bus can run ahead of a starved recorder in another
+    process; the deeper history gives the recorder more time to catch up before anything is
+    lost.
+    """
 
     def __init__(self, node: Any, msg_type: Any, topic: str, qos: Any) -> None:
-        self.publisher = node.create_publisher(msg_type, topic, qos)
+        from rclpy.qos import QoSProfile
+
+        profile = qos if isinstance(qos, QoSProfile) else QoSProfile(depth=int(qos))
+        deeper = QoSProfile(history=profile.history, depth=max(profile.depth, WRITER_DEPTH),
+                            reliability=profile.reliability, durability=profile.durability)
+        self.publisher = node.create_publisher(msg_type, topic, deeper)
         self.topic = self.publisher.topic_name
         self.bus = _BUS
 
