@@ -167,18 +167,14 @@ class MissionNode(Node):
     def _on_odom(self, data: bytes) -> None:
         try:
             t_ns = decode_stamp(data)
+            # between steps only the time: the rest is decoded one message in ten
+            msg = decode_odometry(data) if t_ns >= self.next_step_ns else None
         except ValueError as exc:
             self.get_logger().warn(f'odometry ignored: {exc}',
                                    throttle_duration_sec=WARN_PERIOD_S)
             return
-        if t_ns < self.next_step_ns:
-            self.t_ns = max(self.t_ns, t_ns)  # between steps: only the time
-            return
-        try:
-            msg = decode_odometry(data)
-        except ValueError as exc:
-            self.get_logger().warn(f'odometry ignored: {exc}',
-                                   throttle_duration_sec=WARN_PERIOD_S)
+        if msg is None:
+            self.t_ns = max(self.t_ns, t_ns)
             return
         if not has_estimate(msg):  # an estimator still initializing: nothing to act on
             self.t_ns = max(self.t_ns, t_ns)
