@@ -50,7 +50,7 @@ from sensor_msgs.msg import Imu, JointState, MagneticField, NavSatFix
 from std_srvs.srv import SetBool
 from visualization_msgs.msg import MarkerArray
 
-from quad_common.ros.cdr import clock_cdr, decode_stamp
+from quad_common.ros.cdr import clock_cdr, decode_joint_state, decode_stamp
 from quad_common.ros.conversions import (
     imu_bytes,
     motor_command_arrays,
@@ -191,8 +191,8 @@ class SimNode(Node):
     # -- inputs -------------------------------------------------------------------------------
     def _on_command(self, data: bytes) -> None:
         try:
-            stamp = decode_stamp(data)  # the header's stamp comes first
-            thrusts = motor_command_arrays(data)
+            command = decode_joint_state(data)
+            stamp, thrusts = command.stamp_ns, motor_command_arrays(command)
         except ValueError as exc:
             self.get_logger().warn(f'motor command unreadable, ignored: {exc}',
                                    throttle_duration_sec=WARN_PERIOD_S)

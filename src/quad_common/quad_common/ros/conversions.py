@@ -229,15 +229,13 @@ def motor_command_msg(t_ns: int, thrusts_n: np.ndarray) -> JointState:
     return deserialize_message(motor_command_bytes(t_ns, thrusts_n), JointState)
 
 
-def motor_command_arrays(msg: JointState | bytes) -> np.ndarray:
-    """The four thrusts [N] of a motor command (object or serialized), in rotor order;
-    ValueError naming what is wrong (malformed bytes, missing rotors, wrong lengths). Values
-    are not range-checked here."""
+def motor_command_arrays(msg: JointState | bytes | cdr.JointStateData) -> np.ndarray:
+    """The four thrusts [N] of a motor command (object, serialized or decoded), in rotor
+    order; ValueError naming what is wrong (malformed bytes, missing rotors, wrong lengths).
+    Values are not range-checked here."""
     if isinstance(msg, bytes | bytearray | memoryview):
-        data = cdr.decode_joint_state(msg)
-        names, effort = data.name, data.effort
-    else:
-        names, effort = msg.name, msg.effort
+        msg = cdr.decode_joint_state(msg)
+    names, effort = msg.name, msg.effort
     if len(effort) != len(names) and names:
         raise ValueError(f'{len(names)} names but {len(effort)} efforts')
     if names:

@@ -43,12 +43,6 @@ class IntraProcessBus:
         """Deliver what is published on ``topic`` (a resolved name) to ``callback``."""
         self.routes.setdefault(topic, []).append(callback)
 
-    def unsubscribe(self, topic: str, callback: Callable[[bytes], None]) -> None:
-        """Stop delivering ``topic`` to ``callback``."""
-        callbacks = self.routes.get(topic, [])
-        if callback in callbacks:
-            callbacks.remove(callback)
-
     def subscriber_count(self, topic: str) -> int:
         """Callbacks registered on ``topic`` (a resolved name)."""
         return len(self.routes.get(topic, ()))
