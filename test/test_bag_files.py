@@ -166,8 +166,11 @@ def test_reader_errors_name_the_problem(tmp_path):
     with pytest.raises(BagError, match='does not exist'):
         bag_info(tmp_path / 'nothing')
     (tmp_path / 'file.mcap').write_bytes(b'\x89MCAP0\r\n')  # magic, then nothing
-    info = bag_info(tmp_path / 'file.mcap')
-    assert info.truncated and info.message_count == 0
+    with pytest.raises(BagError, match=r'file\.mcap holds no complete chunk.*before its first'):
+        bag_info(tmp_path / 'file.mcap')
+    (tmp_path / 'text.mcap').write_bytes(b'not an mcap file')
+    with pytest.raises(BagError, match=r'text\.mcap is not an MCAP file'):
+        bag_info(tmp_path / 'text.mcap')
 
 
 def test_message_classes_are_found_by_name():

@@ -65,12 +65,34 @@ class TopicRecord:
     message_count: int = 0
 
 
+@dataclass
+class FileRecord:
+    """What metadata.yaml says of one file of the bag (times are log times [ns])."""
+
+    path: str
+    """Relative to the bag directory."""
+    message_count: int = 0
+    start_ns: int = 0
+    end_ns: int = 0
+
+
 def build_metadata(file_name: str, topics: list[TopicRecord], start_ns: int,
                    end_ns: int) -> dict[str, Any]:
     """The ``rosbag2_bagfile_information`` mapping of a single-file bag."""
     count = sum(t.message_count for t in topics)
-    duration = max(0, end_ns - start_ns) if count else 0
-    start = start_ns if count else 0
+    return build_split_metadata([FileRecord(file_name, count, start_ns, end_ns)], topics)
+
+
+def build_split_metadata(files: list[FileRecord], topics: list[TopicRecord]) -> dict[str, Any]:
+    """The ``rosbag2_bagfile_information`` mapping of a bag of one or more files, in order
+    (rosbag2's split bags: ``relative_file_paths`` and ``files`` list each); ``topics`` carry
+    the counts over all files."""
+    count = sum(t.message_count for t in topics)
+    with_messages = [f for f in files if f.message_count]
+    start = min((f.start_ns for f in with_messages), default=0)
+    end = max((f.end_ns for f in with_messages), default=0)
+    duration = max(0, end - start) if count else 0
+    start = start if count else 0
     return {
         'version': METADATA_VERSION,
         'storage_identifier': STORAGE_IDENTIFIER,
@@ -92,13 +114,13 @@ def build_metadata(file_name: str, topics: list[TopicRecord], start_ns: int,
         ],
         'compression_format': '',
         'compression_mode': '',
-        'relative_file_paths': [file_name],
+        'relative_file_paths': [f.path for f in files],
         'files': [{
-            'path': file_name,
-            'starting_time': {'nanoseconds_since_epoch': start},
-            'duration': {'nanoseconds': duration},
-            'message_count': count,
-        }],
+            'path': f.path,
+            'starting_time': {'nanoseconds_since_epoch': f.start_ns if f.message_count else 0},
+            'duration': {'nanoseconds': max(0, f.end_ns - f.start_ns) if f.message_count else 0},
+            'message_count': f.message_count,
+        } for f in files],
         'custom_data': None,
         'ros_distro': ROS_DISTRO,
     }
