@@ -9,14 +9,19 @@ in this test process and in a child process, and kill them with SIGKILL.
 from __future__ import annotations
 
 import io
+import os
+import signal
 import struct
+import textwrap
+import time
 
 import pytest
 import yaml
 from rclpy.serialization import serialize_message
 
 from bag_helpers import small_messages
-from quad_bringup.bag import BagError, bag_info
+from harness import process_alive, run_quad, wait_until
+from quad_bringup.bag import BagError, bag_info, read_messages
 from quad_bringup.bag.metadata import qos_profile_dict
 from quad_bringup.bag.reader import MCAP_MAGIC, ReadStatus, bag_files, read_raw
 from quad_bringup.bag.writer import BagWriter, RedeliveryFilter
@@ -264,14 +269,18 @@ def test_split_files_are_read_in_split_order_whatever_metadata_says(tmp_path):
 
 
 def test_a_restarted_recorder_drops_only_the_history_it_already_has():
-    old = [b'plan 1', b'plan 2', b'plan 3']
-    repeats = RedeliveryFilter({'/plan': old, '/state': [b'WAYPOINT']})
-    # the history comes first, oldest first; the first message not in it ends the filtering
+    recorded = [b'plan 1', b'plan 2', b'plan 3']
+    repeats = RedeliveryFilter({'/plan': recorded, '/events': [b'go', b'hold', b'go'],
+                                '/state': [b'WAYPOINT']})
+    # the publisher's history comes first, oldest first: the run that ends the earlier file
+    # is dropped, what follows it is new, even when it equals an older message
     assert [repeats.repeated('/plan', m) for m in (b'plan 2', b'plan 3', b'plan 4', b'plan 2')] \
         == [True, True, False, False]
-    assert not repeats.repeated('/state', b'LANDING')
-    assert not repeats.repeated('/state', b'WAYPOINT')  # live again, not a repeat
-    assert not repeats.repeated('/imu', b'plan 1')
+    assert [repeats.repeated('/events', m) for m in (b'hold', b'go', b'go', b'hold')] \
+        == [True, True, False, False]  # the second 'go' is past the end of what was recorded
+    assert not repeats.repeated('/state', b'LANDING')  # no history sent: live at once
+    assert not repeats.repeated('/state', b'WAYPOINT')
+    assert not repeats.repeated('/imu', b'plan 1')  # a topic without history
 
 
 def test_the_writer_filters_the_last_depth_latched_messages_of_earlier_files(tmp_path):
@@ -288,3 +297,206 @@ def test_the_writer_filters_the_last_depth_latched_messages_of_earlier_files(tmp
     imu = [serialize_message(m) for t, _, m, _ in messages if t == '/imu']
     assert not repeats.repeated('/imu', imu[-1])  # volatile topics are never filtered
     second.close()
+
+
+# -- the recorder process -------------------------------------------------------------------
+#: A publisher process: ``/<topic>`` std_msgs/String "<seq> <wall time ns>" every 10 ms.
+BEAT_PUBLISHER = textwrap.dedent('''
+    import sys, time
+    import rclpy
+    from rclpy.node import Node
+    from std_msgs.msg import String
+    rclpy.init()
+    node = Node('beat_publisher')
+    publisher = node.create_publisher(String, sys.argv[1], 100)
+    sequence = [0]
+    def beat():
+        publisher.publish(String(data=f'{sequence[0]} {time.time_ns()}'))
+        sequence[0] += 1
+    node.create_timer(0.01, beat)
+    rclpy.spin(node)
+''')
+#: The recorder's flush period [s] (its default, and the launcher's).
+FLUSH_PERIOD_S = 0.5
+
+
+def _recorder(processes, tmp_path, bag, topics, *, append=False, name='recorder'):
+    """The recorder node as the launcher starts it (launcher.recorder_command), on ``topics``."""
+    params = tmp_path / f'{name}.yaml'
+    params.write_text(yaml.safe_dump({'/recorder': {'ros__parameters': {
+        'output': str(bag), 'topics': list(topics), 'append': append}}}))
+    return processes.python('-m', 'quad_bringup.recorder_node', '--ros-args',
+                            '-r', '__node:=recorder', '--params-file', str(params))
+
+
+def _flushed(bag) -> dict[str, int]:
+    """Messages per topic that metadata.yaml says are on disk (0 before the recorder starts)."""
+    try:
+        meta = yaml.safe_load((bag / 'metadata.yaml').read_text())
+    except (FileNotFoundError, yaml.YAMLError):
+        return {}
+    return {t['topic_metadata']['name']: t['message_count']
+            for t in meta['rosbag2_bagfile_information']['topics_with_message_count']}
+
+
+class Beat:
+    """A std_msgs/String publisher in the test process: "<seq> <wall time ns>" every 5 ms while
+    the executor spins; ``sent`` holds (seq, time ns)."""
+
+    def __init__(self, ros, topic: str) -> None:
+        from std_msgs.msg import String
+
+        self.node = ros.node(f'beat_{topic.strip("/")}')
+        self.publisher = self.node.create_publisher(String, topic, 1000)
+        self.sent: list[tuple[int, int]] = []
+        self.running = True
+        self._string = String
+        self.node.create_timer(0.005, self._beat)
+
+    def _beat(self) -> None:
+        if self.running:
+            now = time.time_ns()
+            self.publisher.publish(self._string(data=f'{len(self.sent)} {now}'))
+            self.sent.append((len(self.sent), now))
+
+
+def _beats(bag, topic: str) -> list[tuple[int, int]]:
+    """(seq, publish time ns) of each recorded beat on ``topic``, in bag order."""
+    out = []
+    for _, _, msg in read_messages(bag, [topic]):
+        seq, sent = msg.data.split()
+        out.append((int(seq), int(sent)))
+    return out
+
+
+def _unbroken(beats) -> bool:
+    return [s for s, _ in beats] == list(range(beats[0][0], beats[0][0] + len(beats)))
+
+
+def test_the_recorder_outlives_a_killed_publisher_and_a_sigkill_loses_at_most_a_flush(
+        tmp_path, processes, ros):
+    bag = tmp_path / 'bag'
+    recorder = _recorder(processes, tmp_path, bag, ['/beat_a', '/beat_b'])
+    beat_b = Beat(ros, '/beat_b')
+    publisher = processes.python('-c', BEAT_PUBLISHER, '/beat_a')
+    ros.spin_until(lambda: min(_flushed(bag).get(t, 0) for t in ('/beat_a', '/beat_b')) > 50,
+                   30.0, 'both topics recorded')
+
+    # a publisher process dies: the recorder keeps recording the other topic
+    publisher.signal(signal.SIGKILL)
+    assert publisher.wait(10.0) == -signal.SIGKILL
+    killed_a_ns = time.time_ns()
+    after = _flushed(bag)['/beat_b']
+    ros.spin_until(lambda: _flushed(bag)['/beat_b'] > after + 200, 20.0,
+                   '/beat_b recorded after the other publisher died')
+    assert recorder.process.poll() is None, recorder.output
+
+    # the recorder is killed: everything up to about its last flush is in the bag
+    ros.spin_for(1.0)
+    kill_ns = time.time_ns()
+    recorder.signal(signal.SIGKILL)
+    assert recorder.wait(10.0) == -signal.SIGKILL
+    beat_b.running = False
+
+    info = bag_info(bag)
+    assert info.truncated and 'last complete chunk' in info.truncation_detail
+    a, b = _beats(bag, '/beat_a'), _beats(bag, '/beat_b')
+    assert _unbroken(a) and _unbroken(b)  # nothing lost but the tail
+    assert a[-1][1] > killed_a_ns - 1_000_000_000  # /beat_a up to its publisher's death
+    assert b[-1][1] > killed_a_ns  # /beat_b went on after it
+    lost_s = (kill_ns - b[-1][1]) / 1e9
+    print(f'SIGKILL lost the last {lost_s:.3f} s of /beat_b '
+          f'({sum(1 for _, t in beat_b.sent if b[-1][1] < t <= kill_ns)} messages); '
+          f'flush period {FLUSH_PERIOD_S} s')
+    assert lost_s < FLUSH_PERIOD_S + 1.0  # a flush period, and slack for a loaded machine
+    assert {t.name: t.message_count for t in info.topics} == {'/beat_a': len(a),
+                                                              '/beat_b': len(b)}
+    result = run_quad('bag', 'info', str(bag))
+    assert result.returncode == 0 and 'TRUNCATED' in result.stdout, result.stderr
+
+
+@pytest.mark.slow
+def test_a_restarted_recorder_continues_the_bag_without_repeating_latched_history(
+        tmp_path, processes, ros):
+    from std_msgs.msg import String
+
+    from quad_common.ros.qos import HISTORY_QOS
+
+    bag = tmp_path / 'bag'
+    events = ros.node('events').create_publisher(String, '/events', HISTORY_QOS)
+    for k in range(5):
+        events.publish(String(data=f'event {k}'))
+    beat = Beat(ros, '/beat')
+    first = _recorder(processes, tmp_path, bag, ['/beat', '/events'], name='first')
+    ros.spin_until(lambda: _flushed(bag).get('/events', 0) == 5
+                   and _flushed(bag).get('/beat', 0) > 50, 30.0, 'the first recording')
+    events.publish(String(data='event 5'))
+    ros.spin_until(lambda: _flushed(bag).get('/events', 0) == 6, 10.0, 'event 5 on disk')
+    first.signal(signal.SIGKILL)
+    assert first.wait(10.0) == -signal.SIGKILL
+    events.publish(String(data='event 6'))  # while no recorder runs: in the history only
+
+    second = _recorder(processes, tmp_path, bag, ['/beat', '/events'], append=True,
+                       name='second')
+    ros.spin_until(lambda: (bag / 'bag_1.mcap').exists() and _flushed(bag).get('/events') == 7,
+                   30.0, 'the second recording')
+    events.publish(String(data='event 7'))
+    ros.spin_until(lambda: _flushed(bag).get('/events') == 8, 10.0, 'event 7 on disk')
+    ros.spin_for(0.3)
+    beat.running = False
+    second.signal(signal.SIGINT)
+    assert second.wait(20.0) == 0, second.output
+    assert 'continuing a bag of 1 earlier file' in second.output
+
+    info = bag_info(bag)
+    assert [(f.path.name, f.truncated) for f in info.files] == [('bag_0.mcap', True),
+                                                              ('bag_1.mcap', False)]
+    assert [msg.data for _, _, msg in read_messages(bag, ['/events'])] == [
+        f'event {k}' for k in range(8)]  # each once, the one sent while down too
+    beats = _beats(bag, '/beat')
+    seqs = [s for s, _ in beats]
+    assert seqs == sorted(set(seqs))  # in order, none twice; a gap while no recorder ran
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['relative_file_paths'] == ['bag_0.mcap', 'bag_1.mcap']
+    assert meta['message_count'] == info.message_count
+
+
+#: Starts the recorder as a child whose output it reads, prints the child's pid, relays.
+RECORDER_PARENT = textwrap.dedent('''
+    import subprocess, sys
+    child = subprocess.Popen([sys.executable, '-m', 'quad_bringup.recorder_node', '--ros-args',
+                              '--params-file', sys.argv[1]],
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    print(child.pid, flush=True)
+    for line in child.stdout:
+        sys.stdout.write(line.decode(errors='replace'))
+''')
+
+
+def test_the_recorder_outlives_its_killed_parent(tmp_path, processes, ros):
+    """What a SIGKILL of ``quad fly`` does to its recorder: its output pipe loses its reader;
+    it must go on recording (and logging) until it is stopped."""
+    bag = tmp_path / 'bag'
+    params = tmp_path / 'recorder.yaml'
+    params.write_text(yaml.safe_dump({'/recorder': {'ros__parameters': {
+        'output': str(bag), 'topics': ['/beat_b', '/beat_c']}}}))
+    parent = processes.python('-c', RECORDER_PARENT, str(params))
+    pid = int(wait_until(lambda: parent.lines and parent.lines[0], 20.0, what='the pid'))
+    try:
+        Beat(ros, '/beat_b')
+        ros.spin_until(lambda: _flushed(bag).get('/beat_b', 0) > 50, 30.0, 'recording')
+        parent.signal(signal.SIGKILL)
+        assert parent.wait(10.0) == -signal.SIGKILL
+        beat_c = Beat(ros, '/beat_c')  # a new topic: the recorder logs that it subscribes
+        ros.spin_until(lambda: _flushed(bag).get('/beat_c', 0) > 100, 30.0,
+                       'the new topic recorded after the parent died')
+        assert process_alive(pid)
+        beat_c.running = False
+        os.kill(pid, signal.SIGINT)
+        ros.spin_until(lambda: not process_alive(pid), 20.0, 'the recorder to finish')
+    finally:
+        if process_alive(pid):
+            os.kill(pid, signal.SIGKILL)
+    info = bag_info(bag)
+    assert not info.truncated
+    assert _unbroken(_beats(bag, '/beat_c'))

@@ -2,8 +2,18 @@
 
 Topics are discovered from the graph every ``discovery_period_s`` (all of them with
 ``all_topics``, or the listed ones once they appear), subscribed raw with a QoS adapted to their
-publishers, and written as received. Every ``flush_period_s`` the current chunk goes to disk, so
-a SIGKILL loses at most that much; SIGINT/SIGTERM finalize the file.
+publishers, and written as received. Publishers that come and go (a node that dies, or is
+restarted) change nothing for the other topics.
+
+Durability: every ``flush_period_s`` (0.5 s) of wall time, on a steady-clock timer and after any
+message that arrives once the period has passed, the current chunk is closed, written and
+fsynced and metadata.yaml rewritten (``quad_bringup.bag.writer``), so a SIGKILL loses at most the
+messages of the last ``flush_period_s`` plus one flush; SIGINT/SIGTERM finalize the file.
+
+Restart: with ``append`` (false by default) a recorder whose ``output`` already holds a bag (one
+that died) continues it in the next split file ``<bag>_<k>.mcap`` instead of refusing, and drops
+the transient-local history its publishers send it again that the earlier files already hold
+(``RedeliveryFilter``). Without ``append`` an existing non-empty ``output`` is a start-up error.
 """
 from __future__ import annotations
 
@@ -13,6 +23,7 @@ from typing import Any
 
 import rclpy.logging
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -67,6 +78,11 @@ class RecorderNode(Node):
         compression = self.declare_parameter(
             'compression', 'none', ParameterDescriptor(
                 description='MCAP chunk compression: ' + ', '.join(COMPRESSION))).value
+        append = self.declare_parameter(
+            'append', False, ParameterDescriptor(
+                description='when output already holds a bag, continue it in the next split '
+                            'file <bag>_<k>.mcap (a restarted recorder) instead of '
+                            'refusing')).value
 
         self.topics = [self.resolve_topic_name(t) for t in self.topics if t]
         if not self.topics and not self.all_topics:
@@ -74,13 +90,26 @@ class RecorderNode(Node):
         if discovery_period_s <= 0 or flush_period_s <= 0 or self.queue_depth < 1:
             raise ValueError('recorder: discovery_period_s, flush_period_s and queue_depth '
                              'must be positive')
-        self.writer = BagWriter(self.output or default_bag_name(), compression=compression)
+        self.writer = BagWriter(self.output or default_bag_name(), compression=compression,
+                                append=bool(append))
+        self._repeats = self.writer.redelivery_filter()
+        self.repeats_dropped = 0
         self._recorded: dict[str, Any] = {}
         self._use_sim_time = self.get_parameter('use_sim_time').value
+        self._flush_period_ns = int(flush_period_s * 1e9)
+        self._next_flush_ns = time.monotonic_ns() + self._flush_period_ns
         self.create_timer(discovery_period_s, self._discover)
-        self.create_timer(flush_period_s, self.writer.flush)
+        # Wall time, whatever use_sim_time says: a stopped simulation must not stop flushing.
+        # Checked four times a period, so an idle recorder flushes within 1.25 periods.
+        self.create_timer(flush_period_s / 4, self._flush_if_due,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._discover()
-        self.get_logger().info(f'Recording to {self.writer.bag_dir}')
+        earlier = len(self.writer.earlier)
+        self.get_logger().info(
+            f'Recording to {self.writer.file_path}' + (
+                f' (continuing a bag of {earlier} earlier file{"s" * (earlier > 1)}, '
+                f'{sum(f.message_count for f in self.writer.earlier)} messages)'
+                if earlier else ''))
 
     def _wanted(self, topic: str) -> bool:
         if self.all_topics:
@@ -116,9 +145,19 @@ class RecorderNode(Node):
         """Messages written so far (run_node drains while this keeps changing)."""
         return self.writer.message_count
 
+    def _flush_if_due(self) -> None:
+        now = time.monotonic_ns()
+        if now >= self._next_flush_ns:
+            self.writer.flush()
+            self._next_flush_ns = time.monotonic_ns() + self._flush_period_ns
+
     def _on_message(self, topic: str, data: bytes) -> None:
         received = self.get_clock().now().nanoseconds if self._use_sim_time else time.time_ns()
+        if self._repeats.repeated(topic, data):
+            self.repeats_dropped += 1
+            return
         self.writer.write(topic, data, received, received)
+        self._flush_if_due()
 
     def destroy_node(self) -> None:
         """Finalize the bag, then destroy the node."""

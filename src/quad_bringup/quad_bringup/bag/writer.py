@@ -52,34 +52,48 @@ class RedeliveryFilter:
     """Recognizes the transient-local history a restarted recorder is sent again.
 
     A transient-local publisher sends a new subscriber its last ``depth`` messages, oldest
-    first, then live ones. The ones a recorder that died had already written are at the start
-    of that history, so: per topic, a message equal (byte for byte) to one of the last
-    ``depth`` messages of that topic in the earlier files is a repeat, until the first message
-    that is not; from then on nothing on that topic is.
+    first, then live ones; the recorder that died had written a prefix of what was published.
+    So the history begins with a run of the messages at the end of the earlier files, in the
+    same order, and what follows that run is new. Per topic, a message is a repeat while the
+    messages received so far are, byte for byte, a contiguous run of the topic's last
+    ``depth`` messages in the earlier files that has not yet reached their end; the first
+    message that breaks every such run ends the filtering of that topic. (Exact for a topic
+    with one publisher; with several, their histories interleave and a repeat of the second
+    may be kept: the readers of such topics, ``/faults``, drop verbatim repeats.)
     """
 
     def __init__(self, history: dict[str, list[bytes]]) -> None:
-        self._pending = {topic: set(messages) for topic, messages in history.items() if messages}
+        self._history = {topic: list(messages) for topic, messages in history.items()
+                         if messages}
+        #: Per topic still filtered: the positions in its history the next message must
+        #: equal, one per run still matching (None before the first message).
+        self._runs: dict[str, list[int] | None] = dict.fromkeys(self._history)
 
     def repeated(self, topic: str, data: bytes) -> bool:
         """Whether ``data`` on ``topic`` repeats what the earlier files hold (see the class)."""
-        seen = self._pending.get(topic)
-        if seen is None:
+        if topic not in self._runs:
             return False
-        if bytes(data) in seen:
-            return True
-        del self._pending[topic]
-        return False
+        history, runs = self._history[topic], self._runs[topic]
+        data = bytes(data)
+        candidates = range(len(history)) if runs is None else runs
+        runs = [j + 1 for j in candidates if j < len(history) and history[j] == data]
+        if not runs:
+            del self._runs[topic], self._history[topic]
+            return False
+        self._runs[topic] = runs
+        return True
 
 
 def _latched_depth(profiles: list[dict]) -> int | None:
-    """History a transient-local publisher keeps for late joiners; 0 for none, None for all."""
-    depths = [p for p in profiles if p.get('durability') == 'transient_local']
-    if not depths:
+    """History a transient-local publisher keeps for late joiners: 0 for none (volatile), None
+    for all or unknown (discovery reports a remote publisher's depth as 0, its history as
+    unknown)."""
+    latched = [p for p in profiles if p.get('durability') == 'transient_local']
+    if not latched:
         return 0
-    if any(p.get('history') == 'keep_all' for p in depths):
+    if any(p.get('history') != 'keep_last' or int(p.get('depth', 0)) < 1 for p in latched):
         return None
-    return max(int(p.get('depth', 1)) for p in depths)
+    return max(int(p['depth']) for p in latched)
 
 
 class BagWriter:
