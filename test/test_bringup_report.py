@@ -334,3 +334,163 @@ def test_summarize_flight_reuses_loaded_data(mission_bag):
     a = summarize_flight(flight, CITY).to_dict()
     b = summarize(mission_bag, CITY).to_dict()
     assert a == b
+
+
+# -- faults and failsafes -------------------------------------------------------------------
+def fault_msg(t_s, spec, source, active, kind, start_s, duration_s, target=''):
+    """/faults as the sim and the fault injector report a change: one status, WARN 'active'
+    or OK 'ended', key-values kind, start_s, duration_s ('inf' when open-ended), target."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    msg = DiagnosticArray()
+    msg.header.stamp = time_msg(ns(t_s))
+    msg.status.append(DiagnosticStatus(
+        level=DiagnosticStatus.WARN if active else DiagnosticStatus.OK, name=spec,
+        hardware_id=source, message='active' if active else 'ended',
+        values=[KeyValue(key='kind', value=kind), KeyValue(key='start_s', value=f'{start_s:g}'),
+                KeyValue(key='duration_s', value=duration_s), KeyValue(key='target',
+                                                                        value=target)]))
+    return msg
+
+
+FAILSAFE = 'failsafe: position estimate lost (eph 5.2 m > 5.0 m): holding'
+#: (log time [s], topic, message) of the faults of ``faulty_mission``: a GPS loss 3 s to 5 s,
+#: a planner crash whose start the recorder missed, a motor degraded from 6 s to the end;
+#: the GPS loss's start reported twice (a resent history).
+FAULT_EXTRA = [
+    (3.0, '/faults', fault_msg(3.0, 'gps-loss@3:2', 'sim', True, 'gps-loss', 3, '2')),
+    (3.0, '/faults', fault_msg(3.0, 'gps-loss@3:2', 'sim', True, 'gps-loss', 3, '2')),
+    (3.5, '/mission/events', String(data='replanning')),
+    (3.5, '/mission/events', String(data=FAILSAFE)),
+    (4.5, '/faults', fault_msg(4.5, 'node-crash@4:0.5:planner', 'fault_injector', False,
+                               'node-crash', 4, '0.5', 'planner')),
+    (5.0, '/faults', fault_msg(5.0, 'gps-loss@3:2', 'sim', False, 'gps-loss', 3, '2')),
+    (6.0, '/faults', fault_msg(6.0, 'motor-degraded@6:2', 'sim', True, 'motor-degraded', 6,
+                               'inf', '2')),
+    (8.0, '/mission/events', String(data='failsafe: landing')),
+]
+
+
+def faulty_mission(path, **kwargs):
+    return mission(path, extra=[(topic, T0_NS + ns(t) + 7, msg)
+                                for t, topic, msg in FAULT_EXTRA], **kwargs)
+
+
+def test_faults_and_failsafes_are_summarized_from_their_topics(tmp_path):
+    s = summarize(faulty_mission(tmp_path / 'bag'), world=CITY)
+    assert s.faults == [
+        {'spec': 'gps-loss@3:2', 'kind': 'gps-loss', 'source': 'sim', 'target': '',
+         'start_s': 3.0, 'end_s': 5.0, 'duration_s': 2.0},
+        {'spec': 'node-crash@4:0.5:planner', 'kind': 'node-crash', 'source': 'fault_injector',
+         'target': 'planner', 'start_s': 4.0, 'end_s': 4.5, 'duration_s': 0.5},
+        {'spec': 'motor-degraded@6:2', 'kind': 'motor-degraded', 'source': 'sim',
+         'target': '2', 'start_s': 6.0, 'end_s': None, 'duration_s': None}]
+    assert s.failsafes == [{'t_s': pytest.approx(3.5, abs=1e-9), 'text': FAILSAFE},
+                           {'t_s': pytest.approx(8.0, abs=1e-9), 'text': 'failsafe: landing'}]
+    document = json.loads(json.dumps(s.to_dict()))
+    assert [f['end_s'] for f in document['faults']] == [5.0, 4.5, None]
+    assert document['failsafes'][0]['text'] == FAILSAFE
+
+
+def test_an_old_bag_without_fault_topics_has_none(mission_bag):
+    s = summarize(mission_bag, world=CITY)
+    assert s.faults == [] and s.failsafes == [] and not s.bag_truncated
+    assert s.to_dict()['faults'] == []
+
+
+def test_the_report_shades_faults_and_lists_them_with_the_failsafes(tmp_path):
+    from quad_bringup import report
+
+    bag = faulty_mission(tmp_path / 'run', odom_offset=(0.3, -0.4, 0.0))
+    paths = write_report(bag, world=CITY)
+    assert {'altitude.png', 'target_distance.png', 'ekf_error.png'} <= {p.name for p in paths}
+    text = (bag / 'report' / 'summary.md').read_text()
+    assert '| faults injected | 3 |' in text and '| failsafe actions | 2 |' in text
+    faults = text.split('## Faults')[1].split('##')[0]
+    assert '| `gps-loss@3:2` | gps-loss | sim | - | 3.000 s | 5.000 s | 2.000 s |' in faults
+    assert ('| `motor-degraded@6:2` | motor-degraded | sim | 2 | 6.000 s | not ended (active at '
+            'the end of the bag) | open-ended |') in faults
+    assert f'- 3.500 s: {FAILSAFE}' in text.split('## Failsafe actions')[1]
+    # on a time plot: one hatched band per fault over its interval (the open one to the
+    # plot's end), one red line per failsafe
+    flight = load_flight(bag)
+    fig, ax = report.plt.subplots()
+    ax.set_xlim(0.0, 10.0)
+    report._shade_faults(ax, flight)
+    bands = [p for p in ax.patches if p.get_hatch() == '//']  # Rectangles (matplotlib 3.9)
+    spans = sorted((round(p.get_x(), 9), round(p.get_x() + p.get_width(), 9)) for p in bands)
+    assert spans == [(3.0, 5.0), (4.0, 4.5), (6.0, 10.0)]
+    assert sorted(round(line.get_xdata()[0], 9) for line in ax.lines) == [3.5, 8.0]
+    assert ax.get_xlim() == (0.0, 10.0)
+    report.plt.close(fig)
+
+
+# -- bags cut short or split ----------------------------------------------------------------
+def rewrite(src, dst, chunk_size=16384, split=None, cut=None):
+    """Copy bag ``src`` into ``dst`` in chunks of ``chunk_size`` bytes; with ``split`` (a
+    fraction of the messages) the rest goes to a second file written by an appending writer,
+    as a restarted recorder writes it; with ``cut`` (a fraction of its size) the first file is
+    then cut there, as a SIGKILL mid-chunk leaves it."""
+    from quad_bringup.bag.reader import bag_info, read_raw
+    from quad_bringup.bag.writer import BagWriter
+
+    topics = {t.name: t for t in bag_info(src).topics}
+    messages = list(read_raw(src))
+    first = round(len(messages) * split) if split is not None else len(messages)
+
+    def write(writer, part):
+        for m in part:
+            topic = topics[m.topic]
+            writer.add_topic(m.topic, topic.type, topic.offered_qos_profiles)
+            writer.write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
+        writer.close()
+
+    write(BagWriter(dst, chunk_size=chunk_size), messages[:first])
+    if cut is not None:
+        file = dst / f'{dst.name}_0.mcap'
+        file.write_bytes(file.read_bytes()[:round(file.stat().st_size * cut)])
+    if split is not None:
+        write(BagWriter(dst, chunk_size=chunk_size, append=True), messages[first:])
+    return dst
+
+
+def _without_bag(summary):
+    return {k: v for k, v in summary.to_dict().items() if k != 'bag'}
+
+
+def test_a_split_bag_summarizes_as_the_whole(tmp_path):
+    whole = faulty_mission(tmp_path / 'whole', odom_offset=(0.3, -0.4, 0.0))
+    split = rewrite(whole, tmp_path / 'split', split=0.5)
+    assert sorted(p.name for p in split.glob('*.mcap')) == ['split_0.mcap', 'split_1.mcap']
+    assert _without_bag(summarize(split, CITY)) == _without_bag(summarize(whole, CITY))
+
+
+def test_a_truncated_flight_bag_gets_a_report_of_what_it_holds(tmp_path):
+    from harness import run_quad
+    from quad_bringup.bag.reader import bag_info
+
+    whole = faulty_mission(tmp_path / 'whole', odom_offset=(0.3, -0.4, 0.0))
+    cut = rewrite(whole, tmp_path / 'cut', cut=0.6)
+    (cut / 'metadata.yaml').unlink()  # a recorder killed before it wrote it, at worst
+    info = bag_info(cut)
+    assert info.truncated and 0 < info.message_count < bag_info(whole).message_count
+    s = summarize(cut, CITY)
+    assert s.bag_truncated and any('cut short' in n and 'cut_0.mcap' in n for n in s.notes)
+    assert 3.0 < s.sim_time_s < 10.0  # what the complete chunks hold
+    assert s.landed_state != 'MANUAL'  # the landing is in the lost part
+
+    result = run_quad('report', str(cut), '--json')
+    assert result.returncode == 0, result.stderr
+    document = json.loads(result.stdout)
+    assert document['summary']['bag_truncated'] is True
+    assert {p.split('/')[-1] for p in document['files']} >= {'altitude.png', 'summary.md'}
+    text = (cut / 'report' / 'summary.md').read_text()
+    assert 'bag status: TRUNCATED' in text and '| bag complete | no: cut short' in text
+
+    # a restarted recorder's second file after the cut one: the report covers both
+    both = rewrite(whole, tmp_path / 'restarted', split=0.5, cut=0.5)
+    s = summarize(both, CITY)
+    assert s.bag_truncated and s.landed_state == 'MANUAL'
+    assert s.final_position_m == pytest.approx([100.0, 0.0, 10.0])
+    assert 'motor-degraded@6:2' in [f['spec'] for f in s.faults]  # in the second file
+    assert any(p.name == 'summary.md' for p in write_report(both, world=CITY))

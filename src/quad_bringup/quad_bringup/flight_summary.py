@@ -51,6 +51,21 @@ Definitions (positions [m; map ENU], the ground at z = 0):
   truth at the same stamp (the truth interpolated linearly between its samples, exact where
   the stamps coincide), over the ``/odom`` samples inside the ground truth's time span; None
   without ``/odom``.
+- ``faults``: one entry per injected fault (``/faults``, diagnostic_msgs/DiagnosticArray: one
+  status per fault that started or ended, ``name`` the fault spec as typed, ``hardware_id`` the
+  injecting node, ``message`` 'active' or 'ended' (else the level: WARN active, OK ended),
+  key-values ``kind``, ``start_s``,
+  ``duration_s`` ('inf' for open-ended), ``target``), in order of start: ``spec``, ``kind``,
+  ``source``, ``target``, ``start_s`` (the stamp of its 'active' report, the simulated time it
+  began; the planned ``start_s`` when that report was not recorded), ``end_s`` (the stamp of
+  its 'ended' report; None when the bag holds none: still active at the end, or cut short),
+  ``duration_s`` (planned; None for open-ended). An 'ended' report closes the earliest open
+  fault of the same spec and source; a report repeated verbatim counts once.
+- ``failsafes``: every ``/mission/events`` message (std_msgs/String) whose text starts with
+  ``failsafe: ``, ``{'t_s', 'text'}``, its time the log time mapped through ``/clock`` (the
+  messages have no stamp).
+- ``bag_truncated``: the bag was cut short (a recorder killed; see quad_bringup.bag.reader):
+  the summary covers what it holds, and ``notes`` says where it ends.
 
 Bad input: a missing path or a file that is not a bag raises
 ``quad_bringup.bag.reader.BagError``; a bag without ``/ground_truth/odom`` a ValueError naming
@@ -67,7 +82,7 @@ from typing import Any
 
 import numpy as np
 
-from quad_bringup.bag.reader import read_messages
+from quad_bringup.bag.reader import ReadStatus, read_messages
 from quad_common.world import World, box_signed_distance
 from quad_planning.pruning import path_length
 
@@ -82,8 +97,14 @@ SETPOINT = '/setpoint'
 GOAL = '/goal_pose'
 MARKERS = '/world/markers'
 LOCKSTEP_PLANNER = '/lockstep/planner'
+FAULTS = '/faults'
+EVENTS = '/mission/events'
 TOPICS = (TRUTH, ODOM, CLOCK, PLAN, STATS, DETECTED, STATE, SETPOINT, GOAL, MARKERS,
-          LOCKSTEP_PLANNER)
+          LOCKSTEP_PLANNER, FAULTS, EVENTS)
+#: A /mission/events text that reports a failsafe action starts with this.
+FAILSAFE_PREFIX = 'failsafe: '
+#: /faults status messages: a fault began, a fault ended.
+FAULT_ACTIVE, FAULT_ENDED = 'active', 'ended'
 
 #: Airborne means a ground-truth altitude above this [m] (the city's ground is z = 0; three
 #: times the mission's 0.1 m disarm altitude, so a vehicle resting on the ground is not).
@@ -172,6 +193,16 @@ class FlightData:
     """Simulated times of that map [s], non-decreasing."""
     lockstep_planner: bool = False
     """The bag has ``/lockstep/planner`` reports: the planner ran in lockstep."""
+    fault_reports: list[dict[str, Any]] = field(default_factory=list)
+    """Every ``/faults`` status, in bag order, repeats removed: ``t_s`` (its stamp),
+    ``spec``, ``source``, ``active`` (bool), ``kind``, ``start_s``, ``duration_s`` (inf when
+    open-ended), ``target``, ``recorded_s``."""
+    mission_events: list[tuple[float, str]] = field(default_factory=list)
+    """(simulated time recorded, text) of every ``/mission/events`` message."""
+    bag_truncated: bool = False
+    """The bag was cut short (reader's ReadStatus)."""
+    bag_notes: list[str] = field(default_factory=list)
+    """What the reader found wrong with the bag's files."""
 
     def sim_time_at(self, log_ns: np.ndarray | int) -> np.ndarray:
         """Simulated time [s] at bag log times [ns] (see the module docstring)."""
@@ -189,6 +220,26 @@ def _parse_value(text: str) -> Any:
         except ValueError:
             pass
     return text
+
+
+def _float(text: str, default: float = math.nan) -> float:
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        return default
+
+
+def _fault_report(msg: Any, status: Any) -> dict[str, Any]:
+    """One /faults status as a dict (see FlightData.fault_reports); its time added later."""
+    values = {kv.key: kv.value for kv in status.values}
+    text = str(status.message).strip().lower()
+    level = status.level[0] if isinstance(status.level, bytes) else int(status.level)
+    return {'t_s': _time_s(msg.header.stamp), 'spec': str(status.name),
+            'source': str(status.hardware_id),
+            'active': text == FAULT_ACTIVE or (text != FAULT_ENDED and level != 0),
+            'kind': str(values.get('kind', '')), 'start_s': _float(values.get('start_s', '')),
+            'duration_s': _float(values.get('duration_s', ''), math.inf),
+            'target': str(values.get('target', ''))}
 
 
 def _time_s(stamp: Any) -> float:
@@ -252,8 +303,11 @@ def load_flight(bag_dir: str | os.PathLike[str]) -> FlightData:
     goals: list[tuple[float, int, np.ndarray]] = []
     marker_world: World | None = None
     lockstep_planner = False
+    faults: list[tuple[int, dict[str, Any]]] = []
+    events: list[tuple[int, str]] = []
     nan3 = np.full(3, np.nan)
-    for topic, log_ns, msg in read_messages(bag_dir, TOPICS):
+    read_status = ReadStatus()
+    for topic, log_ns, msg in read_messages(bag_dir, TOPICS, read_status):
         if topic == CLOCK:
             time_pairs.append((log_ns, _time_s(msg.clock)))
         elif topic in (TRUTH, ODOM):
@@ -295,6 +349,10 @@ def load_flight(bag_dir: str | os.PathLike[str]) -> FlightData:
             marker_world = _marker_world(msg) or marker_world
         elif topic == LOCKSTEP_PLANNER:
             lockstep_planner = True
+        elif topic == FAULTS:
+            faults += [(log_ns, _fault_report(msg, s)) for s in msg.status]
+        elif topic == EVENTS:
+            events.append((log_ns, str(msg.data)))
     if not truth:
         raise ValueError(f'{bag_dir}: the bag has no {TRUTH} messages; a flight summary needs '
                          'the ground truth')
@@ -313,7 +371,8 @@ def load_flight(bag_dir: str | os.PathLike[str]) -> FlightData:
         detection_t_s=(np.concatenate([np.full(len(c[1]), c[0]) for c in clouds])
                        if clouds else np.zeros(0)),
         states=[], goals=[], marker_world=marker_world, clock_log_ns=clock_log_ns,
-        clock_sim_s=clock_sim_s, lockstep_planner=lockstep_planner)
+        clock_sim_s=clock_sim_s, lockstep_planner=lockstep_planner,
+        bag_truncated=read_status.truncated, bag_notes=list(read_status.notes))
     flight.truth_t_s, flight.truth_p_W, flight.truth_v_W, _ = _odometry_arrays(truth)
     flight.odom_t_s, flight.odom_p_W, _, flight.odom_p_var = _odometry_arrays(odom)
     order = np.argsort(flight.setpoint_t_s, kind='stable')
@@ -326,6 +385,13 @@ def load_flight(bag_dir: str | os.PathLike[str]) -> FlightData:
     flight.stats = [{**values, 'recorded_s': float(at(log))} for log, values in stats]
     flight.states = [(float(at(log)), state) for log, state in states]
     flight.goals = [GoalRecord(stamp, float(at(log)), point, log) for stamp, log, point in goals]
+    seen: set[tuple[Any, ...]] = set()
+    for log, report in faults:
+        key = (report['t_s'], report['spec'], report['source'], report['active'])
+        if key not in seen:  # a repeat (a restarted recorder, a resent history) once
+            seen.add(key)
+            flight.fault_reports.append({**report, 'recorded_s': float(at(log))})
+    flight.mission_events = [(float(at(log)), text) for log, text in events]
     return flight
 
 
@@ -412,6 +478,36 @@ def state_intervals(flight: FlightData) -> list[tuple[float, float, str]]:
         until = flight.states[k + 1][0] if k + 1 < len(flight.states) else end
         out.append((t, until, state))
     return out
+
+
+def fault_intervals(flight: FlightData) -> list[dict[str, Any]]:
+    """The faults of the flight (``faults`` in the module docstring), in order of start."""
+    faults: list[dict[str, Any]] = []
+    for report in flight.fault_reports:
+        key = (report['spec'], report['source'])
+        open_ = [f for f in faults if (f['spec'], f['source']) == key and f['end_s'] is None]
+        if report['active']:
+            faults.append({'spec': report['spec'], 'kind': report['kind'],
+                           'source': report['source'], 'target': report['target'],
+                           'start_s': report['t_s'], 'end_s': None,
+                           'duration_s': (report['duration_s']
+                                          if math.isfinite(report['duration_s']) else None)})
+        elif open_:
+            open_[0]['end_s'] = max(report['t_s'], open_[0]['start_s'])
+        else:  # its start was not recorded: the planned start stands in
+            start = report['start_s'] if math.isfinite(report['start_s']) else report['t_s']
+            faults.append({'spec': report['spec'], 'kind': report['kind'],
+                           'source': report['source'], 'target': report['target'],
+                           'start_s': min(start, report['t_s']), 'end_s': report['t_s'],
+                           'duration_s': (report['duration_s']
+                                          if math.isfinite(report['duration_s']) else None)})
+    return sorted(faults, key=lambda f: f['start_s'])
+
+
+def failsafe_events(flight: FlightData) -> list[dict[str, Any]]:
+    """The failsafe actions of the mission (``failsafes`` in the module docstring)."""
+    return [{'t_s': t, 'text': text} for t, text in flight.mission_events
+            if text.startswith(FAILSAFE_PREFIX)]
 
 
 def interpolate_truth(flight: FlightData, t_s: np.ndarray) -> np.ndarray:
@@ -539,6 +635,13 @@ class FlightSummary:
     """Hidden buildings with a detected voxel within DETECTION_TOLERANCE_M; None without a
     world or hidden ids."""
     detected_voxels: int = 0
+    faults: list[dict[str, Any]] = field(default_factory=list)
+    """Injected faults (:func:`fault_intervals`): spec, kind, source, target, start_s, end_s
+    (None: no end recorded), duration_s (planned; None: open-ended)."""
+    failsafes: list[dict[str, Any]] = field(default_factory=list)
+    """Failsafe actions of the mission (:func:`failsafe_events`): t_s, text."""
+    bag_truncated: bool = False
+    """The bag was cut short; ``notes`` says where."""
     notes: list[str] = field(default_factory=list)
     """What could not be measured, and why."""
 
@@ -578,6 +681,11 @@ def summarize_flight(flight: FlightData, world: World | None = None,
                      ) -> FlightSummary:
     """:func:`summarize` of data already loaded."""
     notes: list[str] = []
+    if flight.bag_truncated:
+        notes.append('the bag is cut short (its recorder was killed): the summary covers what '
+                     'it holds; ' + '; '.join(flight.bag_notes))
+    elif flight.bag_notes:
+        notes.append('bag: ' + '; '.join(flight.bag_notes))
     t, p = flight.truth_t_s, flight.truth_p_W
     world = world if world is not None else flight.marker_world
     hidden = sorted({int(i) for i in hidden_ids})
@@ -686,4 +794,6 @@ def summarize_flight(flight: FlightData, world: World | None = None,
         time_ms=[_number(s.get('time_ms')) for s in stats],
         hover_time_s=hover_time(flight, waits), plan_waits=waits,
         ekf_position_rmse_m=rmse, ekf_position_max_error_m=max_error, hidden_ids=hidden,
-        hidden_detected=hidden_detected, detected_voxels=len(flight.detections_W), notes=notes)
+        hidden_detected=hidden_detected, detected_voxels=len(flight.detections_W),
+        faults=fault_intervals(flight), failsafes=failsafe_events(flight),
+        bag_truncated=flight.bag_truncated, notes=notes)

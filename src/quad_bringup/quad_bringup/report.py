@@ -13,11 +13,17 @@ computes its :class:`~quad_bringup.flight_summary.FlightSummary` and writes into
   (the thesis' Fig. VIII.10), replans marked;
 - ``ekf_error.png``: the EKF position error per axis with its 3-sigma band (only with
   ``/odom``);
+
+  on these three time plots the injected faults (``/faults``) are hatched bands from their
+  start to their end (to the end of the data when no end was recorded) and the failsafe
+  actions (``/mission/events``) red vertical lines;
 - ``planner_stats.png``: time, expansions and allocations of every planner event;
 
 (a plot whose topic the bag lacks is not written, and summary.md says so)
-- ``summary.md``: the metrics as a table and how to read each plot; ``summary.json``: the
-  metrics as JSON (``FlightSummary.to_dict``).
+- ``summary.md``: the metrics as a table, the faults and failsafe actions, and how to read each
+  plot; ``summary.json``: the metrics as JSON (``FlightSummary.to_dict``).
+
+A bag cut short (its recorder killed) is reported on as far as it goes; summary.md says so.
 
 A ``fly.json`` in the bag's directory (or the one above it), as ``quad fly`` writes it (a JSON
 object with any of ``world``, ``hidden_ids``, ``goal``, ``start``, ``planner``, ``mode``, at
@@ -43,6 +49,8 @@ from quad_bringup.flight_summary import (
     FlightSummary,
     current_targets,
     ekf_errors,
+    failsafe_events,
+    fault_intervals,
     interpolate_truth,
     load_flight,
     state_intervals,
@@ -66,13 +74,17 @@ PLOT_GUIDE = {
               'bold blue line the last plan, black the path flown; a gap between black and '
               'red is the clearance kept from a building found in flight.',
     ALTITUDE: 'ground-truth altitude against simulated time, with the setpoint (and the EKF '
-              'estimate when recorded); the shaded bands are the mission states.',
+              'estimate when recorded); the shaded bands are the mission states, hatched '
+              'bands the injected faults, red lines the failsafe actions.',
     TARGET: 'distance from the vehicle to its current target against simulated time (the '
             'thesis\' Fig. VIII.10): blue to the waypoint being flown to (it falls to the '
             'dead-band and jumps at each new waypoint; flat while hovering), orange to the '
-            'setpoint itself (the tracking error); vertical lines are the repairs/replans.',
+            'setpoint itself (the tracking error); dotted vertical lines are the '
+            'repairs/replans, hatched bands the injected faults, red lines the failsafe '
+            'actions.',
     EKF: 'EKF position error (estimate minus truth) per axis against simulated time; the grey '
-         'band is +-3 sigma from the filter\'s own covariance: a consistent filter stays inside.',
+         'band is +-3 sigma from the filter\'s own covariance: a consistent filter stays '
+         'inside; hatched bands are the injected faults, red lines the failsafe actions.',
     STATS: 'one bar per planner event (plan, repair, replan, in order): its search time, node '
            'expansions and allocations (log scale); a cross marks an event whose status was '
            'not ok.',
@@ -82,6 +94,10 @@ STATE_COLORS = {'MANUAL': '0.97', 'ARMING': '#fde9b0', 'PLANNING': '#fbd3a6',
                 'DISARMING': '0.88'}
 _HIDDEN_COLOR, _DETECTED_COLOR, _FLOWN_COLOR = 'tab:red', 'tab:purple', 'black'
 _PLAN_COLOR = 'tab:blue'
+_FAILSAFE_COLOR = 'tab:red'
+#: Colours of successive faults' bands (hatched, so they show over the mission states; red is
+#: the failsafes').
+_FAULT_COLORS = ('tab:purple', 'tab:brown', 'tab:olive', 'tab:cyan', 'tab:pink', 'tab:gray')
 _VIEW_MARGIN_M = 25.0  # around the flown region in the top view (at least) [m]
 
 
@@ -224,6 +240,23 @@ def _shade_states(ax: Any, flight: FlightData) -> None:
     ax.set_xlim(t0, t1)
 
 
+def _shade_faults(ax: Any, flight: FlightData, label: bool = True) -> None:
+    """Each fault as a hatched band from its start to its end (the end of the data when
+    none was recorded); each failsafe action as a red vertical line."""
+    t0, t1 = ax.get_xlim()
+    for k, fault in enumerate(fault_intervals(flight)):
+        color = _FAULT_COLORS[k % len(_FAULT_COLORS)]
+        end = fault['end_s'] if fault['end_s'] is not None else max(t1, fault['start_s'])
+        ax.axvspan(fault['start_s'], end, facecolor='none', edgecolor=color, hatch='//',
+                   alpha=0.6, lw=0.8, zorder=1,
+                   label=f'fault {fault["spec"]}' if label else None)
+    failsafes = failsafe_events(flight)
+    for k, event in enumerate(failsafes):
+        ax.axvline(event['t_s'], color=_FAILSAFE_COLOR, lw=1.2, alpha=0.85, zorder=2,
+                   label=f'failsafe ({len(failsafes)})' if label and k == 0 else None)
+    ax.set_xlim(t0, t1)
+
+
 def plot_altitude(flight: FlightData, path: Path) -> Path:
     """Altitude against time with the mission states (see PLOT_GUIDE)."""
     fig, ax = plt.subplots(figsize=(11, 4.2))
@@ -239,6 +272,7 @@ def plot_altitude(flight: FlightData, path: Path) -> Path:
     top = float(np.nanmax(np.concatenate([flight.truth_p_W[:, 2], [1.0]])))
     ax.set_ylim(min(0.0, float(flight.truth_p_W[:, 2].min())), 1.15 * top + 0.3)  # room for
     _shade_states(ax, flight)                                                    # the names
+    _shade_faults(ax, flight)
     ax.set_xlabel('simulated time [s]')
     ax.set_ylabel('altitude [m]')
     ax.grid(alpha=0.3)
@@ -274,6 +308,7 @@ def plot_target_distance(flight: FlightData, path: Path) -> Path:
             label='to the setpoint')
     _mark_replans(ax, flight)
     ax.set_xlim(*_time_span(flight))
+    _shade_faults(ax, flight)
     ax.set_ylim(bottom=0)
     ax.set_xlabel('simulated time [s]')
     ax.set_ylabel('distance [m]')
@@ -291,6 +326,9 @@ def plot_ekf_error(flight: FlightData, summary: FlightSummary, path: Path) -> Pa
         ax.fill_between(t, -3 * sigma[:, k], 3 * sigma[:, k], color='0.8', lw=0,
                         label='+-3 sigma')
         ax.plot(t, error[:, k], color='tab:blue', lw=0.9, label='estimate - truth')
+        if len(t):
+            ax.set_xlim(float(t[0]), float(t[-1]))
+        _shade_faults(ax, flight, label=k == 0)
         ax.set_ylabel(f'{axis} error [m]')
         ax.grid(alpha=0.3)
     axes[0].legend(loc='upper right', fontsize=8)
@@ -382,7 +420,29 @@ def metric_rows(summary: FlightSummary) -> list[tuple[str, str]]:
         ('EKF position max error', _fmt(s.ekf_position_max_error_m, 'm')),
         ('hidden buildings detected', hidden),
         ('detected voxels', _fmt(s.detected_voxels)),
+        ('faults injected', _fmt(len(s.faults))),
+        ('failsafe actions', _fmt(len(s.failsafes))),
+        ('bag complete', 'no: cut short (see the notes)' if s.bag_truncated else 'yes'),
     ]
+
+
+def fault_lines(summary: FlightSummary) -> list[str]:
+    """The Faults and Failsafes sections of summary.md (none without either)."""
+    lines = []
+    if summary.faults:
+        lines += ['', '## Faults', '', '| fault | kind | from | target | start | end | planned '
+                  'duration |', '|---|---|---|---|---|---|---|']
+        for f in summary.faults:
+            end = (_fmt(f['end_s'], 's') if f['end_s'] is not None
+                   else 'not ended (active at the end of the bag)')
+            planned = _fmt(f['duration_s'], 's') if f['duration_s'] is not None else 'open-ended'
+            lines.append(f'| `{f["spec"]}` | {f["kind"] or "?"} | {f["source"] or "?"} | '
+                         f'{f["target"] or "-"} | {_fmt(f["start_s"], "s")} | {end} | '
+                         f'{planned} |')
+    if summary.failsafes:
+        lines += ['', '## Failsafe actions', '']
+        lines += [f'- {_fmt(e["t_s"], "s")}: {e["text"]}' for e in summary.failsafes]
+    return lines
 
 
 def summary_markdown(summary: FlightSummary, plots_written: Sequence[str],
@@ -396,7 +456,9 @@ def summary_markdown(summary: FlightSummary, plots_written: Sequence[str],
     lines += ['', 'Times are simulated time; percentiles are numpy\'s default (linear '
               'interpolation). Hover time: airborne time between each plan request (the goal, '
               'each repair/replan) and the recording of the plan that answered it '
-              '(quad_bringup.flight_summary).', '', '## Plots', '']
+              '(quad_bringup.flight_summary).']
+    lines += fault_lines(summary)
+    lines += ['', '## Plots', '']
     lines += [f'- `{name}`: {PLOT_GUIDE[name]}' for name in plots_written]
     if notes:
         lines += ['', '## Notes', '']
@@ -448,6 +510,9 @@ def write_report(bag_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str
 
     first = flight.stats[0] if flight.stats else {}
     context = {'bag': f'`{flight.bag_dir}`'}
+    if flight.bag_truncated:
+        context['bag status'] = ('TRUNCATED (its recorder was killed): this report covers what '
+                                 'it holds')
     if fly_file is not None:
         context['run options'] = f'`{fly_file}`'
     if true_world is None:
