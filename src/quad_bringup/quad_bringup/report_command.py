@@ -15,8 +15,11 @@ def register(sub: Any) -> None:
                     'top_view.png (known, hidden and discovered buildings, every plan, the '
                     'flown path), altitude.png, target_distance.png (the thesis\' Fig. VIII.10), '
                     'ekf_error.png (with the 3-sigma band), planner_stats.png (per event), '
-                    'summary.md and summary.json. The true city, hidden ids and goal come from '
-                    'the fly.json next to the bag when there is one.')
+                    'summary.md and summary.json; injected faults (/faults) and failsafe '
+                    'actions (/mission/events) are marked on the time plots and listed. The '
+                    'true city, hidden ids and goal come from the fly.json next to the bag '
+                    'when there is one. A bag cut short (its recorder killed) or split over '
+                    'several files (a restarted recorder) is reported on as far as it goes.')
     parser.add_argument('bag', metavar='DIR', help='the bag directory')
     parser.add_argument('--out', metavar='DIR', help='write here instead of DIR/report/')
     parser.add_argument('--json', action='store_true',
