@@ -15,6 +15,7 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>quad_sim</exec_depend>
   <exec_depend>quad_estimation</exec_depend>
   <exec_depend>quad_control</exec_depend>

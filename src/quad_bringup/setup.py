@@ -40,6 +40,7 @@ setup(
             'quad_traffic = quad_bringup.traffic_node:main',
             'quad_topic_monitor = quad_bringup.monitor_node:main',
             'quad_composed = quad_bringup.composed:main',
+            'quad_fault_injector = quad_bringup.fault_injector_node:main',
         ],
     },
 )

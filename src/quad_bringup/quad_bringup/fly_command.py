@@ -51,6 +51,10 @@ GRAPH_TOPICS = ('/clock', '/imu/data', '/motor_commands')
 #: How long the check listens for them [s]: Fast DDS finds a running graph within 0.2-1.8 s
 #: (measured), up to its 3 s announcement period; a busy domain ends the wait at once.
 DOMAIN_CHECK_S = 3.5
+#: Nodes a ``node-crash`` fault may kill, and those the launcher restarts when they die (the
+#: README's failsafe table says what each crash does to the flight).
+CRASHABLE_NODES = ('sim', 'scan', 'ekf', 'planner', 'controller', 'mission', 'recorder')
+RESTARTABLE_NODES = ('scan', 'planner', 'controller')
 #: Files ``quad fly`` writes next to the bag.
 FLY_JSON, GRAPH_YAML, LAUNCH_LOG = 'fly.json', 'graph.yaml', 'launch.log'
 
@@ -75,6 +79,8 @@ class FlyConfig:
     composed: bool = False
     realtime: bool = False
     timeout_s: float = 1800.0
+    faults: list[str] = field(default_factory=list)
+    """Faults to inject, ``KIND@T[:DURATION]`` each (quad_sim.faults)."""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly form (fly.json)."""
@@ -134,7 +140,28 @@ def check_config(config: FlyConfig) -> Any:
     missing = sorted(set(config.hidden_ids) - {int(i) for i in world.ids})
     if missing:
         raise usage_error(f'--hide-ids: no building with id {missing[0]} in {config.world}')
+    check_faults(config)
     return world
+
+
+def check_faults(config: FlyConfig) -> list[Any]:
+    """The parsed ``--fault`` specs; UsageError (exit 2) naming a bad one."""
+    from quad_sim.faults import FaultSpecError, parse_faults
+
+    try:
+        faults = parse_faults(config.faults)
+    except FaultSpecError as exc:
+        raise usage_error(f'--fault: {exc}') from exc
+    for fault in faults:
+        if fault.kind != 'node-crash':
+            continue
+        if config.composed:
+            raise usage_error(f'--fault {fault.spec}: a node crash needs one process per node '
+                              '(leave out --composed)')
+        if fault.target not in CRASHABLE_NODES:
+            raise usage_error(f'--fault {fault.spec}: no node {fault.target!r} in the flight; '
+                              f'choose one of {", ".join(CRASHABLE_NODES)}')
+    return faults
 
 
 def busy_topics(wait_s: float = DOMAIN_CHECK_S) -> list[str]:
@@ -173,18 +200,23 @@ def build_graph(config: FlyConfig, world: Any) -> dict[str, Any]:
     sim: dict[str, Any] = {'world_file': world_file, 'start_position_m': list(config.start),
                            'seed': int(config.seed), 'lockstep': lockstep,
                            'stop_on_collision': True}
+    faults = list(config.faults)
+    crashes = [f for f in faults if f.startswith('node-crash:')]
+    if faults:
+        sim['faults'] = faults
     if lockstep:  # time starts once every node listens to what it needs (and the recorder)
-        sim['lockstep_participants'] = ['scan']
+        sim['lockstep_participants'] = ['scan', *(['fault_injector'] if crashes else [])]
         sim['clock_period_s'] = CLOCK_PERIOD_S
         sim['start_when_subscribed'] = [f'{topic}:{count}'
                                         for topic, count in START_SUBSCRIBERS.items()]
-    return {
+    graph = {
         'description': f'quad fly: {config.planner} in {config.mode} on {config.world}, '
                        f'{len(config.hidden_ids)} buildings hidden',
         'nodes': [
             {'name': 'scan', 'package': 'quad_sim', 'module': 'scan_node',
              'parameters': [{'world_file': world_file, 'lockstep_report': lockstep,
-                             **({'lockstep_wait_for': ['planner']} if lockstep else {})}]},
+                             **({'lockstep_wait_for': ['planner']} if lockstep else {}),
+                             **({'faults': faults} if faults else {})}]},
             {'name': 'ekf', 'package': 'quad_estimation', 'module': 'ekf_node',
              'parameters': [vehicle, ekf, {'world_file': world_file}]},
             {'name': 'planner', 'package': 'quad_planning', 'module': 'planner_node',
@@ -198,10 +230,17 @@ def build_graph(config: FlyConfig, world: Any) -> dict[str, Any]:
              'parameters': [control, {'goal': list(config.goal), 'exit_on_complete': True,
                                       'lockstep': lockstep,
                                       'goal_bounds': [lo[0], hi[0], lo[1], hi[1]]}]},
+            *([{'name': 'fault_injector', 'package': 'quad_bringup',
+                'module': 'fault_injector_node',
+                'parameters': [{'faults': crashes, 'lockstep': lockstep}]}] if crashes else []),
             # last: it starts the clock, once the others are up (start_when_subscribed)
             {'name': 'sim', 'package': 'quad_sim', 'module': 'sim_node',
              'parameters': [vehicle, sensors, sim]},
         ]}
+    for node in graph['nodes']:
+        if node['name'] in RESTARTABLE_NODES:
+            node['restart'] = True
+    return graph
 
 
 class _LaunchLog:
@@ -335,6 +374,8 @@ def config_from_args(args: argparse.Namespace) -> FlyConfig:
             raise usage_error(f'--{key} is needed with --world (the default mission\'s points '
                               'are on the default city)')
     settings.update(composed=bool(args.composed), realtime=bool(args.realtime))
+    if args.fault:
+        settings['faults'] = list(args.fault)
     return FlyConfig(**settings)
 
 
@@ -366,6 +407,11 @@ def register(sub: Any) -> None:
                         help='the clock at wall speed (no lockstep): planning latency is felt')
     parser.add_argument('--timeout', type=float, metavar='S',
                         help='stop after this much wall time [s] (the mission fails)')
+    parser.add_argument('--fault', action='append', metavar='KIND@T[:DURATION]',
+                        help='inject a fault at simulated time T [s] for DURATION [s] '
+                             '(repeatable): gps-loss, gps-glitch, imu-spike, mag-disturbance, '
+                             'lidar-blackout, wind-gust, node-crash:NAME, motor-degraded:I; '
+                             'see the README\'s failsafe table')
     parser.add_argument('--json', action='store_true', help='print one JSON document')
     parser.set_defaults(handler=cmd_fly)
 

@@ -13,6 +13,7 @@ A graph file is YAML::
           - {rate_hz: 200.0}
         remappings: {demo/imu: imu/data}   # optional, from: to
         required: true              # optional (default true): the launch fails if it exits
+        restart: false              # optional (default false): restarted when it crashes
         ros_args: []                # optional extra ROS arguments
 
 Every problem is reported as a GraphError naming the file, the node and the field.
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,7 +30,14 @@ from typing import Any
 import yaml
 
 _NODE_KEYS = {'name', 'package', 'module', 'namespace', 'parameters', 'remappings', 'required',
-              'ros_args'}
+              'restart', 'ros_args'}
+
+
+#: A ROS node name or namespace token (rcl's rule: ASCII letters, digits and underscores, not
+#: starting with a digit).
+_ROS_NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
+#: A Python package or module: dotted identifiers.
+_DOTTED = re.compile(r'[^\W\d]\w*(\.[^\W\d]\w*)*')
 
 
 class GraphError(ValueError):
@@ -48,6 +57,8 @@ class NodeSpec:
     remappings: tuple[tuple[str, str], ...] = ()
     required: bool = True
     ros_args: tuple[str, ...] = ()
+    restart: bool = False
+    """Restart the node when it dies (a crash: killed, or a non-zero exit code)."""
 
     @property
     def module_path(self) -> str:
@@ -88,11 +99,18 @@ def _node(path: Path, index: int, raw: Any, check_installed: bool) -> NodeSpec:
         if not isinstance(raw.get(key), str) or not raw[key].strip():
             raise _fail(path, where, f"'{key}' is required and must be a non-empty string")
     name, package, module = raw['name'].strip(), raw['package'].strip(), raw['module'].strip()
-    if not name.replace('_', 'a').isalnum() or name[0].isdigit():
+    if not _ROS_NAME.fullmatch(name):
         raise _fail(path, where, f'invalid node name {name!r} (letters, digits, underscores)')
+    for key, value in (('package', package), ('module', module)):
+        if not _DOTTED.fullmatch(value):
+            raise _fail(path, where, f'invalid {key} {value!r} (a Python name, dotted)')
     namespace = raw.get('namespace', '') or ''
     if not isinstance(namespace, str):
         raise _fail(path, where, "'namespace' must be a string")
+    if namespace.strip('/') and not all(_ROS_NAME.fullmatch(token)
+                                        for token in namespace.strip('/').split('/')):
+        raise _fail(path, where, f'invalid namespace {namespace!r} (names of letters, digits '
+                                 'and underscores between slashes)')
     files: list[Path] = []
     inline: dict[str, Any] = {}
     params = raw.get('parameters', []) or []
@@ -100,8 +118,13 @@ def _node(path: Path, index: int, raw: Any, check_installed: bool) -> NodeSpec:
         raise _fail(path, where, "'parameters' must be a list of files and mappings")
     for entry in params:
         if isinstance(entry, str):
-            file = (path.parent / entry).resolve() if not os.path.isabs(entry) else Path(entry)
-            if not file.is_file():
+            try:
+                file = (path.parent / entry).resolve() if not os.path.isabs(entry) \
+                    else Path(entry)
+                found = file.is_file()
+            except (OSError, ValueError) as exc:  # a name too long, a NUL in it
+                raise _fail(path, where, f'parameter file {entry[:80]!r}: {exc}') from None
+            if not found:
                 raise _fail(path, where, f'parameter file not found: {entry} ({file})')
             files.append(file)
         elif isinstance(entry, dict):
@@ -115,17 +138,29 @@ def _node(path: Path, index: int, raw: Any, check_installed: bool) -> NodeSpec:
     required = raw.get('required', True)
     if not isinstance(required, bool):
         raise _fail(path, where, "'required' must be true or false")
+    restart = raw.get('restart', False)
+    if not isinstance(restart, bool):
+        raise _fail(path, where, "'restart' must be true or false")
     ros_args = raw.get('ros_args', []) or []
     if not isinstance(ros_args, list) or not all(isinstance(a, str) for a in ros_args):
         raise _fail(path, where, "'ros_args' must be a list of strings")
     spec = NodeSpec(name, package, module, namespace, tuple(files), inline,
-                    tuple(remaps.items()), required, tuple(ros_args))
+                    tuple(remaps.items()), required, tuple(ros_args), restart)
     if check_installed:
-        if importlib.util.find_spec(package) is None:
+        if _find_module(package) is None:
             raise _fail(path, where, f"package '{package}' is not installed")
-        if importlib.util.find_spec(spec.module_path) is None:
+        if _find_module(spec.module_path) is None:
             raise _fail(path, where, f"package '{package}' has no module '{module}'")
     return spec
+
+
+def _find_module(name: str) -> object:
+    """importlib's spec of a module, or None when it or a parent package is missing (or a
+    parent is a module, not a package)."""
+    try:
+        return importlib.util.find_spec(name)
+    except (ImportError, ValueError):
+        return None
 
 
 def load_graph(path: str | os.PathLike[str], check_installed: bool = True) -> Graph:
@@ -137,6 +172,10 @@ def load_graph(path: str | os.PathLike[str], check_installed: bool = True) -> Gr
         data = yaml.safe_load(path.read_text(encoding='utf-8'))
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
         raise GraphError(f'graph {path}: not valid YAML: {exc}') from exc
+    except (ValueError, RecursionError) as exc:  # a bad date or a 5000-digit integer; nesting
+        # deeper than Python's stack
+        raise GraphError(f'graph {path}: not a YAML document this reader takes: '
+                         f'{type(exc).__name__}: {str(exc)[:200]}') from None
     if not isinstance(data, dict) or not isinstance(data.get('nodes'), list) or not data['nodes']:
         raise GraphError(f"graph {path}: expected a mapping with a non-empty 'nodes' list")
     nodes = tuple(_node(path, i, raw, check_installed) for i, raw in enumerate(data['nodes']))

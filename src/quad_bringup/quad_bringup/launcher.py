@@ -7,8 +7,11 @@
 - Children are in their own session (a terminal's Ctrl-C reaches the launcher only, which stops
   them in order) and get SIGTERM from the kernel if the launcher itself dies (PR_SET_PDEATHSIG),
   so no child outlives it.
-- A required node that exits ends the launch: the others are stopped and the result names it
-  (exit code 1, or 0 if that node finished cleanly with code 0).
+- A node marked ``restart`` in the graph that crashes (killed by a signal, or a non-zero exit
+  code) is started again with the same command, up to ``MAX_RESTARTS`` times; so is the recorder,
+  which then appends the next split file to its bag (``append``). Otherwise a required node that
+  exits ends the launch: the others are stopped and the result names it (exit code 1, or 0 if
+  that node finished cleanly with code 0).
 """
 from __future__ import annotations
 
@@ -35,6 +38,9 @@ _PR_SET_PDEATHSIG = 1  # from <sys/prctl.h>
 POLL_PERIOD_S = 0.05
 RECORDER_READY_TIMEOUT_S = 20.0
 KILL_WAIT_S = 3.0
+#: Restarts of one node before its crash ends the launch (PX4's and systemd's restart limits
+#: serve the same purpose: a node that cannot stay up is a failure, not a flicker).
+MAX_RESTARTS = 3
 
 
 def _die_with_parent() -> None:
@@ -54,6 +60,8 @@ class Child:
     required: bool
     process: subprocess.Popen
     reader: threading.Thread
+    restart: bool = False
+    restarts: int = 0
 
     @property
     def pid(self) -> int:
@@ -125,14 +133,15 @@ class Launcher:
                     pass
         stream.close()
 
-    def _spawn(self, name: str, command: list[str], required: bool) -> Child:
+    def _spawn(self, name: str, command: list[str], required: bool,
+               restart: bool = False) -> Child:
         process = subprocess.Popen(
             command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
             text=True, bufsize=1, env=child_environment(), start_new_session=True,
             preexec_fn=_die_with_parent, errors='replace')
         reader = threading.Thread(target=self._pump, args=(name, process.stdout), daemon=True)
         reader.start()
-        child = Child(name, command, required, process, reader)
+        child = Child(name, command, required, process, reader, restart)
         self._log(f'started {name} (pid {process.pid})')
         return child
 
@@ -140,11 +149,13 @@ class Launcher:
         """``python -m package.module --ros-args ...`` for one node."""
         return [sys.executable, '-m', spec.module_path, *ros_arguments(spec, self._scratch)]
 
-    def recorder_command(self) -> list[str]:
-        """The recorder, recording every topic into ``record_dir``."""
-        params = self._scratch / 'recorder.yaml'
+    def recorder_command(self, append: bool = False) -> list[str]:
+        """The recorder, recording every topic into ``record_dir`` (``append``: into the next
+        split file of the bag a dead recorder left there)."""
+        params = self._scratch / ('recorder_append.yaml' if append else 'recorder.yaml')
         params.write_text(yaml.safe_dump({'/recorder': {'ros__parameters': {
-            'output': str(self.record_dir), 'all_topics': True}}}), encoding='utf-8')
+            'output': str(self.record_dir), 'all_topics': True, 'append': append}}}),
+            encoding='utf-8')
         return [sys.executable, '-m', 'quad_bringup.recorder_node', '--ros-args',
                 '-r', '__node:=recorder', '--params-file', str(params)]
 
@@ -172,7 +183,8 @@ class Launcher:
 
     def _start(self) -> LaunchResult | None:
         if self.record_dir is not None:
-            self._recorder = self._spawn('recorder', self.recorder_command(), required=True)
+            self._recorder = self._spawn('recorder', self.recorder_command(), required=True,
+                                         restart=True)
             failure = self._wait_for_recorder()
             if failure is not None:
                 return failure
@@ -181,20 +193,39 @@ class Launcher:
         else:
             for spec in self.graph.nodes:
                 self.children.append(self._spawn(spec.name, self.node_command(spec),
-                                                 spec.required))
+                                                 spec.required, spec.restart))
         return None
+
+    def _restarted(self, child: Child, code: int) -> bool:
+        """Start a crashed restartable node again (True), unless it has used its restarts."""
+        if not child.restart or code == 0 or child.restarts >= MAX_RESTARTS \
+                or self._stop_requested.is_set():
+            return False
+        how = f'killed by signal {-code}' if code < 0 else f'exited with code {code}'
+        self._log(f'{child.name} {how}: restarting it ({child.restarts + 1} of {MAX_RESTARTS})')
+        child.reader.join(timeout=2.0)
+        command = self.recorder_command(append=True) if child is self._recorder \
+            else child.command
+        new = self._spawn(child.name, command, child.required, restart=True)
+        new.restarts = child.restarts + 1
+        if child is self._recorder:
+            self._recorder = new
+        else:
+            self.children[self.children.index(child)] = new
+        return True
 
     def _supervise(self) -> LaunchResult:
         deadline = None if self.duration_s is None else time.monotonic() + self.duration_s
-        watched = self.children + ([self._recorder] if self._recorder else [])
         exited: set[str] = set()
         while not self._stop_requested.is_set():
             if deadline is not None and time.monotonic() >= deadline:
                 self._log(f'duration of {self.duration_s:g} s reached')
                 return LaunchResult(0, reason='duration reached')
-            for child in watched:
+            for child in self.children + ([self._recorder] if self._recorder else []):
                 code = child.process.poll()
                 if code is None or child.name in exited:
+                    continue
+                if self._restarted(child, code):
                     continue
                 exited.add(child.name)
                 if child.required and code == 0:

@@ -77,6 +77,32 @@ as vertical velocity feed-forward until the floor, then 0. The yaw is held at th
 armed throughout (the vehicle flies sideways as readily as forwards; turning it is left to a
 later heading mode). The acceleration feed-forward is zero.
 
+Failsafes (PX4's position-accuracy failsafe and geofence, after its commander). ``step``
+takes the estimator's horizontal position sigma ``eph_m`` (from the odometry's covariance:
+with GPS about 0.1 m; it grows once fixes stop coming or are rejected). They watch it from
+the first step at which it is within ``eph_degraded_m`` (an estimator's start, its prior's
+sigma, is no loss):
+
+=======================  =========================================  ==========================
+condition (in TAKEOFF,   response                                    ends
+WAYPOINT)
+=======================  =========================================  ==========================
+eph > ``eph_degraded_m``  the path speed is capped at                eph back below
+(estimator degraded)      ``degraded_speed_mps``                     ``eph_degraded_m``
+eph > ``eph_lost_m``      hold: hover where the estimate is, on the  eph below ``eph_degraded_m``
+(position lost: GPS      inertial estimate; after                    (resumes: WAYPOINT joins
+gone or rejected)        ``position_lost_timeout_s`` land there     the path again)
+                         (abort)
+``on_planner_lost``      hold as for a plan with no poses: land      a valid plan (a restarted
+(planner dead)           after ``plan_timeout_s`` without a plan     planner's)
+estimate outside the     land at the nearest point inside (abort)    -
+geofence
+=======================  =========================================  ==========================
+
+The geofence (``Geofence``: map bounds and a ceiling) also clamps every setpoint to lie
+``margin_m`` inside it (the velocity feed-forward's outward part dropped there), so a path or
+a hold never leads out. Each failsafe action's event text starts with ``failsafe:``.
+
 Waypoint follower (WAYPOINT). The path is the polyline W[0..n-1], the target index i the
 waypoint flown to. Dead-band: at an intermediate waypoint (i < n-1), once ``|p - W[i]| <= r``
 with ``r = deadband_m + deadband_per_speed_s * |v|`` (3D), (i, |v|) is appended to
@@ -188,6 +214,16 @@ class MissionConfig:
     corner_speed_fraction_at_90deg: float = 0.5
     """Speed through a 90-degree corner as a fraction of the cruise speed [1] (straight: 1,
     hairpin: 0, piecewise linear in the turn angle)."""
+    eph_degraded_m: float = 0.3
+    """Horizontal position sigma above which the estimator counts as degraded [m] (about 2 s
+    of GPS loss in flight with the default EKF; with GPS it is about 0.1 m)."""
+    degraded_speed_mps: float = 2.0
+    """Path speed cap while degraded [m/s]."""
+    eph_lost_m: float = 0.6
+    """Horizontal position sigma above which the position counts as lost [m] (about 4 s of GPS
+    loss in flight): hold, then land."""
+    position_lost_timeout_s: float = 10.0
+    """Longest hold on the inertial estimate before landing where it holds [s]."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -200,7 +236,8 @@ class MissionConfig:
                      'arrival_radius_m', 'land_speed_max_mps', 'descent_speed_mps',
                      'disarm_altitude_m', 'landing_floor_m', 'touchdown_speed_mps',
                      'touchdown_stall_m', 'touchdown_time_s', 'arm_timeout_s',
-                     'plan_timeout_s'):
+                     'plan_timeout_s', 'eph_degraded_m', 'degraded_speed_mps', 'eph_lost_m',
+                     'position_lost_timeout_s'):
             if getattr(self, name) <= 0.0:
                 raise ValueError(f'mission: {name} must be > 0, got {getattr(self, name)!r}')
         for name in ('deadband_m', 'deadband_per_speed_s', 'safety_distance_m',
@@ -217,6 +254,9 @@ class MissionConfig:
             raise ValueError(f'mission: planner_margin_m ({self.planner_margin_m!r}) must exceed '
                              f'safety_distance_m ({self.safety_distance_m!r}): no speed would '
                              'be safe')
+        if self.eph_lost_m <= self.eph_degraded_m:
+            raise ValueError(f'mission: eph_lost_m ({self.eph_lost_m!r}) must exceed '
+                             f'eph_degraded_m ({self.eph_degraded_m!r})')
         if self.landing_floor_m <= self.touchdown_stall_m:
             raise ValueError(f'mission: landing_floor_m ({self.landing_floor_m!r}) must exceed '
                              f'touchdown_stall_m ({self.touchdown_stall_m!r}): the landing '
@@ -248,6 +288,40 @@ class MissionConfig:
 
 
 @dataclass(frozen=True)
+class Geofence:
+    """Where the vehicle may be [m; map ENU]: east and north bounds (the map's) and a ceiling;
+    setpoints stay ``margin_m`` inside."""
+
+    east_m: tuple[float, float] = (-math.inf, math.inf)
+    north_m: tuple[float, float] = (-math.inf, math.inf)
+    ceiling_m: float = math.inf
+    margin_m: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name in ('east_m', 'north_m'):
+            lo, hi = (float(v) for v in getattr(self, name))
+            if math.isnan(lo) or math.isnan(hi) or not hi - lo > 2 * self.margin_m:
+                raise ValueError(f'geofence: {name} must be (min, max) with max - min > 2 * '
+                                 f'margin ({2 * self.margin_m:g} m), got {getattr(self, name)}')
+            object.__setattr__(self, name, (lo, hi))
+        if math.isnan(self.ceiling_m) or not self.margin_m >= 0 or math.isinf(self.margin_m):
+            raise ValueError(f'geofence: ceiling_m must be a number and margin_m finite and >= '
+                             f'0, got {self.ceiling_m!r} and {self.margin_m!r}')
+
+    def contains(self, p: np.ndarray) -> bool:
+        """Whether ``p`` is inside (on the boundary counts as inside)."""
+        return (self.east_m[0] <= p[0] <= self.east_m[1]
+                and self.north_m[0] <= p[1] <= self.north_m[1] and p[2] <= self.ceiling_m)
+
+    def clamp(self, p: np.ndarray) -> np.ndarray:
+        """``p`` moved ``margin_m`` inside the fence where it is not (a copy)."""
+        m = self.margin_m
+        return np.array([min(max(p[0], self.east_m[0] + m), self.east_m[1] - m),
+                         min(max(p[1], self.north_m[0] + m), self.north_m[1] - m),
+                         min(p[2], self.ceiling_m - m)])
+
+
+@dataclass(frozen=True)
 class MissionOutput:
     """What one ``Mission.step`` asks of the node."""
 
@@ -270,8 +344,14 @@ class MissionOutput:
 class Mission:
     """The state machine and waypoint follower; see the module docstring."""
 
-    def __init__(self, config: MissionConfig | None = None) -> None:
+    def __init__(self, config: MissionConfig | None = None,
+                 fence: Geofence | None = None) -> None:
         self.config = config or MissionConfig()
+        self.fence = fence or Geofence()
+        self._degraded = False       # eph above eph_degraded_m: slow
+        self._eph_settled = False    # eph has been within eph_degraded_m since the start
+        self._lost_t: float | None = None  # since when the position is lost (holding) [s]
+        self._lost_p: np.ndarray | None = None  # where it holds then
         self._state = MissionState.MANUAL
         self._t_state = 0.0          # when the current state was entered [s]
         self._goal = np.zeros(3)
@@ -343,6 +423,8 @@ class Mission:
                              f'{self._state.value}')
         self._goal = goal.copy()
         self._aborted = False
+        self._degraded = self._eph_settled = False
+        self._lost_t = self._lost_p = None
         self._end_hold()
         self._set_path(np.zeros((0, 3)))
         return self._goto(MissionState.ARMING, t_s, f'goal {_fmt(goal)}')
@@ -407,6 +489,7 @@ class Mission:
             return f'abort: nothing to abort in {state.value}'
         self._aborted = True
         self._end_hold()
+        self._lost_t = self._lost_p = None
         if state in (MissionState.ARMING, MissionState.PLANNING):
             return self._goto(MissionState.DISARMING, t_s, 'aborted on the ground')
         self._landing_xy = None  # where the next step finds it, also when it was holding
@@ -415,9 +498,11 @@ class Mission:
 
     # -- the step -------------------------------------------------------------------------------
     def step(self, t_s: float, p_W: np.ndarray, v_W: np.ndarray,
-             yaw_rad: float) -> MissionOutput:
+             yaw_rad: float, eph_m: float | None = None) -> MissionOutput:
         """One period with the state estimate at ``t_s``: position [m] and velocity [m/s] in
-        map ENU, yaw [rad]. ValueError for non-finite or wrongly sized input (nothing changes).
+        map ENU, yaw [rad], and the estimate's horizontal position sigma ``eph_m`` [m] (None:
+        unknown, no position failsafe). ValueError for non-finite or wrongly sized input
+        (nothing changes).
         """
         t_s = _time(t_s)
         p = np.array(p_W, dtype=float)
@@ -432,6 +517,9 @@ class Mission:
         goal_request: np.ndarray | None = None
         success: bool | None = None
         c, S = self.config, MissionState
+        state = self._state
+        if state in (S.TAKEOFF, S.WAYPOINT) and self._armed:
+            events += self._failsafes(t_s, p, eph_m)
         state, age = self._state, t_s - self._t_state
         height = p[2] - self._home[2]
 
@@ -453,6 +541,8 @@ class Mission:
                 self._aborted = True
                 events.append(self._goto(S.DISARMING, t_s,
                                          f'no valid plan within {c.plan_timeout_s:g} s'))
+        elif self._lost_t is not None and state in (S.TAKEOFF, S.WAYPOINT):
+            pass  # holding on the inertial estimate (_failsafes decides when it ends)
         elif self._holding and state in (S.TAKEOFF, S.WAYPOINT):
             if self._hold_p is None:  # where it was when the plan went away
                 self._hold_p = p.copy()
@@ -504,7 +594,67 @@ class Mission:
         return MissionOutput(self._state, self._setpoint(t_s), arm_request, goal_request,
                              '; '.join(e for e in events if e), success)
 
+    def on_planner_lost(self, t_s: float) -> str:
+        """The planner is gone (its node died): in flight hold as for a plan with no poses,
+        landing after ``plan_timeout_s`` unless a plan comes; returns the event ('' when
+        nothing changes)."""
+        t_s = _time(t_s)
+        if self._state not in (MissionState.TAKEOFF, MissionState.WAYPOINT) or self._holding:
+            return ''
+        self._holding = True
+        self._hold_p = None
+        self._hold_t = t_s
+        self._set_path(np.zeros((0, 3)))
+        return (f'failsafe: planner lost: holding for up to {self.config.plan_timeout_s:g} s '
+                'for a new plan, then landing')
+
     # -- internals ------------------------------------------------------------------------------
+    def _failsafes(self, t_s: float, p: np.ndarray, eph: float | None) -> list[str]:
+        """Geofence and position-accuracy failsafes of a step in TAKEOFF or WAYPOINT; see the
+        module docstring. Returns the events."""
+        c, S = self.config, MissionState
+        if not self.fence.contains(p):
+            self._aborted = True
+            self._lost_t = self._lost_p = None
+            self._end_hold()
+            self._begin_landing(self.fence.clamp(p)[:2], t_s)
+            return ['failsafe: ' + self._goto(S.LANDING, t_s, f'geofence breached at {_fmt(p)}, '
+                                              'landing inside it', force=True)]
+        if eph is None or not math.isfinite(eph):
+            return []
+        if not self._eph_settled:  # the estimator's start (its prior): not a loss
+            self._eph_settled = eph <= c.eph_degraded_m
+            return []
+        out = []
+        degraded = eph > c.eph_degraded_m
+        if degraded != self._degraded:
+            self._degraded = degraded
+            out.append(f'failsafe: estimator degraded (eph {eph:.2f} m > {c.eph_degraded_m:g} '
+                       f'm): speed limited to {c.degraded_speed_mps:g} m/s' if degraded else
+                       f'failsafe: estimator recovered (eph {eph:.2f} m): full speed')
+        if self._lost_t is None:
+            if eph > c.eph_lost_m:
+                self._lost_t, self._lost_p = t_s, p.copy()
+                out.append(f'failsafe: position estimate lost (eph {eph:.2f} m > '
+                           f'{c.eph_lost_m:g} m): holding on the inertial estimate for up to '
+                           f'{c.position_lost_timeout_s:g} s, then landing')
+        elif not degraded:
+            self._lost_t = self._lost_p = None
+            out.append(f'failsafe: position estimate back (eph {eph:.2f} m): resuming')
+            if self._state is S.WAYPOINT and len(self._W) >= 2:
+                self._join()
+        elif t_s - self._lost_t >= c.position_lost_timeout_s - _TIME_EPS_S:
+            assert self._lost_p is not None
+            xy = self._lost_p[:2]
+            self._aborted = True
+            self._lost_t = self._lost_p = None
+            self._end_hold()
+            self._begin_landing(xy, t_s)
+            out.append('failsafe: ' + self._goto(
+                S.LANDING, t_s, f'position estimate not back within '
+                f'{c.position_lost_timeout_s:g} s, landing where it holds', force=True))
+        return out
+
     def _goto(self, state: MissionState, t_s: float, why: str, force: bool = False) -> str:
         old = self._state
         if state is old and not force:
@@ -595,7 +745,21 @@ class Mission:
             self._i += 1
 
     def _setpoint(self, t_s: float) -> Setpoint | None:
+        """The setpoint of the state (``_target``), clamped inside the geofence."""
+        sp = self._target(t_s)
+        if sp is None:
+            return None
+        inside = self.fence.clamp(sp.p_W)
+        moved = np.abs(inside - sp.p_W) > 0.0
+        if not moved.any():
+            return sp
+        v = np.where(moved, 0.0, sp.v_W)
+        return Setpoint(inside, v, np.where(moved, 0.0, sp.a_W), yaw_rad=sp.yaw_rad)
+
+    def _target(self, t_s: float) -> Setpoint | None:
         S = MissionState
+        if self._state in (S.TAKEOFF, S.WAYPOINT) and self._lost_p is not None:
+            return Setpoint(self._lost_p.copy(), yaw_rad=self._yaw)
         if self._state in (S.TAKEOFF, S.WAYPOINT) and self._hold_p is not None:
             return Setpoint(self._hold_p.copy(), yaw_rad=self._yaw)
         if self._state is S.TAKEOFF:
@@ -619,8 +783,9 @@ class Mission:
         if i == len(W) - 1 and s >= length:
             return Setpoint(W[i].copy(), yaw_rad=self._yaw)
         c = self.config
-        speed = min(c.max_safe_speed_mps,
-                    math.sqrt(self._limits[i] ** 2 + 2.0 * c.max_accel_mps2 * (length - s)))
+        cap = min(c.max_safe_speed_mps, c.degraded_speed_mps) if self._degraded \
+            else c.max_safe_speed_mps
+        speed = min(cap, math.sqrt(self._limits[i] ** 2 + 2.0 * c.max_accel_mps2 * (length - s)))
         return Setpoint(W[i - 1] + s * u, speed * u, yaw_rad=self._yaw)
 
 

@@ -25,9 +25,16 @@ received on ``mission/goal``. With ``exit_on_complete`` the node exits when the 
 ended: 0 after a landing at the goal, 3 (mission failed) otherwise. Bad input (NaN in the
 odometry, a malformed plan, a goal outside ``goal_bounds``) is logged and changes nothing:
 the vehicle holds.
+
+Failsafes (``quad_control.mission``): each step passes the odometry's horizontal position
+sigma (the larger of its east and north variances' roots) as ``eph_m``; the geofence is
+``goal_bounds`` (the map) with ``ceiling_m``. Every event of the mission (transitions, holds,
+failsafe actions, whose text starts with ``failsafe:``) also goes out on ``mission/events``
+(std_msgs/String, the whole history for late joiners), so the bag shows what it did and why.
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -55,10 +62,10 @@ from quad_common.ros.conversions import (
 from quad_common.ros.intra import stream_subscription
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
-from quad_common.ros.qos import LATCHED_QOS, SENSOR_QOS
+from quad_common.ros.qos import HISTORY_QOS, LATCHED_QOS, SENSOR_QOS
 from quad_common.rotations import euler_zyx_from_quat
 from quad_control.conversions import setpoint_msg
-from quad_control.mission import Mission, MissionConfig, MissionState
+from quad_control.mission import Geofence, Mission, MissionConfig, MissionState
 
 WARN_PERIOD_S = 1.0
 NS_PER_S = 1_000_000_000
@@ -92,10 +99,15 @@ class MissionNode(Node):
             raise ValueError(f'setpoint_period_s must be >= 0, got {period_s}')
         self.period_ns = round(period_s * NS_PER_S)
         self.next_step_ns = -1  # the first odometry at or after this steps the mission
-        self.mission = Mission(declare_dataclass(self, 'mission', MissionConfig))
+        ceiling = float(self.declare_parameter('ceiling_m', 120.0, ParameterDescriptor(
+            description='geofence ceiling [m; map z] (120 m: the usual legal limit for small '
+                        'drones)')).value)
         self.bounds = list(bounds or [])
         if self.bounds and len(self.bounds) != 4:
             raise ValueError(f'goal_bounds: expected 4 numbers, got {self.bounds}')
+        fence = Geofence((self.bounds[0], self.bounds[1]), (self.bounds[2], self.bounds[3]),
+                         ceiling) if self.bounds else Geofence(ceiling_m=ceiling)
+        self.mission = Mission(declare_dataclass(self, 'mission', MissionConfig), fence)
         self.goal = None
         if goal:
             self.goal = self._checked_goal(np.asarray(goal, dtype=float))
@@ -112,6 +124,7 @@ class MissionNode(Node):
                                                   SENSOR_QOS)
         self.pub_goal = self.create_publisher(PoseStamped, 'goal_pose', LATCHED_QOS)
         self.pub_state = self.create_publisher(String, 'mission/state', LATCHED_QOS)
+        self.pub_events = self.create_publisher(String, 'mission/events', HISTORY_QOS)
         self.arm_client = self.create_client(SetBool, 'arm')
         # the plan first: a plan and an odometry ready together are taken in this order
         stream_subscription(self, Path, 'plan', self._on_plan_bytes, LATCHED_QOS)
@@ -206,8 +219,10 @@ class MissionNode(Node):
     def _step(self, t_ns: int, state: dict) -> None:
         t_s = t_ns / NS_PER_S
         yaw = euler_zyx_from_quat(state['q_WB'])[2]
+        cov = state['pose_cov']
+        eph = math.sqrt(max(cov[0, 0], cov[1, 1], 0.0))
         try:
-            out = self.mission.step(t_s, state['p_W'], state['v_W'], yaw)
+            out = self.mission.step(t_s, state['p_W'], state['v_W'], yaw, eph)
         except ValueError as exc:
             self.get_logger().warn(f'mission step failed: {exc}',
                                    throttle_duration_sec=WARN_PERIOD_S)
@@ -264,7 +279,12 @@ class MissionNode(Node):
 
     def _log(self, event: str) -> None:
         if event:
-            self.get_logger().info(event)
+            for part in event.split('; '):
+                if part.startswith('failsafe:'):
+                    self.get_logger().warn(part)
+                else:
+                    self.get_logger().info(part)
+                self.pub_events.publish(String(data=part))
 
     def _finish(self, success: bool) -> None:
         self.result = success

@@ -2,13 +2,17 @@
 commands, shared with the controller, are in ``quad_common.ros.conversions``)."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistWithCovarianceStamped
 from sensor_msgs.msg import MagneticField, NavSatFix, NavSatStatus
 from visualization_msgs.msg import Marker, MarkerArray
 
 from quad_common.ros.conversions import time_msg
 from quad_common.world import World
+from quad_sim.faults import Fault
 
 
 def navsatfix_msg(t_ns: int, lat_deg: float, lon_deg: float, alt_m: float,
@@ -71,3 +75,23 @@ def world_markers(world: World, frame_id: str = 'map', t_ns: int = 0,
         m.color.r, m.color.g, m.color.b, m.color.a = color
         out.markers.append(m)
     return out
+
+
+def fault_status_msg(t_ns: int, changes: list[tuple[Fault, bool]], source: str
+                     ) -> DiagnosticArray:
+    """``faults`` (diagnostic_msgs/DiagnosticArray) at ``t_ns``: one status per fault that
+    started (level WARN, message 'active') or ended (OK, 'ended'); name = the fault as the user
+    wrote it, hardware_id = ``source`` (the node that applies it), values kind, start_s,
+    duration_s ('inf' to the end), target."""
+    msg = DiagnosticArray()
+    msg.header.stamp = time_msg(t_ns)
+    for fault, active in changes:
+        duration = 'inf' if math.isinf(fault.duration_s) else f'{fault.duration_s:g}'
+        msg.status.append(DiagnosticStatus(
+            level=DiagnosticStatus.WARN if active else DiagnosticStatus.OK,
+            name=fault.spec, hardware_id=source, message='active' if active else 'ended',
+            values=[KeyValue(key='kind', value=fault.kind),
+                    KeyValue(key='start_s', value=f'{fault.start_s:g}'),
+                    KeyValue(key='duration_s', value=duration),
+                    KeyValue(key='target', value=fault.target)]))
+    return msg

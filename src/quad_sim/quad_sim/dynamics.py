@@ -45,7 +45,7 @@ velocity clipped to >= 0) but not landed.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -204,6 +204,7 @@ class Quadrotor:
         wrench[2] += cx * wrench[0]
         self._wrench_per_n = tuple(tuple(float(v) for v in row) for row in wrench)
         self._thrust_range = (prm.thrust_min_n, prm.thrust_max_n)
+        self._rotor_max: tuple[float, ...] | None = None  # per rotor, when one is degraded
         self._h = -1.0  # substep the cached decay factors belong to [s]
         self._decay: tuple[float, ...] = ()
         self._armed = False
@@ -308,6 +309,18 @@ class Quadrotor:
     def arm(self) -> None:
         """Let the rotors follow the (clipped) commands from the next step."""
         self._armed = True
+
+    def set_rotor_max(self, fractions: Sequence[float] | None) -> None:
+        """Limit each rotor to a fraction of ``thrust_max_n`` (a degraded motor; at least
+        ``thrust_min_n``), or lift every limit with None."""
+        if fractions is None:
+            self._rotor_max = None
+            return
+        values = [float(f) for f in fractions]
+        if len(values) != 4 or not all(0.0 < f <= 1.0 for f in values):
+            raise ValueError(f'set_rotor_max: expected 4 fractions in (0, 1], got {fractions!r}')
+        lo, hi = self._thrust_range
+        self._rotor_max = tuple(max(lo, f * hi) for f in values)
 
     def disarm(self) -> None:
         """Command every rotor to 0 N from the next step (they spin down with tau_down)."""
@@ -414,6 +427,8 @@ class Quadrotor:
         if self._armed:
             lo, hi = self._thrust_range
             cmd = [lo if v < lo else hi if v > hi else v for v in cmd]
+            if self._rotor_max is not None:
+                cmd = [min(v, m) for v, m in zip(cmd, self._rotor_max, strict=True)]
         else:
             cmd = [0.0, 0.0, 0.0, 0.0]
         self._cmd = cmd
@@ -426,6 +441,8 @@ class Quadrotor:
                 lo, hi = self._thrust_range
                 row = self._next_noise()
                 noisy = [min(max(c + n, lo), hi) for c, n in zip(cmd, row, strict=True)]
+                if self._rotor_max is not None:
+                    noisy = [min(v, m) for v, m in zip(noisy, self._rotor_max, strict=True)]
                 self._substep(h, noisy, self._wind)
             else:
                 self._substep(h, cmd, self._wind)

@@ -15,11 +15,18 @@ each of those nodes has reported that time on
 for them too. While it waits it publishes that scan's detections again every
 ``HOLD_REPEAT_S`` of wall time, for a node that joined after they were sent (or whose answer
 was lost); the listed nodes answer a repeat without handling it again.
+
+Detections are kept for late joiners (transient local, the last 1000 messages), so a planner
+restarted after a crash learns every obstacle found before. With ``faults`` (quad_sim.faults
+specs; only ``lidar-blackout`` acts here) the scans of a blackout see nothing: no points, no
+detections; its start and end go out on ``faults``.
 """
 from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
@@ -35,8 +42,10 @@ from quad_common.ros.conversions import (
 from quad_common.ros.intra import StreamPublisher, stream_subscription
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
-from quad_common.ros.qos import SENSOR_QOS
+from quad_common.ros.qos import HISTORY_QOS, SENSOR_QOS
 from quad_common.world import grid_origin
+from quad_sim.conversions import fault_status_msg
+from quad_sim.faults import FaultSchedule, FaultSpecError, parse_faults
 from quad_sim.lidar import CellMemory, Lidar, LidarConfig
 from quad_sim.sim_node import load_world
 
@@ -64,6 +73,14 @@ class ScanNode(Node):
             'lockstep_wait_for', Parameter.Type.STRING_ARRAY, ParameterDescriptor(
                 description='nodes whose lockstep/<name> report a scan with detections waits '
                             'for')).value or []
+        specs = self.declare_parameter('faults', Parameter.Type.STRING_ARRAY,
+                                       ParameterDescriptor(
+            description='faults to inject, KIND@T[:DURATION] each (quad_sim.faults); only '
+                        'lidar-blackout acts here')).value or []
+        try:
+            self.faults = FaultSchedule(parse_faults(specs), ('lidar-blackout',))
+        except FaultSpecError as exc:
+            raise ValueError(f'scan: {exc}') from exc
         config = declare_dataclass(self, 'lidar', LidarConfig)
         if not resolution > 0 or not vertical > 0:
             raise ValueError('scan: cell_resolution_m and cell_vertical_m must be > 0')
@@ -74,7 +91,8 @@ class ScanNode(Node):
         self.period_ns = round(NS_PER_S / config.rate_hz)
         self.next_ns = 0
         self.pub_points = self.create_publisher(PointCloud2, 'scan/points', SENSOR_QOS)
-        self.pub_new = self.create_publisher(PointCloud2, 'obstacles/detected', SENSOR_QOS)
+        self.pub_new = self.create_publisher(PointCloud2, 'obstacles/detected', HISTORY_QOS)
+        self.pub_faults = self.create_publisher(DiagnosticArray, 'faults', HISTORY_QOS)
         self.pub_ack = StreamPublisher(self, Clock, 'lockstep/scan', SENSOR_QOS)
         # raw: only the ground truth of scan times is deserialized (it comes at 500 Hz)
         stream_subscription(self, Odometry, 'ground_truth/odom', self._on_truth,
@@ -130,6 +148,12 @@ class ScanNode(Node):
                 self.get_logger().warn(f'ground truth ignored: {exc}',
                                        throttle_duration_sec=1.0)
                 return
+            if self.faults and self._blackout(t):
+                self.pub_points.publish(cloud_msg(t, np.zeros((0, 3))))
+                self.scans += 1
+                self.last_ns = max(self.last_ns, t)
+                self._report(again=repeated)
+                return
             scan = self.lidar.scan(state['p_W'], state['q_WB'])
             self.pub_points.publish(cloud_msg(t, scan.points_W))
             new = self.memory.new_cells_of_scan(scan)  # face points nudged into their box
@@ -141,6 +165,19 @@ class ScanNode(Node):
             self.scans += 1
         self.last_ns = max(self.last_ns, t)
         self._report(again=repeated)
+
+
+    def _blackout(self, t_ns: int) -> bool:
+        """Whether the lidar is blacked out at ``t_ns``; reports the changes on ``faults``."""
+        changes = self.faults.step(t_ns)
+        if changes:
+            for change in changes:
+                self.get_logger().warn(f'fault {change.fault.spec} '
+                                       f'{"starts" if change.active else "ends"} at '
+                                       f'{t_ns / NS_PER_S:.3f} s')
+            self.pub_faults.publish(fault_status_msg(
+                t_ns, [(c.fault, c.active) for c in changes], self.get_name()))
+        return self.faults.any_active('lidar-blackout')
 
 
 NODE_CLASS = ScanNode

@@ -38,6 +38,7 @@ import time
 from typing import Any
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
@@ -59,16 +60,18 @@ from quad_common.ros.conversions import (
 from quad_common.ros.intra import StreamPublisher, local_subscriber_count, stream_subscription
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
-from quad_common.ros.qos import LATCHED_QOS, SENSOR_QOS
+from quad_common.ros.qos import HISTORY_QOS, LATCHED_QOS, SENSOR_QOS
 from quad_common.vehicle import VehicleParams
 from quad_common.world_io import WorldFormatError
 from quad_common.world_io import load_world as load_named_world
 from quad_sim.conversions import (
+    fault_status_msg,
     gps_velocity_msg,
     magnetic_field_msg,
     navsatfix_msg,
     world_markers,
 )
+from quad_sim.faults import FaultConfig, FaultSpecError, parse_faults
 from quad_sim.sensors import (
     BarometerConfig,
     GpsConfig,
@@ -147,9 +150,18 @@ class SimNode(Node):
                                magnetometer=declare_dataclass(self, 'magnetometer',
                                                               MagnetometerConfig),
                                barometer=declare_dataclass(self, 'barometer', BarometerConfig))
+        specs = self.declare_parameter('faults', Parameter.Type.STRING_ARRAY,
+                                       ParameterDescriptor(
+            description='faults to inject, KIND@T[:DURATION] each (quad_sim.faults); the '
+                        'sim applies the sensor, wind and motor kinds')).value or []
+        try:
+            faults = parse_faults(specs)
+        except FaultSpecError as exc:
+            raise ValueError(f'sim: {exc}') from exc
         self.sim = Simulator(load_world(world_file), declare_dataclass(self, 'vehicle',
                                                                        VehicleParams),
-                             sensors, config, declare_dataclass(self, 'wind', WindConfig))
+                             sensors, config, declare_dataclass(self, 'wind', WindConfig),
+                             faults, declare_dataclass(self, 'fault_config', FaultConfig))
         if armed:
             self.sim.quad.arm()
         self.finished = Future() if stop_on_collision else None
@@ -166,6 +178,7 @@ class SimNode(Node):
         self.pub_mag = StreamPublisher(self, MagneticField, 'magnetic_field', SENSOR_QOS)
         self.pub_truth = StreamPublisher(self, Odometry, 'ground_truth/odom', SENSOR_QOS)
         self.pub_markers = self.create_publisher(MarkerArray, 'world/markers', LATCHED_QOS)
+        self.pub_faults = self.create_publisher(DiagnosticArray, 'faults', HISTORY_QOS)
         self.pub_markers.publish(world_markers(self.sim.world))
         stream_subscription(self, JointState, 'motor_commands', self._on_command, SENSOR_QOS)
         self.create_service(SetBool, 'arm', self._on_arm)
@@ -299,6 +312,8 @@ class SimNode(Node):
     def _publish(self, outputs: list, clock: bool = True) -> None:
         """The outputs as messages, then (with ``clock``) the clock of the current time."""
         sim = self.sim
+        if sim.fault_changes:  # before the samples they change
+            self._publish_faults()
         for out in outputs:
             data = out.data
             if out.kind == 'imu':
@@ -321,6 +336,18 @@ class SimNode(Node):
         if clock:
             self._clock_ns = sim.t_ns
             self.pub_clock.publish(clock_cdr(sim.t_ns))
+
+
+    def _publish_faults(self) -> None:
+        changes, self.sim.fault_changes = self.sim.fault_changes, []
+        by_time: dict[int, list] = {}
+        for change in changes:
+            by_time.setdefault(change.t_ns, []).append((change.fault, change.active))
+            self.get_logger().warn(f'fault {change.fault.spec} '
+                                   f'{"starts" if change.active else "ends"} at '
+                                   f'{change.t_ns / 1e9:.3f} s')
+        for t_ns, items in by_time.items():
+            self.pub_faults.publish(fault_status_msg(t_ns, items, self.get_name()))
 
 
 NODE_CLASS = SimNode

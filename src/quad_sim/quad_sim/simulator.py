@@ -14,10 +14,19 @@ from typing import Any
 import numpy as np
 
 from quad_common.geodesy import LocalFrame
+from quad_common.rotations import rotate_inverse
 from quad_common.vehicle import VehicleParams
 from quad_common.world import World
 from quad_sim.dynamics import Quadrotor, QuadrotorConfig
-from quad_sim.sensors import SensorConfig, SensorSchedule, make_sensor_models
+from quad_sim.faults import SIM_KINDS, Fault, FaultChange, FaultConfig, FaultSchedule
+from quad_sim.sensors import (
+    GpsSample,
+    ImuSample,
+    MagSample,
+    SensorConfig,
+    SensorSchedule,
+    make_sensor_models,
+)
 from quad_sim.wind import WindConfig, WindModel
 
 NS_PER_S = 1_000_000_000
@@ -85,6 +94,9 @@ class Simulator:
     sensors: SensorConfig
     config: SimConfig = field(default_factory=SimConfig)
     wind: WindConfig = field(default_factory=WindConfig)
+    faults: list[Fault] = field(default_factory=list)
+    """Faults to inject (quad_sim.faults; the kinds of SIM_KINDS, others are ignored)."""
+    fault_config: FaultConfig = field(default_factory=FaultConfig)
 
     def __post_init__(self) -> None:
         sensor_seed, wind_seed, motor_seed = np.random.SeedSequence(
@@ -105,6 +117,11 @@ class Simulator:
         self.t_ns = 0
         self.command = np.zeros(4)
         self.rejected_commands = 0
+        self.fault_schedule = FaultSchedule(list(self.faults), SIM_KINDS)
+        self.fault_changes: list[FaultChange] = []
+        """Faults that started or ended, in time order (the node drains it)."""
+        self._gust = (0.0, 0.0, 0.0)
+        self._apply_faults()
 
     # -- commands -----------------------------------------------------------------------------
     def set_command(self, thrusts_n: np.ndarray) -> str:
@@ -135,11 +152,16 @@ class Simulator:
         end. Returns the outputs in time order."""
         outputs: list[Output] = []
         dt_ns = self.config.period_ns // self.config.substeps
+        faults = bool(self.fault_schedule)
         for _ in range(self.config.substeps):
             t_s = self.t_ns / NS_PER_S
-            self.quad.step(t_s, dt_ns / NS_PER_S, self.command,
-                           self.wind_model.velocity_W(t_s))
+            wind = self.wind_model.velocity_tuple_W(t_s)
+            if self._gust != (0.0, 0.0, 0.0):
+                wind = tuple(w + g for w, g in zip(wind, self._gust, strict=True))
+            self.quad.step(t_s, dt_ns / NS_PER_S, self.command, wind)
             self.t_ns += dt_ns
+            if faults:  # those of this instant act on its samples and on the next step
+                self._apply_faults()
             outputs += self._sample(self.t_ns)
         outputs.append(Output('ground_truth', self.t_ns, self.ground_truth()))
         return outputs
@@ -157,8 +179,55 @@ class Simulator:
                 data = self.mag.sample(t_s, q)
             else:
                 continue
+            if self.fault_schedule:
+                data = self._faulty(kind, data, q)
+                if data is None:
+                    continue
             out.append(Output(kind, t_ns, data))
         return out
+
+    # -- faults -------------------------------------------------------------------------------
+    def _apply_faults(self) -> None:
+        """Start and end the faults due at the current time; set the gust and rotor limits."""
+        changes = self.fault_schedule.step(self.t_ns)
+        if not changes:
+            return
+        self.fault_changes += changes
+        fc, schedule = self.fault_config, self.fault_schedule
+        gusts = schedule.active('wind-gust')
+        self._gust = tuple(float(len(gusts) * g) for g in fc.wind_gust_mps)
+        degraded = {int(f.target) for f in schedule.active('motor-degraded')}
+        self.quad.set_rotor_max([fc.motor_degraded_fraction if i in degraded else 1.0
+                                 for i in range(4)] if degraded else None)
+
+    def _faulty(self, kind: str, data: object, q_WB: np.ndarray) -> object | None:
+        """A sensor sample as the active faults make it (None: no sample)."""
+        schedule, fc = self.fault_schedule, self.fault_config
+        if kind == 'gps' and isinstance(data, GpsSample):
+            if schedule.any_active('gps-loss'):
+                return None
+            if schedule.any_active('gps-glitch'):
+                p = data.p_enu_measured + np.array(fc.gps_glitch_offset_m)
+                lat, lon, alt = self.gps.frame.enu_to_geodetic(p)
+                return GpsSample(float(lat), float(lon), float(alt), data.v_enu,
+                                 data.position_covariance_enu, data.velocity_covariance, p)
+        elif kind == 'imu' and isinstance(data, ImuSample) and schedule.any_active('imu-spike'):
+            a_max, w_max = self.imu.config.accel_range_mps2, self.imu.config.gyro_range_radps
+            accel = np.clip(data.accel_B + fc.imu_spike_accel_mps2, -a_max, a_max)
+            gyro = np.clip(data.gyro_B + fc.imu_spike_gyro_radps, -w_max, w_max)
+            clipped = bool((np.abs(accel) >= a_max).any() or (np.abs(gyro) >= w_max).any())
+            return ImuSample(accel, gyro, data.accel_bias, data.gyro_bias,
+                             clipped or data.clipped)
+        elif kind == 'magnetometer' and isinstance(data, MagSample) \
+                and schedule.any_active('mag-disturbance'):
+            # read = R_BW Rz(a) m_W + noise = sample + R_BW (Rz(a) - I) m_W
+            a = fc.mag_disturbance_rad
+            m = self.mag.field_W
+            turned = np.array([math.cos(a) * m[0] - math.sin(a) * m[1],
+                               math.sin(a) * m[0] + math.cos(a) * m[1], m[2]])
+            extra = rotate_inverse(tuple(q_WB), tuple(turned - m))
+            return MagSample(data.field_B + np.array(extra), data.field_covariance)
+        return data
 
     # -- state --------------------------------------------------------------------------------
     def ground_truth(self) -> dict[str, np.ndarray]:

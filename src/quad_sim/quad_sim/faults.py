@@ -1,0 +1,232 @@
+"""Fault injection: what can go wrong in flight, when, and what it does to the vehicle (ROS-free).
+
+A fault is written ``KIND@T[:DURATION]`` (``quad fly --fault``, repeatable): it starts at
+simulated time ``T`` [s] and lasts ``DURATION`` [s], or to the end of the flight when that is
+left out (except the instantaneous kinds, below). The kinds:
+
+=====================  ============================================================  =========
+kind                   effect (magnitudes: :class:`FaultConfig`, config/faults.yaml)  default
+                                                                                     duration
+=====================  ============================================================  =========
+``gps-loss``           no GPS fix or velocity                                        to the end
+``gps-glitch``         every fix jumps by ``gps_glitch_offset_m`` (a multipath jump)  3 s
+``imu-spike``          ``imu_spike_accel_mps2`` and ``imu_spike_gyro_radps`` added to  2 ms (one
+                       every IMU sample (clipped at the IMU's range)               sample)
+``mag-disturbance``    the field the magnetometer reads is the Earth field turned by  to the end
+                       ``mag_disturbance_rad`` about up (a steel structure nearby)
+``lidar-blackout``     the scan sees nothing (the scan node applies it)              to the end
+``wind-gust``          ``wind_gust_mps`` added to the wind                           5 s
+``node-crash:NAME``    SIGKILL of node NAME (the fault injector node applies it)     instant
+``motor-degraded:I``   rotor I (0-3, quad_common.vehicle's order) gives at most       to the end
+                       ``motor_degraded_fraction`` of its maximum thrust
+=====================  ============================================================  =========
+
+``FaultSchedule`` answers which faults are active at a time and which started or ended in an
+interval, so the simulator and the nodes apply them and report each change (the sim node on
+``faults``). Nothing here reads a clock: time is passed in, in integer nanoseconds.
+"""
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+NS_PER_S = 1_000_000_000
+
+#: Kinds and whether they need a target (``:NAME`` or ``:I``).
+KINDS = {'gps-loss': '', 'gps-glitch': '', 'imu-spike': '', 'mag-disturbance': '',
+         'lidar-blackout': '', 'wind-gust': '', 'node-crash': 'NAME',
+         'motor-degraded': 'I'}
+#: Default durations [s] (inf: to the end of the flight; 0: instantaneous, node-crash only).
+DEFAULT_DURATION_S = {'gps-loss': math.inf, 'gps-glitch': 3.0, 'imu-spike': 0.002,
+                      'mag-disturbance': math.inf, 'lidar-blackout': math.inf,
+                      'wind-gust': 5.0, 'node-crash': 0.0, 'motor-degraded': math.inf}
+#: Faults the simulator applies; the scan node applies lidar-blackout, the injector node-crash.
+SIM_KINDS = ('gps-loss', 'gps-glitch', 'imu-spike', 'mag-disturbance', 'wind-gust',
+             'motor-degraded')
+_NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
+
+
+class FaultSpecError(ValueError):
+    """A fault that cannot be parsed, naming what is wrong."""
+
+
+@dataclass(frozen=True)
+class Fault:
+    """One fault: ``kind`` from ``start_s`` for ``duration_s`` (inf: to the end)."""
+
+    kind: str
+    start_s: float
+    duration_s: float
+    target: str = ''
+    """The node's name (node-crash) or the rotor index (motor-degraded); else ''."""
+    spec: str = ''
+    """The text it was parsed from (how reports name it)."""
+
+    @property
+    def start_ns(self) -> int:
+        """Start [ns]."""
+        return round(self.start_s * NS_PER_S)
+
+    @property
+    def end_ns(self) -> float:
+        """End [ns] (exclusive; inf for open-ended; a zero duration covers one instant)."""
+        return math.inf if math.isinf(self.duration_s) else \
+            self.start_ns + round(self.duration_s * NS_PER_S)
+
+    def active(self, t_ns: int) -> bool:
+        """Whether the fault acts at ``t_ns`` (a node crash: never; it happens once, see
+        :meth:`FaultSchedule.step`)."""
+        return self.start_ns <= t_ns < self.end_ns
+
+    def to_dict(self) -> dict:
+        """JSON-friendly form."""
+        return {'spec': self.spec, 'kind': self.kind, 'start_s': self.start_s,
+                'duration_s': None if math.isinf(self.duration_s) else self.duration_s,
+                'target': self.target}
+
+
+def _number(text: str, what: str, spec: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise FaultSpecError(f'fault {spec!r}: {what} {text!r} is not a number') from None
+    if not math.isfinite(value) or value < 0:
+        raise FaultSpecError(f'fault {spec!r}: {what} must be a finite number >= 0 s, got '
+                             f'{text}')
+    return value
+
+
+def parse_fault(spec: str) -> Fault:
+    """A fault from ``KIND[:TARGET]@T[:DURATION]``; FaultSpecError naming what is wrong."""
+    text = str(spec).strip()
+    kind_part, at, time_part = text.partition('@')
+    if not at or not kind_part or not time_part:
+        raise FaultSpecError(f'fault {spec!r}: expected KIND@T[:DURATION], e.g. gps-loss@30:10 '
+                             f'(kinds: {", ".join(_kind_names())})')
+    kind, _, target = kind_part.partition(':')
+    if kind not in KINDS:
+        raise FaultSpecError(f'fault {spec!r}: unknown kind {kind!r}; choose one of '
+                             f'{", ".join(_kind_names())}')
+    needs = KINDS[kind]
+    if needs and not target:
+        raise FaultSpecError(f'fault {spec!r}: {kind} needs a target, {kind}:{needs}@T')
+    if not needs and target:
+        raise FaultSpecError(f'fault {spec!r}: {kind} takes no target (got {target!r})')
+    if needs == 'I':
+        if target not in ('0', '1', '2', '3'):
+            raise FaultSpecError(f'fault {spec!r}: the rotor index must be 0, 1, 2 or 3, got '
+                                 f'{target!r}')
+    elif needs == 'NAME' and not _NAME.fullmatch(target):
+        raise FaultSpecError(f'fault {spec!r}: {target!r} is not a node name')
+    start_text, colon, duration_text = time_part.partition(':')
+    start = _number(start_text, 'the start time', spec)
+    if colon:
+        if kind == 'node-crash':
+            raise FaultSpecError(f'fault {spec!r}: a node crash has no duration (restartable '
+                                 'nodes are restarted by the launcher)')
+        duration = _number(duration_text, 'the duration', spec)
+        if duration == 0.0:
+            raise FaultSpecError(f'fault {spec!r}: the duration must be > 0 s')
+    else:
+        duration = DEFAULT_DURATION_S[kind]
+    return Fault(kind, start, duration, target, text)
+
+
+def _kind_names() -> list[str]:
+    return [f'{k}:{v}' if v else k for k, v in KINDS.items()]
+
+
+def parse_faults(specs: Iterable[str]) -> list[Fault]:
+    """Every fault of ``specs``, in start order (stable)."""
+    return sorted((parse_fault(s) for s in specs), key=lambda f: f.start_ns)
+
+
+@dataclass(frozen=True)
+class FaultConfig:
+    """How strong each fault is (config/faults.yaml)."""
+
+    gps_glitch_offset_m: tuple[float, float, float] = (10.0, 0.0, 0.0)
+    """gps-glitch: the jump of every fix [m; map E, N, U] (the EKF scenario's 10 m east)."""
+    imu_spike_accel_mps2: tuple[float, float, float] = (40.0, -40.0, 40.0)
+    """imu-spike: added to the specific force [m/s^2; base_link] (then clipped at the range)."""
+    imu_spike_gyro_radps: tuple[float, float, float] = (8.0, -8.0, 4.0)
+    """imu-spike: added to the body rates [rad/s; base_link]."""
+    mag_disturbance_rad: float = 0.8
+    """mag-disturbance: the turn of the field read about up [rad] (46 degrees)."""
+    wind_gust_mps: tuple[float, float, float] = (6.0, 4.0, 0.0)
+    """wind-gust: added to the wind [m/s; map E, N, U] (7.2 m/s across)."""
+    motor_degraded_fraction: float = 0.5
+    """motor-degraded: the rotor's maximum thrust as a fraction of the vehicle's [1]."""
+
+    def __post_init__(self) -> None:
+        for name in ('gps_glitch_offset_m', 'imu_spike_accel_mps2', 'imu_spike_gyro_radps',
+                     'wind_gust_mps'):
+            value = tuple(float(v) for v in getattr(self, name))
+            if len(value) != 3 or not all(map(math.isfinite, value)):
+                raise ValueError(f'faults: {name} must be 3 finite numbers, got '
+                                 f'{getattr(self, name)!r}')
+            object.__setattr__(self, name, value)
+        if not math.isfinite(self.mag_disturbance_rad):
+            raise ValueError(f'faults: mag_disturbance_rad must be finite, got '
+                             f'{self.mag_disturbance_rad!r}')
+        if not 0.0 < self.motor_degraded_fraction <= 1.0:
+            raise ValueError(f'faults: motor_degraded_fraction must be in (0, 1], got '
+                             f'{self.motor_degraded_fraction!r}')
+
+
+@dataclass
+class FaultChange:
+    """A fault starting (``active`` True) or ending at ``t_ns``."""
+
+    fault: Fault
+    t_ns: int
+    active: bool
+
+
+@dataclass
+class FaultSchedule:
+    """The faults of a flight and which act when; see the module docstring."""
+
+    faults: Sequence[Fault] = ()
+    kinds: Sequence[str] | None = None
+    """Only these kinds (None: all), e.g. the simulator's :data:`SIM_KINDS`."""
+    _on: set[int] = field(default_factory=set)   # indices of the active faults
+    _done: set[int] = field(default_factory=set)  # indices that have ended
+
+    def __post_init__(self) -> None:
+        self.faults = [f for f in self.faults if self.kinds is None or f.kind in self.kinds]
+
+    def __bool__(self) -> bool:
+        return bool(self.faults)
+
+    def step(self, t_ns: int) -> list[FaultChange]:
+        """The changes at ``t_ns`` (call with increasing times): faults whose start has come
+        begin, faults whose end has passed end. A zero-duration fault begins at the first time
+        at or after its start and ends at the next call."""
+        changes = []
+        for i, f in enumerate(self.faults):
+            if i in self._done:
+                continue
+            if i in self._on:
+                if t_ns >= f.end_ns or f.duration_s == 0.0:
+                    self._on.discard(i)
+                    self._done.add(i)
+                    changes.append(FaultChange(f, t_ns, False))
+            elif t_ns >= f.start_ns:
+                if t_ns >= f.end_ns and f.duration_s > 0.0:  # wholly skipped: both at once
+                    self._done.add(i)
+                    changes += [FaultChange(f, t_ns, True), FaultChange(f, t_ns, False)]
+                else:
+                    self._on.add(i)
+                    changes.append(FaultChange(f, t_ns, True))
+        return changes
+
+    def active(self, kind: str) -> list[Fault]:
+        """The faults of ``kind`` active since the last ``step``."""
+        return [self.faults[i] for i in sorted(self._on) if self.faults[i].kind == kind]
+
+    def any_active(self, kind: str) -> bool:
+        """Whether a fault of ``kind`` is active since the last ``step``."""
+        return any(self.faults[i].kind == kind for i in self._on)
