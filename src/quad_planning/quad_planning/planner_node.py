@@ -132,8 +132,9 @@ class PlannerNode(Node):
         self.pub_stats = self.create_publisher(DiagnosticArray, 'planner/stats', HISTORY_QOS)
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, LATCHED_QOS)
         stream_subscription(self, Odometry, 'odom', self._on_odom, SENSOR_QOS)  # bytes
+        # the whole history: a planner restarted after a crash learns every obstacle found
         self.create_subscription(PointCloud2, 'obstacles/detected', self._on_detected,
-                                 SENSOR_QOS)
+                                 HISTORY_QOS)
         self.pub_ack = StreamPublisher(self, Clock, 'lockstep/planner', SENSOR_QOS) \
             if self.lockstep else None
         self._waiting_since: tuple[tuple[int, str], float] | None = None

@@ -30,6 +30,7 @@ from typing import Any
 
 from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, Footer, Message, MessageIndex, Schema
+from mcap.reader import SeekingReader
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from quad_bringup.bag import metadata as md
@@ -214,6 +215,7 @@ class _FileScan:
         self.footer = False
         self.detail = ''
         self.chunks = 0
+        self._summary = False  # the file's summary named every schema and channel
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
         self.counts: dict[int, int] = {}
@@ -256,7 +258,9 @@ class _FileScan:
         (``index`` not None: the next record followed it) and not empty, names known channels
         only, and none of them is wanted; parsed otherwise."""
         self.chunks += 1
-        if index and all(i.channel_id in self.channels for i in index) and (
+        # a chunk may also define schemas and channels (registered before their first
+        # message): it is skipped only when the file's summary has named them all
+        if self._summary and index and all(i.channel_id in self.channels for i in index) and (
                 wanted is not None
                 and not any(self.channels[i.channel_id].topic in wanted for i in index)):
             count = sum(len(i.records) for i in index)
@@ -268,11 +272,26 @@ class _FileScan:
             return
         yield from self._records(breakup_chunk(chunk), wanted)
 
+    def _read_summary(self, stream: Any) -> None:
+        """The schemas and channels of a finished file's summary (a cut file has none)."""
+        self._summary = False
+        try:
+            summary = SeekingReader(stream, validate_crcs=False).get_summary()
+        except (McapError, *_CUT_ERRORS, OSError, ValueError):
+            summary = None
+        finally:
+            stream.seek(0)
+        if summary is not None:
+            self.schemas.update(summary.schemas)
+            self.channels.update(summary.channels)
+            self._summary = True
+
     def scan(self, wanted: set[str] | None = None) -> Iterator[RawMessage]:
         """Yield the messages of the wanted topics (None: all) in file order; afterwards the
         counts cover every message of the file that could be read."""
         size = self.mcap_file.stat().st_size
         with open(self.mcap_file, 'rb') as stream:
+            self._read_summary(stream)
             records = StreamReader(stream, emit_chunks=True, validate_crcs=False).records
             pending: tuple[Chunk, list[MessageIndex]] | None = None
             while True:
