@@ -42,7 +42,7 @@ from quad_common.ros.conversions import (
 from quad_common.ros.intra import StreamPublisher, stream_subscription
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
-from quad_common.ros.qos import SENSOR_QOS
+from quad_common.ros.qos import SENSOR_QOS, SETPOINT_QOS
 from quad_common.vehicle import VehicleParams
 from quad_control.cascade import Cascade, CascadeConfig, Setpoint
 from quad_control.conversions import setpoint_from_msg, setpoint_hold_ns
@@ -74,8 +74,9 @@ class ControllerNode(Node):
         # straight from and to its nodes (quad_common.ros.intra)
         self.pub = StreamPublisher(self, JointState, 'motor_commands', SENSOR_QOS)
         stream_subscription(self, Odometry, 'odom', self._on_odom, SENSOR_QOS)
+        # transient local: restarted after a crash, it gets the setpoints of the time at hand
         self.create_subscription(MultiDOFJointTrajectory, 'setpoint', self._on_setpoint,
-                                 SENSOR_QOS)
+                                 SETPOINT_QOS)
         self.commands = 0
         self.get_logger().info(f'cascade at every odometry message, '
                                f'{"synchronized with" if self.sync else "latest"} setpoint')

@@ -62,7 +62,7 @@ from quad_common.ros.conversions import (
 from quad_common.ros.intra import stream_subscription
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
-from quad_common.ros.qos import HISTORY_QOS, LATCHED_QOS, SENSOR_QOS
+from quad_common.ros.qos import HISTORY_QOS, LATCHED_QOS, SENSOR_QOS, SETPOINT_QOS
 from quad_common.rotations import euler_zyx_from_quat
 from quad_control.conversions import setpoint_msg
 from quad_control.mission import Geofence, Mission, MissionConfig, MissionState
@@ -121,7 +121,7 @@ class MissionNode(Node):
         self.held: tuple[int, dict] | None = None  # lockstep: the odometry withheld
         self.result: bool | None = None
         self.pub_setpoint = self.create_publisher(MultiDOFJointTrajectory, 'setpoint',
-                                                  SENSOR_QOS)
+                                                  SETPOINT_QOS)
         self.pub_goal = self.create_publisher(PoseStamped, 'goal_pose', LATCHED_QOS)
         self.pub_state = self.create_publisher(String, 'mission/state', LATCHED_QOS)
         self.pub_events = self.create_publisher(String, 'mission/events', HISTORY_QOS)

@@ -29,8 +29,8 @@ from pathlib import Path
 from typing import Any
 
 from mcap.exceptions import McapError
-from mcap.records import Channel, Chunk, Footer, Message, MessageIndex, Schema
 from mcap.reader import SeekingReader
+from mcap.records import Channel, Chunk, Footer, Message, MessageIndex, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from quad_bringup.bag import metadata as md
