@@ -55,6 +55,9 @@ DOMAIN_CHECK_S = 3.5
 #: README's failsafe table says what each crash does to the flight).
 CRASHABLE_NODES = ('sim', 'scan', 'ekf', 'planner', 'controller', 'mission', 'recorder')
 RESTARTABLE_NODES = ('scan', 'planner', 'controller')
+#: A landing further than this from the goal is a failed mission [m] (the mission lands where
+#: its estimate says the goal is: a wrong estimate lands elsewhere).
+LANDING_TOLERANCE_M = 1.0
 #: Files ``quad fly`` writes next to the bag.
 FLY_JSON, GRAPH_YAML, LAUNCH_LOG = 'fly.json', 'graph.yaml', 'launch.log'
 
@@ -334,8 +337,12 @@ def _verdict(result: Any, summary: dict[str, Any], config: FlyConfig,
             EXIT_FAILED
     if result.reason == 'stop requested':
         return False, 'stopped by the user', EXIT_FAILED
-    return True, f'landed {summary.get("final_error_m", float("nan")):.2f} m from the goal', \
-        EXIT_OK
+    error = summary.get('final_error_m')
+    if error is None or not error <= LANDING_TOLERANCE_M:
+        return False, (f'landed {error if error is not None else float("nan"):.2f} m from the '
+                       f'goal, beyond {LANDING_TOLERANCE_M:g} m (the estimate was off)'), \
+            EXIT_FAILED
+    return True, f'landed {error:.2f} m from the goal', EXIT_OK
 
 
 def default_record_dir() -> Path:
@@ -374,7 +381,7 @@ def config_from_args(args: argparse.Namespace) -> FlyConfig:
             raise usage_error(f'--{key} is needed with --world (the default mission\'s points '
                               'are on the default city)')
     settings.update(composed=bool(args.composed), realtime=bool(args.realtime))
-    if args.fault:
+    if getattr(args, 'fault', None):
         settings['faults'] = list(args.fault)
     return FlyConfig(**settings)
 

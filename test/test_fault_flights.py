@@ -1,0 +1,105 @@
+"""Issue 9: one flight per fault kind, each with its expected outcome (README's failsafe table).
+
+Every flight is ``quad fly`` on a small city (240 m, a 60 m route: about 20 s of flight) with
+one fault; ``--composed`` unless the fault kills a node (that needs one process per node).
+Each asserts from the bag and the summary: the expected verdict (a landing at the goal, or a
+controlled landing elsewhere), no collision, the fault in the bag's ``/faults`` and in the
+summary (and so in the report), the failsafe actions it should cause, no traceback from any
+node, and no node but the killed one ended before the mission did.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from harness import run_quad
+from quad_bringup.bag.reader import read_messages
+from quad_common.citygen import CityConfig, generate_city
+from quad_common.world_io import save_colliders
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
+
+START, GOAL = (-86.5, -49.5), (-86.5, 10.5)
+FLY_TIMEOUT_S = 300.0
+
+
+@pytest.fixture(scope='module')
+def city(tmp_path_factory):
+    world = generate_city(CityConfig(size_m=(240, 240), seed=4))
+    path = tmp_path_factory.mktemp('faultcity') / 'city.csv'
+    save_colliders(world, path)
+    return {'world': world, 'file': str(path)}
+
+
+def _fly(city, bag, fault: str, composed: bool) -> dict:
+    done = run_quad('fly', '--world', city['file'], f'--start={START[0]:g},{START[1]:g},0',
+                    f'--goal={GOAL[0]:g},{GOAL[1]:g},0', '--hide-ids', '', '--seed', '3',
+                    '--record', str(bag), '--json', '--timeout', f'{FLY_TIMEOUT_S:g}',
+                    f'--fault={fault}', *(['--composed'] if composed else []),
+                    timeout_s=FLY_TIMEOUT_S + 120.0)
+    assert (bag / 'fly.json').is_file(), (done.returncode, done.stderr[-3000:])
+    doc = json.loads(done.stdout)
+    log = (bag / 'launch.log').read_text(encoding='utf-8')
+    return {'doc': doc, 'code': done.returncode, 'log': log}
+
+
+def _fault_statuses(bag) -> list[tuple[str, str, str]]:
+    return [(s.name, s.message, s.hardware_id)
+            for _, _, msg in read_messages(bag, ['/faults']) for s in msg.status]
+
+
+def _truth_z_end(bag) -> float:
+    z = [msg.pose.pose.position.z for _, _, msg in read_messages(bag, ['/ground_truth/odom'])]
+    return float(z[-1])
+
+
+#: kind -> (fault, composed, landed at the goal, failsafe texts that must appear)
+CASES = {
+    'gps-loss': ('gps-loss@8', True, False,
+                 ('estimator degraded', 'position estimate lost', 'landing where it holds')),
+    'gps-glitch': ('gps-glitch@8:3', True, True, ()),
+    'imu-spike': ('imu-spike@8', True, True, ()),
+    'mag-disturbance': ('mag-disturbance@6:6', True, True, ()),
+    'lidar-blackout': ('lidar-blackout@6:4', True, True, ()),
+    'wind-gust': ('wind-gust@7:5', True, True, ()),
+    'node-crash': ('node-crash:planner@7', False, True, ()),
+    'motor-degraded': ('motor-degraded:1@5', True, True, ()),
+}
+
+
+@pytest.mark.parametrize('kind', list(CASES))
+def test_a_flight_with_a_fault_ends_as_the_failsafe_table_says(city, tmp_path, kind):
+    fault, composed, at_goal, failsafes = CASES[kind]
+    bag = tmp_path / 'bag'
+    run = _fly(city, bag, fault, composed)
+    doc, log = run['doc'], run['log']
+    assert 'Traceback' not in log, log[log.index('Traceback') - 2000:][:5000]
+    assert not doc.get('collided') and not doc.get('collision'), doc['reason']
+    assert doc['min_clearance_m'] > 0
+    # the fault is in the bag and in the summary
+    statuses = _fault_statuses(bag)
+    assert (fault, 'active', 'fault_injector' if kind == 'node-crash' else
+            'scan' if kind == 'lidar-blackout' else 'sim') in statuses, statuses
+    assert [f['spec'] for f in doc['faults']] == [fault]
+    texts = [f['text'] for f in doc['failsafes']]
+    for text in failsafes:
+        assert any(text in t for t in texts), (text, texts)
+    if at_goal:
+        assert doc['success'] and run['code'] == 0, (doc['reason'], texts)
+        assert doc['final_error_m'] < 0.5
+    else:  # a controlled landing where it held: the mission failed, the vehicle is down
+        assert not doc['success'] and run['code'] == 3, doc['reason']
+        assert doc['landed_state'] in ('MANUAL', 'DISARMING'), doc.get('landed_state')
+        assert abs(_truth_z_end(bag)) < 0.3
+    if kind == 'node-crash':
+        assert 'planner killed by signal 9: restarting it (1 of 3)' in log
+        plans = list(read_messages(bag, ['/plan']))
+        assert len(plans) >= 2  # the first planner's, then the restarted one's
+    else:
+        assert 'killed by signal' not in log and 'exited with code' not in log
+    # the remaining nodes ran to the end: the launch ended because the mission did
+    assert 'required node mission finished' in log or 'required node composed' in log, \
+        log[-2000:]
+    np.testing.assert_equal(doc['exit_code'], run['code'])
