@@ -92,3 +92,11 @@
       plan_timeout_s: 10.0         # longest wait for a valid plan [s]: on the ground disarm,
                                    # in flight hover, then land
       corner_speed_fraction_at_90deg: 0.5  # speed through a 90-degree corner / cruise [1]
+      # failsafes (README's failsafe table); eph/epv: the odometry's horizontal/vertical
+      # position sigma
+      eph_degraded_m: 0.3          # estimator degraded above this [m]: slow down
+      degraded_speed_mps: 2.0      # ... to this path speed [m/s]
+      eph_lost_m: 0.6              # position lost above this [m]: hold on the inertial estimate
+      position_lost_timeout_s: 10.0  # ... then land where it holds after this long [s]
+      arm_max_epv_m: 0.5           # preflight: arm once epv is within this (and eph within
+                                   # eph_degraded_m) [m]: the ground height is the armed z

@@ -371,10 +371,11 @@ def test_waypoints_are_passed_at_speed_and_the_flight_lands_at_the_goal():
 
 
 # -- landing: touchdown, not a height ----------------------------------------------------------
-@pytest.mark.parametrize('home_error_m', [0.0, 0.35, -0.35])
+@pytest.mark.parametrize('home_error_m', [0.0, 0.35, -0.35, 1.63])
 def test_the_landing_disarms_on_the_ground_whatever_the_error_of_the_home_height(home_error_m):
     # closed loop; the home height is off by the EKF's error soon after it started (up to
-    # ~0.35 m with GPS' 2 m vertical sigma)
+    # ~0.35 m with GPS' 2 m vertical sigma, and 1.63 m was seen in a flight that armed on the
+    # first fixes: the floor follows the estimate down)
     result = fly_mission(Mission(), PATH, home_error_m=home_error_m)
     assert result['states'] == NOMINAL and result['success'] is True
     t, z, height, landed, z_set, vz = result['landing'].T

@@ -164,16 +164,22 @@ def test_a_position_estimate_that_comes_back_resumes_the_path():
     assert out.state is MissionState.WAYPOINT and out.setpoint.v_W[0] > 2.0
 
 
-def test_a_lost_planner_holds_and_lands_when_no_plan_comes():
+def test_a_lost_planner_holds_and_lands_when_it_does_not_come_back():
     m, t = _flying()
     assert m.on_planner_lost(t).startswith('failsafe: planner lost')
-    out = m.step(t + 0.02, np.array([11.0, 0, 5]), np.zeros(3), 0.0, 0.1)
+    out = m.step(t + 0.02, np.array([11.0, 0, 5]), np.array([4.0, 0, 0]), 0.0, 0.1)
+    np.testing.assert_allclose(out.setpoint.p_W, [11, 0, 5])
     np.testing.assert_allclose(out.setpoint.v_W, 0.0)
-    assert m.on_plan(PATH, t + 1.0).startswith('plan replaced (hold ended)')
+    assert m.on_planner_back(t + 1.0) == 'failsafe: planner back: resuming'
+    out = m.step(t + 1.02, np.array([11.0, 0, 5]), np.zeros(3), 0.0, 0.1)
+    assert out.setpoint.v_W[0] > 1.0  # on along the same path
     assert m.on_planner_lost(t + 2.0) != ''
-    out = m.step(t + 2.02, np.array([11.0, 0, 5]), np.zeros(3), 0.0, 0.1)
-    out = m.step(t + 2.02 + 10.0, np.array([11.0, 0, 5]), np.zeros(3), 0.0, 0.1)
-    assert out.state is MissionState.LANDING
+    assert m.on_plan(PATH, t + 2.5).startswith('plan replaced (hold ended)')  # a new planner
+    assert m.on_planner_lost(t + 3.0) != ''
+    m.step(t + 3.02, np.array([12.0, 0, 5]), np.zeros(3), 0.0, 0.1)
+    out = m.step(t + 3.0 + 10.0, np.array([12.0, 0, 5]), np.zeros(3), 0.0, 0.1)
+    assert out.state is MissionState.LANDING and 'planner not back' in out.event
+    np.testing.assert_allclose(out.setpoint.p_W[:2], [12, 0])
 
 
 def test_the_geofence_clamps_setpoints_and_a_breach_lands_inside():

@@ -238,7 +238,7 @@ def build_graph(config: FlyConfig, world: Any) -> dict[str, Any]:
                 'parameters': [{'faults': crashes, 'lockstep': lockstep}]}] if crashes else []),
             # last: it starts the clock, once the others are up (start_when_subscribed)
             {'name': 'sim', 'package': 'quad_sim', 'module': 'sim_node',
-             'parameters': [vehicle, sensors, sim]},
+             'parameters': [vehicle, sensors, str(base / 'faults.yaml'), sim]},
         ]}
     for node in graph['nodes']:
         if node['name'] in RESTARTABLE_NODES:

@@ -17,8 +17,11 @@ yet: every rotor at its idle thrust and the integrators reset. Odometry saying "
 (an estimator still initializing, ``quad_common.ros.conversions.has_estimate``) is
 answered at once with idle thrusts for its time, so a lockstep simulator steps on in one
 ordered stream. Bad input is logged (throttled) and held: a setpoint with NaN keeps the last
-valid setpoint, odometry with NaN or a failing cascade repeats the last
-command for that time.
+valid setpoint, odometry with NaN or in another frame than ``map``, or a failing cascade,
+repeats the last command for that time. Time jumps of more than ``MAX_TIME_JUMP_S`` (a
+restarted clock, a bogus stamp) restart the timing instead of freezing it: odometry that far
+from the last command resets the cascade, and a setpoint in use stamped that far ahead of
+the odometry gives way to the next one.
 """
 from __future__ import annotations
 
@@ -42,7 +45,7 @@ from quad_common.ros.conversions import (
 from quad_common.ros.intra import StreamPublisher, stream_subscription
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
-from quad_common.ros.qos import SENSOR_QOS, SETPOINT_QOS
+from quad_common.ros.qos import SENSOR_QOS
 from quad_common.vehicle import VehicleParams
 from quad_control.cascade import Cascade, CascadeConfig, Setpoint
 from quad_control.conversions import setpoint_from_msg, setpoint_hold_ns
@@ -51,6 +54,11 @@ WARN_PERIOD_S = 1.0
 NS_PER_S = 1_000_000_000
 #: Time step assumed for the very first command [s] (the simulator's control period).
 FIRST_DT_S = 0.002
+#: A time jump longer than this [s] (a restarted clock, a bogus stamp) restarts the timing:
+#: odometry that far from the last command's time resets the cascade and is its first step,
+#: and a setpoint in use stamped that far ahead of the latest odometry gives way to the next
+#: setpoint, whatever its stamp. In flight the stamps step 2 ms.
+MAX_TIME_JUMP_S = 1.0
 
 
 class ControllerNode(Node):
@@ -69,14 +77,14 @@ class ControllerNode(Node):
         self.covered_ns = -1  # ... and the last time it covers
         self.pending: tuple[int, dict[str, np.ndarray]] | None = None
         self.last_ns: int | None = None
+        self.odom_ns: int | None = None  # the stamp of the latest odometry
         self.last_command = self.idle
         # the control loop's streams: CDR bytes (quad_common.ros.cdr), in a composed process
         # straight from and to its nodes (quad_common.ros.intra)
         self.pub = StreamPublisher(self, JointState, 'motor_commands', SENSOR_QOS)
         stream_subscription(self, Odometry, 'odom', self._on_odom, SENSOR_QOS)
-        # transient local: restarted after a crash, it gets the setpoints of the time at hand
         self.create_subscription(MultiDOFJointTrajectory, 'setpoint', self._on_setpoint,
-                                 SETPOINT_QOS)
+                                 SENSOR_QOS)
         self.commands = 0
         self.get_logger().info(f'cascade at every odometry message, '
                                f'{"synchronized with" if self.sync else "latest"} setpoint')
@@ -93,7 +101,10 @@ class ControllerNode(Node):
             self._warn(f'setpoint rejected, holding the last one: {exc}')
             self.covered_ns = max(self.covered_ns, stamp)
         else:
-            if stamp < self.setpoint_ns:
+            if self.odom_ns is not None and \
+                    self.setpoint_ns > self.odom_ns + MAX_TIME_JUMP_S * NS_PER_S:
+                self.covered_ns = -1  # the one in use: from before a clock restart, or bogus
+            elif stamp < self.setpoint_ns:
                 return  # older than the one in use
             self.setpoint, self.setpoint_ns = setpoint, stamp
             self.covered_ns = max(self.covered_ns, stamp + hold - 1 if hold > 0 else stamp)
@@ -107,9 +118,15 @@ class ControllerNode(Node):
             self._warn(f'odometry unreadable, ignored: {exc}')
             return
         t_ns = msg.stamp_ns
+        self.odom_ns = t_ns
         if not has_estimate(msg):  # no estimate yet: rotors idle for this time
             self.cascade.reset()
             self._publish(t_ns, self.idle)
+            return
+        if msg.frame_id not in ('', 'map'):
+            self._warn(f'odometry at {t_ns / NS_PER_S:.3f} s in frame {msg.frame_id!r}, '
+                       'expected map: holding the last command')
+            self._publish(t_ns, self.last_command)
             return
         state = odometry_arrays(msg)
         if not all_finite(state['p_W'], state['q_WB'], state['v_W'], state['omega_B']):
@@ -124,6 +141,11 @@ class ControllerNode(Node):
 
     def _command(self, t_ns: int, state: dict[str, np.ndarray]) -> None:
         self.pending = None
+        if self.last_ns is not None and abs(t_ns - self.last_ns) > MAX_TIME_JUMP_S * NS_PER_S:
+            self._warn(f'odometry time jumped {(t_ns - self.last_ns) / NS_PER_S:.3f} s: the '
+                       'cascade starts over')
+            self.cascade.reset()
+            self.last_ns = None
         dt = (t_ns - self.last_ns) / NS_PER_S if self.last_ns is not None else FIRST_DT_S
         if self.setpoint is None:
             thrusts = self.idle

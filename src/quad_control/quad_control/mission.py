@@ -15,7 +15,12 @@ Transitions (the spec; "abort" marks the mission failed: the final ``success`` i
 from       input, or condition checked in ``step``             to         on that step
 =========  ==================================================  =========  =======================
 MANUAL     ``start(goal)``                                     ARMING     arm_request True next
-                                                                          step, then every 1 s
+                                                                          step (once the
+                                                                          estimate has settled:
+                                                                          eph, epv within
+                                                                          ``eph_degraded_m``,
+                                                                          ``arm_max_epv_m``),
+                                                                          then every 1 s
 ARMING     vehicle armed (``on_armed(True)``)                  PLANNING   goal_request = goal;
                                                                           home and yaw recorded
 ARMING     not armed within ``arm_timeout_s``                  MANUAL     success False
@@ -52,9 +57,9 @@ disarmed below 0.1 m): the ground height is the estimator's z when it armed, soo
 estimator started, and can be off by tenths of a metre, so a height rule disarms in the air or
 never. The descent goes on below the ground height until the ground stops the vehicle; the
 disarm comes ``touchdown_stall_m / descent_speed_mps + touchdown_time_s`` after contact (1 s
-with the defaults) whatever the error of the ground height, up to ``landing_floor_m -
-touchdown_stall_m`` too high (beyond that the vehicle hovers at the floor) or any amount too
-low.
+with the defaults) whatever the error of the ground height, too high or too low: the floor is
+``landing_floor_m`` below the lower of the ground height and the current estimate, so a
+ground height estimated too high still leaves the setpoint below a vehicle on the ground.
 
 ``abort()`` in MANUAL or DISARMING does nothing. The planner is asked once per mission (no
 retries): ``goal_request`` is set only on the step that enters PLANNING.
@@ -71,8 +76,9 @@ Setpoints (``quad_control.cascade.Setpoint``; None means motors idle, on the gro
 climbs to (home x, y, flight height), the flight height being the z of the path's first
 waypoint or, when that is at ground level (within ``disarm_altitude_m``), of the second.
 LANDING holds x, y (the final waypoint's, or where the abort happened) and ramps z down from the
-height where landing began at ``descent_speed_mps`` to ``landing_floor_m`` below the ground
-height (so that a ground height estimated too high still brings it down), with -descent speed
+height where landing began at ``descent_speed_mps`` to ``landing_floor_m`` below the lower of
+the ground height and the estimate (so that a ground height estimated too high still brings
+it down), with -descent speed
 as vertical velocity feed-forward until the floor, then 0. The yaw is held at the yaw when
 armed throughout (the vehicle flies sideways as readily as forwards; turning it is left to a
 later heading mode). The acceleration feed-forward is zero.
@@ -93,8 +99,9 @@ eph > ``eph_lost_m``      hold: hover where the estimate is, on the  eph below `
 (position lost: GPS      inertial estimate; after                    (resumes: WAYPOINT joins
 gone or rejected)        ``position_lost_timeout_s`` land there     the path again)
                          (abort)
-``on_planner_lost``      hold as for a plan with no poses: land      a valid plan (a restarted
-(planner dead)           after ``plan_timeout_s`` without a plan     planner's)
+``on_planner_lost``      hold where it is, keeping the path; land    ``on_planner_back``, or a
+(planner dead)           there after ``plan_timeout_s`` (abort)     valid plan (a restarted
+                                                                     planner's)
 estimate outside the     land at the nearest point inside (abort)    -
 geofence
 =======================  =========================================  ==========================
@@ -224,6 +231,10 @@ class MissionConfig:
     loss in flight): hold, then land."""
     position_lost_timeout_s: float = 10.0
     """Longest hold on the inertial estimate before landing where it holds [s]."""
+    arm_max_epv_m: float = 0.5
+    """Preflight: arming waits until the vertical position sigma is within this [m] (and eph
+    within ``eph_degraded_m``): the ground height is the estimate when it armed, and a fresh
+    estimator's first fix is off by up to metres (GPS' vertical sigma is 2 m)."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -237,7 +248,7 @@ class MissionConfig:
                      'disarm_altitude_m', 'landing_floor_m', 'touchdown_speed_mps',
                      'touchdown_stall_m', 'touchdown_time_s', 'arm_timeout_s',
                      'plan_timeout_s', 'eph_degraded_m', 'degraded_speed_mps', 'eph_lost_m',
-                     'position_lost_timeout_s'):
+                     'position_lost_timeout_s', 'arm_max_epv_m'):
             if getattr(self, name) <= 0.0:
                 raise ValueError(f'mission: {name} must be > 0, got {getattr(self, name)!r}')
         for name in ('deadband_m', 'deadband_per_speed_s', 'safety_distance_m',
@@ -350,8 +361,11 @@ class Mission:
         self.fence = fence or Geofence()
         self._degraded = False       # eph above eph_degraded_m: slow
         self._eph_settled = False    # eph has been within eph_degraded_m since the start
+        self._preflight_said = False  # the wait for a settled estimate was logged
         self._lost_t: float | None = None  # since when the position is lost (holding) [s]
         self._lost_p: np.ndarray | None = None  # where it holds then
+        self._planner_lost_t: float | None = None  # since when the planner is gone [s]
+        self._planner_hold_p: np.ndarray | None = None  # where it holds for it
         self._state = MissionState.MANUAL
         self._t_state = 0.0          # when the current state was entered [s]
         self._goal = np.zeros(3)
@@ -423,8 +437,9 @@ class Mission:
                              f'{self._state.value}')
         self._goal = goal.copy()
         self._aborted = False
-        self._degraded = self._eph_settled = False
+        self._degraded = self._eph_settled = self._preflight_said = False
         self._lost_t = self._lost_p = None
+        self._planner_lost_t = self._planner_hold_p = None
         self._end_hold()
         self._set_path(np.zeros((0, 3)))
         return self._goto(MissionState.ARMING, t_s, f'goal {_fmt(goal)}')
@@ -461,7 +476,8 @@ class Mission:
             return 'plan rejected: fewer than 2 distinct poses'
         if state not in (MissionState.PLANNING, MissionState.TAKEOFF, MissionState.WAYPOINT):
             return f'plan ignored in {state.value}'
-        resumed = ' (hold ended)' if self.holding else ''
+        resumed = ' (hold ended)' if self.holding or self._planner_lost_t is not None else ''
+        self._planner_lost_t = self._planner_hold_p = None
         if state is MissionState.WAYPOINT:
             self._set_path(W)
             self._end_hold()
@@ -490,6 +506,7 @@ class Mission:
         self._aborted = True
         self._end_hold()
         self._lost_t = self._lost_p = None
+        self._planner_lost_t = self._planner_hold_p = None
         if state in (MissionState.ARMING, MissionState.PLANNING):
             return self._goto(MissionState.DISARMING, t_s, 'aborted on the ground')
         self._landing_xy = None  # where the next step finds it, also when it was holding
@@ -498,11 +515,12 @@ class Mission:
 
     # -- the step -------------------------------------------------------------------------------
     def step(self, t_s: float, p_W: np.ndarray, v_W: np.ndarray,
-             yaw_rad: float, eph_m: float | None = None) -> MissionOutput:
+             yaw_rad: float, eph_m: float | None = None,
+             epv_m: float | None = None) -> MissionOutput:
         """One period with the state estimate at ``t_s``: position [m] and velocity [m/s] in
-        map ENU, yaw [rad], and the estimate's horizontal position sigma ``eph_m`` [m] (None:
-        unknown, no position failsafe). ValueError for non-finite or wrongly sized input
-        (nothing changes).
+        map ENU, yaw [rad], and the estimate's horizontal and vertical position sigmas
+        ``eph_m``, ``epv_m`` [m] (None: unknown: no preflight wait, no position failsafe).
+        ValueError for non-finite or wrongly sized input (nothing changes).
         """
         t_s = _time(t_s)
         p = np.array(p_W, dtype=float)
@@ -543,6 +561,16 @@ class Mission:
                                          f'no valid plan within {c.plan_timeout_s:g} s'))
         elif self._lost_t is not None and state in (S.TAKEOFF, S.WAYPOINT):
             pass  # holding on the inertial estimate (_failsafes decides when it ends)
+        elif self._planner_lost_t is not None and state in (S.TAKEOFF, S.WAYPOINT):
+            if self._planner_hold_p is None:
+                self._planner_hold_p = p.copy()
+            if t_s - self._planner_lost_t >= c.plan_timeout_s - _TIME_EPS_S:
+                self._aborted = True
+                self._begin_landing(self._planner_hold_p[:2], t_s)
+                self._planner_lost_t = self._planner_hold_p = None
+                events.append('failsafe: ' + self._goto(
+                    S.LANDING, t_s, f'planner not back within {c.plan_timeout_s:g} s, landing '
+                    'where it holds'))
         elif self._holding and state in (S.TAKEOFF, S.WAYPOINT):
             if self._hold_p is None:  # where it was when the plan went away
                 self._hold_p = p.copy()
@@ -586,6 +614,16 @@ class Mission:
                                          + ('succeeded' if success else 'failed')))
 
         arm_request: bool | None = None
+        settled = (eph_m is None or eph_m <= c.eph_degraded_m) and (
+            epv_m is None or epv_m <= c.arm_max_epv_m)
+        if self._state is S.ARMING and not self._armed and not settled:
+            if not self._preflight_said:
+                self._preflight_said = True
+                events.append(f'preflight: waiting for the estimate to settle (eph '
+                              f'{eph_m if eph_m is not None else math.nan:.2f} m, epv '
+                              f'{epv_m if epv_m is not None else math.nan:.2f} m)')
+            return MissionOutput(self._state, None, None, goal_request,
+                                 '; '.join(e for e in events if e), success)
         if self._state in (S.ARMING, S.DISARMING) and (
                 self._request_t is None or t_s - self._request_t >= REQUEST_PERIOD_S
                 - _TIME_EPS_S):
@@ -595,18 +633,28 @@ class Mission:
                              '; '.join(e for e in events if e), success)
 
     def on_planner_lost(self, t_s: float) -> str:
-        """The planner is gone (its node died): in flight hold as for a plan with no poses,
-        landing after ``plan_timeout_s`` unless a plan comes; returns the event ('' when
-        nothing changes)."""
+        """The planner is gone (its node died, or does not answer): in flight hold where the
+        next step finds the vehicle, keeping the path; ``on_planner_back`` or a new plan
+        resumes, and after ``plan_timeout_s`` without either it lands there (abort). Returns
+        the event ('' when nothing changes)."""
         t_s = _time(t_s)
-        if self._state not in (MissionState.TAKEOFF, MissionState.WAYPOINT) or self._holding:
+        if self._state not in (MissionState.TAKEOFF, MissionState.WAYPOINT) \
+                or self._planner_lost_t is not None:
             return ''
-        self._holding = True
-        self._hold_p = None
-        self._hold_t = t_s
-        self._set_path(np.zeros((0, 3)))
+        self._planner_lost_t = t_s
+        self._planner_hold_p = None
         return (f'failsafe: planner lost: holding for up to {self.config.plan_timeout_s:g} s '
-                'for a new plan, then landing')
+                'for it to come back, then landing')
+
+    def on_planner_back(self, t_s: float) -> str:
+        """The planner is there again: a hold for it ends and the path is flown on."""
+        _time(t_s)
+        if self._planner_lost_t is None:
+            return ''
+        self._planner_lost_t = self._planner_hold_p = None
+        if self._state is MissionState.WAYPOINT and len(self._W) >= 2 and self._p is not None:
+            self._join()
+        return 'failsafe: planner back: resuming'
 
     # -- internals ------------------------------------------------------------------------------
     def _failsafes(self, t_s: float, p: np.ndarray, eph: float | None) -> list[str]:
@@ -694,7 +742,11 @@ class Mission:
         """The landing ramp's height [m] and vertical velocity [m/s] at ``t_s``."""
         descent = self.config.descent_speed_mps
         z = self._landing_z0 - descent * (t_s - self._landing_t0)
-        floor = float(self._home[2]) - self.config.landing_floor_m
+        # below the lower of the ground height and the estimate: a ground height estimated too
+        # high (a fresh estimator's z) is no floor above the ground
+        low = float(self._home[2]) if self._p is None else min(float(self._home[2]),
+                                                                float(self._p[2]))
+        floor = low - self.config.landing_floor_m
         return (z, -descent) if z > floor else (floor, 0.0)
 
     def _set_path(self, W: np.ndarray) -> None:
@@ -760,6 +812,10 @@ class Mission:
         S = MissionState
         if self._state in (S.TAKEOFF, S.WAYPOINT) and self._lost_p is not None:
             return Setpoint(self._lost_p.copy(), yaw_rad=self._yaw)
+        if self._state in (S.TAKEOFF, S.WAYPOINT) and self._planner_lost_t is not None:
+            hold = self._planner_hold_p if self._planner_hold_p is not None else self._p
+            if hold is not None:
+                return Setpoint(np.array(hold, dtype=float), yaw_rad=self._yaw)
         if self._state in (S.TAKEOFF, S.WAYPOINT) and self._hold_p is not None:
             return Setpoint(self._hold_p.copy(), yaw_rad=self._yaw)
         if self._state is S.TAKEOFF:

@@ -27,7 +27,9 @@ odometry, a malformed plan, a goal outside ``goal_bounds``) is logged and change
 the vehicle holds.
 
 Failsafes (``quad_control.mission``): each step passes the odometry's horizontal position
-sigma (the larger of its east and north variances' roots) as ``eph_m``; the geofence is
+sigma (the larger of its east and north variances' roots) as ``eph_m``; a planner whose
+``plan`` publisher loses its liveliness (``PLAN_QOS``: a lease of 2 s; a SIGKILLed process says
+nothing) is a lost planner, one that is alive again is back; the geofence is
 ``goal_bounds`` (the map) with ``ceiling_m``. Every event of the mission (transitions, holds,
 failsafe actions, whose text starts with ``failsafe:``) also goes out on ``mission/events``
 (std_msgs/String, the whole history for late joiners), so the bag shows what it did and why.
@@ -41,6 +43,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
@@ -59,10 +62,15 @@ from quad_common.ros.conversions import (
     pose_point,
     pose_stamped_msg,
 )
-from quad_common.ros.intra import stream_subscription
+from quad_common.ros.intra import current_bus, stream_subscription
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
-from quad_common.ros.qos import HISTORY_QOS, LATCHED_QOS, SENSOR_QOS, SETPOINT_QOS
+from quad_common.ros.qos import (
+    HISTORY_QOS,
+    LATCHED_QOS,
+    PLAN_WATCH_QOS,
+    SENSOR_QOS,
+)
 from quad_common.rotations import euler_zyx_from_quat
 from quad_control.conversions import setpoint_msg
 from quad_control.mission import Geofence, Mission, MissionConfig, MissionState
@@ -121,13 +129,21 @@ class MissionNode(Node):
         self.held: tuple[int, dict] | None = None  # lockstep: the odometry withheld
         self.result: bool | None = None
         self.pub_setpoint = self.create_publisher(MultiDOFJointTrajectory, 'setpoint',
-                                                  SETPOINT_QOS)
+                                                  SENSOR_QOS)
+        self.last_setpoint: MultiDOFJointTrajectory | None = None
         self.pub_goal = self.create_publisher(PoseStamped, 'goal_pose', LATCHED_QOS)
         self.pub_state = self.create_publisher(String, 'mission/state', LATCHED_QOS)
         self.pub_events = self.create_publisher(String, 'mission/events', HISTORY_QOS)
         self.arm_client = self.create_client(SetBool, 'arm')
         # the plan first: a plan and an odometry ready together are taken in this order
         stream_subscription(self, Path, 'plan', self._on_plan_bytes, LATCHED_QOS)
+        # the planner's liveliness: only its PLAN_QOS publisher matches this one (none on a
+        # composed process's bus: there the planner cannot die alone)
+        if current_bus() is None:
+            self.create_subscription(
+                Path, 'plan', lambda _: None, PLAN_WATCH_QOS, raw=True,
+                event_callbacks=SubscriptionEventCallbacks(
+                    liveliness=self._on_planner_liveliness))
         stream_subscription(self, Odometry, 'odom', self._on_odom, SENSOR_QOS)  # bytes
         if self.lockstep:  # retries an arm request the service was not ready for
             self.create_timer(0.05, self._release)
@@ -177,6 +193,15 @@ class MissionNode(Node):
         self._log(self.mission.on_plan(points, self.t_ns / NS_PER_S))
         self._release()
 
+    def _on_planner_liveliness(self, info: Any) -> None:
+        """The plan's publishers alive (the DDS liveliness lease, PLAN_QOS): none left is a
+        dead planner (the failsafe holds), one again is a planner back (or restarted)."""
+        t_s = self.t_ns / NS_PER_S
+        if info.alive_count == 0 and info.not_alive_count > 0:
+            self._log(self.mission.on_planner_lost(t_s))
+        elif info.alive_count > 0:
+            self._log(self.mission.on_planner_back(t_s))
+
     def _on_odom(self, data: bytes) -> None:
         try:
             t_ns = decode_stamp(data)
@@ -187,6 +212,10 @@ class MissionNode(Node):
                                    throttle_duration_sec=WARN_PERIOD_S)
             return
         if msg is None:
+            if t_ns == self.t_ns and self.last_setpoint is not None and self.held is None:
+                # the odometry again (the simulator's heartbeat: time stands still), so the
+                # setpoint again, for a controller that (re)started after it went out
+                self.pub_setpoint.publish(self.last_setpoint)
             self.t_ns = max(self.t_ns, t_ns)
             return
         if not has_estimate(msg):  # an estimator still initializing: nothing to act on
@@ -221,8 +250,9 @@ class MissionNode(Node):
         yaw = euler_zyx_from_quat(state['q_WB'])[2]
         cov = state['pose_cov']
         eph = math.sqrt(max(cov[0, 0], cov[1, 1], 0.0))
+        epv = math.sqrt(max(cov[2, 2], 0.0))
         try:
-            out = self.mission.step(t_s, state['p_W'], state['v_W'], yaw, eph)
+            out = self.mission.step(t_s, state['p_W'], state['v_W'], yaw, eph, epv)
         except ValueError as exc:
             self.get_logger().warn(f'mission step failed: {exc}',
                                    throttle_duration_sec=WARN_PERIOD_S)
@@ -237,8 +267,8 @@ class MissionNode(Node):
         if self.lockstep and self._waiting():
             self.held = (t_ns, state)  # published once the answer is in
         else:
-            self.pub_setpoint.publish(setpoint_msg(t_ns, out.setpoint,
-                                                   hold_ns=self._hold_ns(t_ns)))
+            self.last_setpoint = setpoint_msg(t_ns, out.setpoint, hold_ns=self._hold_ns(t_ns))
+            self.pub_setpoint.publish(self.last_setpoint)
         if out.success is not None:
             self._finish(out.success)
 

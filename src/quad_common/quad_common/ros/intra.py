@@ -116,7 +116,9 @@ class StreamPublisher:
 
         profile = qos if isinstance(qos, QoSProfile) else QoSProfile(depth=int(qos))
         deeper = QoSProfile(history=profile.history, depth=max(profile.depth, WRITER_DEPTH),
-                            reliability=profile.reliability, durability=profile.durability)
+                            reliability=profile.reliability, durability=profile.durability,
+                            liveliness=profile.liveliness,
+                            liveliness_lease_duration=profile.liveliness_lease_duration)
         self.publisher = node.create_publisher(msg_type, topic, deeper)
         self.topic = self.publisher.topic_name
         self.bus = _BUS
