@@ -10,12 +10,16 @@ node, and no node but the killed one ended before the mission did.
 from __future__ import annotations
 
 import json
+import signal
+import subprocess
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from harness import run_quad
-from quad_bringup.bag.reader import read_messages
+from harness import PYTHON, run_quad
+from quad_bringup.bag.reader import bag_info, read_messages
 from quad_common.citygen import CityConfig, generate_city
 from quad_common.world_io import save_colliders
 
@@ -103,3 +107,67 @@ def test_a_flight_with_a_fault_ends_as_the_failsafe_table_says(city, tmp_path, k
     assert 'required node mission finished' in log or 'required node composed' in log, \
         log[-2000:]
     np.testing.assert_equal(doc['exit_code'], run['code'])
+
+
+def _children(pid: int) -> list[int]:
+    """Processes whose parent is ``pid``."""
+    found = []
+    for entry in Path('/proc').iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / 'stat').read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(')', 1)[1].split()[1]) == pid:
+                found.append(int(entry.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return (Path('/proc') / str(pid) / 'stat').read_text().rsplit(')', 1)[1].split()[0] \
+            != 'Z'
+    except OSError:
+        return False
+
+
+def test_a_sigkill_of_quad_fly_leaves_a_bag_that_reads_and_reports(city, tmp_path):
+    # quad fly is the launcher: SIGKILLed mid-flight, its nodes get SIGTERM from the kernel
+    # (PR_SET_PDEATHSIG) and stop; the recorder closes its bag, or leaves it cut at its last
+    # flushed chunk: either way it reads, and quad report works on it
+    bag = tmp_path / 'bag'
+    fly = subprocess.Popen(
+        [PYTHON, '-m', 'quad_bringup.cli', 'fly', '--world', city['file'],
+         f'--start={START[0]:g},{START[1]:g},0', f'--goal={GOAL[0]:g},{GOAL[1]:g},0',
+         '--hide-ids', '', '--seed', '3', '--record', str(bag), '--json', '--composed'],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline:  # until about 3 s of flight are on disk
+            meta = bag / 'metadata.yaml'
+            if meta.is_file() and 'duration' in meta.read_text() and \
+                    sum(f.stat().st_size for f in bag.glob('*.mcap')) > 3_000_000:
+                break
+            assert fly.poll() is None, 'quad fly ended before it was killed'
+            time.sleep(0.2)
+        else:
+            pytest.fail('the bag did not grow to 3 MB within 120 s')
+        children = _children(fly.pid)
+        assert len(children) == 2  # the composed graph and the recorder
+        fly.send_signal(signal.SIGKILL)
+        fly.wait(10)
+        deadline = time.monotonic() + 30.0
+        while any(_alive(c) for c in children) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(_alive(c) for c in children), 'a node outlived quad fly'
+    finally:
+        if fly.poll() is None:
+            fly.kill()
+    info = bag_info(bag)
+    topics = {t.name: t.message_count for t in info.topics}
+    assert topics['/ground_truth/odom'] > 1000 and topics['/imu/data'] > 1000
+    done = run_quad('report', str(bag), '--json', timeout_s=300.0)
+    assert done.returncode == 0, done.stderr[-3000:]
+    report = json.loads(done.stdout)
+    assert (bag / 'report' / 'summary.md').is_file()
+    assert report['summary']['sim_time_s'] > 2.0, report['summary'].get('sim_time_s')
