@@ -62,7 +62,8 @@ def _truth_z_end(bag) -> float:
 #: kind -> (fault, composed, landed at the goal, failsafe texts that must appear)
 CASES = {
     'gps-loss': ('gps-loss@8', True, False,
-                 ('estimator degraded', 'position estimate lost', 'landing where it holds')),
+                 ('estimator degraded', 'position estimate lost', 'landing where it holds',
+                  'down by the clock')),
     'gps-glitch': ('gps-glitch@8:3', True, True, ()),
     'imu-spike': ('imu-spike@8', True, True, ()),
     'mag-disturbance': ('mag-disturbance@6:6', True, True, ()),
@@ -93,10 +94,11 @@ def test_a_flight_with_a_fault_ends_as_the_failsafe_table_says(city, tmp_path, k
     if at_goal:
         assert doc['success'] and run['code'] == 0, (doc['reason'], texts)
         assert doc['final_error_m'] < 0.5
-    else:  # a controlled landing where it held: the mission failed, the vehicle is down
+    else:  # a controlled landing where it held: the mission failed, the vehicle disarmed
+        # on the ground or just above it (down by the clock: a drop of well under a metre)
         assert not doc['success'] and run['code'] == 3, doc['reason']
-        assert doc['landed_state'] in ('MANUAL', 'DISARMING'), doc.get('landed_state')
-        assert abs(_truth_z_end(bag)) < 0.3
+        assert doc['landed_state'] == 'MANUAL', doc.get('landed_state')
+        assert 0.0 <= _truth_z_end(bag) < 1.0
     if kind == 'node-crash':
         assert 'planner killed by signal 9: restarting it (1 of 3)' in log
         plans = list(read_messages(bag, ['/plan']))

@@ -195,3 +195,22 @@ def test_the_geofence_clamps_setpoints_and_a_breach_lands_inside():
     np.testing.assert_allclose(out.setpoint.p_W[:2], [18.0, 0.0])
     with pytest.raises(ValueError, match='geofence'):
         Geofence((0.0, 3.0), (0.0, 10.0))
+
+
+def test_a_landing_with_the_position_lost_is_taken_as_down_by_the_clock():
+    m, t = _flying()
+    p = np.array([12.0, 0.0, 5.0])
+    m.step(t + 0.02, p, np.zeros(3), 0.0, 0.8)  # lost: hold
+    out = m.step(t + 0.02 + 5.0, p, np.zeros(3), 0.0, 1.0)  # not back: land
+    assert out.state is MissionState.LANDING
+    t0 = t + 5.02
+    # the estimate sinks at 1 m/s forever (drifting), so no touchdown is ever seen; the ramp
+    # from 5 m to 1.5 m below the ground takes 6.5 s, then 3 s of grace
+    for k in range(1, 500):
+        tk = t0 + 0.02 * k
+        z = 5.0 - (tk - t0)
+        out = m.step(tk, [12.0, 0.0, z], [0.0, 0.0, -1.0], 0.0, 1.5)
+        if out.state is not MissionState.LANDING:
+            break
+    assert out.state is MissionState.DISARMING and 'down by the clock' in out.event
+    assert tk - t0 == pytest.approx(6.5 + 3.0, abs=0.03)

@@ -47,6 +47,9 @@ LANDING    touched down: for ``touchdown_time_s`` the          DISARMING  arm_re
            setpoint more than ``touchdown_stall_m`` below                 every 1 s
            the vehicle (commanded down, does not follow)
            and |vertical speed| < ``touchdown_speed_mps``
+LANDING    eph above ``eph_lost_m`` during the landing, and    DISARMING  (a failsafe: by the
+           the ramp's time to its floor plus                              clock)
+           ``landing_grace_s`` has passed
 DISARMING  vehicle disarmed, after at least one request        MANUAL     success = not aborted
 PLANNING   vehicle disarmed though not asked to                MANUAL     success False
 ..LANDING
@@ -214,6 +217,10 @@ class MissionConfig:
     does not follow) ..."""
     touchdown_time_s: float = 0.5
     """... both for this long without a break [s]; then LANDING -> DISARMING."""
+    landing_grace_s: float = 3.0
+    """With the position lost (eph above ``eph_lost_m``), a landing lasting longer than its
+    ramp to the floor plus this [s] is taken as down (disarm): an estimate that drifts without
+    GPS may never show the touchdown."""
     arm_timeout_s: float = 5.0
     """ARMING gives up (MANUAL, failed) when not armed within this time [s]."""
     plan_timeout_s: float = 10.0
@@ -229,8 +236,9 @@ class MissionConfig:
     eph_lost_m: float = 0.6
     """Horizontal position sigma above which the position counts as lost [m] (about 4 s of GPS
     loss in flight): hold, then land."""
-    position_lost_timeout_s: float = 10.0
-    """Longest hold on the inertial estimate before landing where it holds [s]."""
+    position_lost_timeout_s: float = 5.0
+    """Longest hold on the inertial estimate before landing where it holds [s] (the real
+    position drifts from the estimate by metres within 10 s: the planner's margin is 5 m)."""
     arm_max_epv_m: float = 0.5
     """Preflight: arming waits until the vertical position sigma is within this [m] (and eph
     within ``eph_degraded_m``): the ground height is the estimate when it armed, and a fresh
@@ -246,7 +254,8 @@ class MissionConfig:
         for name in ('cruise_speed_mps', 'max_accel_mps2', 'planner_margin_m',
                      'arrival_radius_m', 'land_speed_max_mps', 'descent_speed_mps',
                      'disarm_altitude_m', 'landing_floor_m', 'touchdown_speed_mps',
-                     'touchdown_stall_m', 'touchdown_time_s', 'arm_timeout_s',
+                     'touchdown_stall_m', 'touchdown_time_s', 'landing_grace_s',
+                     'arm_timeout_s',
                      'plan_timeout_s', 'eph_degraded_m', 'degraded_speed_mps', 'eph_lost_m',
                      'position_lost_timeout_s', 'arm_max_epv_m'):
             if getattr(self, name) <= 0.0:
@@ -383,6 +392,7 @@ class Mission:
         self._landing_xy: np.ndarray | None = None  # None: set by the next step (abort)
         self._landing_z0 = 0.0
         self._landing_t0 = 0.0
+        self._landing_blind = False
         self._touchdown_t: float | None = None  # since when the touchdown condition holds [s]
         self._set_path(np.zeros((0, 3)))
 
@@ -607,6 +617,18 @@ class Mission:
                                              f'{height:.2f} m above home)'))
             else:
                 self._touchdown_t = None
+            # with the position lost, the ramp's whole time to its floor and a grace: taken as
+            # down (an estimate drifting without GPS may never show a touchdown; one that is
+            # good shows it, and a vehicle slow to come down is not disarmed in the air)
+            if eph_m is not None and eph_m > c.eph_lost_m:
+                self._landing_blind = True
+            limit = (self._landing_z0 - float(self._home[2]) + c.landing_floor_m) \
+                / c.descent_speed_mps + c.landing_grace_s
+            if self._state is S.LANDING and self._landing_blind \
+                    and t_s - self._landing_t0 >= limit - _TIME_EPS_S:
+                events.append('failsafe: ' + self._goto(
+                    S.DISARMING, t_s, f'no touchdown seen within {limit:.1f} s of landing: '
+                    'down by the clock (the estimate may be off)'))
         elif state is S.DISARMING:
             if not self._armed and self._request_t is not None:
                 success = not self._aborted
@@ -737,6 +759,7 @@ class Mission:
         self._landing_z0 = float(max(self._p[2], self._home[2]))
         self._landing_t0 = t_s
         self._touchdown_t = None
+        self._landing_blind = False  # the position was lost during this landing
 
     def _landing_z(self, t_s: float) -> tuple[float, float]:
         """The landing ramp's height [m] and vertical velocity [m/s] at ``t_s``."""
