@@ -36,26 +36,46 @@ def coerce_like(default: Any, value: Any, name: str) -> Any:
                 raise TypeError
             return float(value)
         if isinstance(default, int):
-            if isinstance(value, bool) or float(value) != int(value):
+            if isinstance(value, bool):
+                raise TypeError
+            if isinstance(value, int):
+                return value
+            if float(value) != int(value):
                 raise TypeError
             return int(value)
         if isinstance(default, tuple):  # the elements like the default's first
-            if isinstance(value, str | bytes) or not hasattr(value, '__iter__'):
+            if isinstance(value, str | bytes | Mapping) or not hasattr(value, '__iter__'):
                 raise TypeError
             items = tuple(value)
             return tuple(coerce_like(default[0], v, name) for v in items) if default else items
         if isinstance(default, str) and not isinstance(value, str):
             raise TypeError
+    except OverflowError:  # 10**400 as a float, inf as an integer
+        raise ValueError(f'{name}: {_shown(value)} is out of range for {kind} (default '
+                         f'{default!r})') from None
     except (TypeError, ValueError):
-        raise ValueError(f'{name}: {value!r} is not {kind} (default {default!r})') from None
+        raise ValueError(f'{name}: {_shown(value)} is not {kind} (default {default!r})') \
+            from None
     return value
+
+
+_SHOWN_CHARS = 80  # how much of a bad value an error message quotes
+
+
+def _shown(value: Any) -> str:
+    """``repr(value)``, shortened (a value may be a 4000-digit integer or a long list)."""
+    try:
+        text = repr(value)
+    except ValueError:  # an integer of more digits than Python prints
+        text = f'<integer of about {value.bit_length() * 0.30103:.0f} digits>'
+    return text if len(text) <= _SHOWN_CHARS else text[:_SHOWN_CHARS] + '...'
 
 
 def dataclass_from_mapping(cls: type, values: Mapping[str, Any], where: str) -> Any:
     """``cls(**values)`` with every value coerced like the field's default; ValueError naming
     ``where.key`` for an unknown key or a bad value (the dataclass's own check included)."""
     if not isinstance(values, Mapping):
-        raise ValueError(f'{where}: expected a mapping of parameters, got {values!r}')
+        raise ValueError(f'{where}: expected a mapping of parameters, got {_shown(values)}')
     defaults = cls()
     known = {f.name for f in dataclasses.fields(cls) if f.init}
     kwargs = {}
@@ -66,7 +86,7 @@ def dataclass_from_mapping(cls: type, values: Mapping[str, Any], where: str) -> 
         kwargs[key] = coerce_like(getattr(defaults, key), value, f'{where}.{key}')
     try:
         return cls(**kwargs)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, ArithmeticError) as exc:  # a check's own arithmetic too
         # a message that starts with the field's name reads as where.field: ...
         text = str(exc)
         field = text.split(':', 1)[0]
@@ -85,11 +105,19 @@ def load_sections(path: str | os.PathLike[str], node: str,
 
     path = Path(path)
     try:
-        document = yaml.safe_load(path.read_text(encoding='utf-8'))
+        text = path.read_text(encoding='utf-8')
     except FileNotFoundError:
         raise FileNotFoundError(f'{path}: no such parameter file') from None
+    except UnicodeDecodeError as exc:
+        raise ParameterFileError(f'{path}: not UTF-8 text (byte {exc.start})') from None
+    try:
+        document = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ParameterFileError(f'{path}: not valid YAML: {exc}') from None
+    except (ValueError, RecursionError) as exc:  # a bad date or a 5000-digit integer; nesting
+        # deeper than Python's stack
+        raise ParameterFileError(f'{path}: not a YAML document this reader takes: '
+                                 f'{type(exc).__name__}: {str(exc)[:200]}') from None
     where = ''
     tree: Any = document
     for key in (node, 'ros__parameters'):

@@ -113,6 +113,12 @@ def _parse_box(line: str, where: str) -> list[float]:
         if name.startswith('halfSize') and value <= 0.0:
             raise WorldFormatError(f'{where}: {name} must be > 0, got {text}')
         values.append(value)
+    for axis in range(3):  # 1e308 is finite, but a box 2e308 wide is not
+        centre, half = values[axis], values[axis + 3]
+        if not (math.isfinite(centre - half) and math.isfinite(centre + half)
+                and math.isfinite(2.0 * half)):
+            raise WorldFormatError(f'{where}: {HEADER[axis]} {centre!r} +- {HEADER[axis + 3]} '
+                                   f'{half!r} overflows; the box must fit in finite numbers')
     return values
 
 
@@ -121,7 +127,8 @@ def parse_colliders(text: str, source: str = '<text>') -> World:
 
     Accepts ``\\n``, ``\\r\\n`` or ``\\r`` line endings, a UTF-8 byte order mark, spaces around
     values and trailing blank lines. Raises WorldFormatError naming ``source``, the 1-based line
-    and the problem.
+    and the problem; values must be finite, and so must each box's corners and size and the
+    extent of all the boxes (a half size of 1e308 is a float, a box 2e308 wide is not).
     """
     text = text.removeprefix('\ufeff')
     lines = text.replace('\r\n', '\n').replace('\r', '\n').split('\n')
@@ -137,6 +144,14 @@ def parse_colliders(text: str, source: str = '<text>') -> World:
     _check_header(lines[1], f'{source}: line 2')
     rows = np.array([_parse_box(lines[i], f'{source}: line {i + 1}') for i in range(2, last)],
                     dtype=float).reshape(-1, 6)
+    if len(rows):  # each box fits (_parse_box); the extent of them all must too
+        with np.errstate(over='ignore'):
+            span = ((rows[:, :3] + rows[:, 3:]).max(axis=0)
+                    - (rows[:, :3] - rows[:, 3:]).min(axis=0))
+        if not np.isfinite(span).all():
+            axes = [n for n, s in zip(HEADER[:3], span, strict=True) if not np.isfinite(s)]
+            raise WorldFormatError(f'{source}: the boxes span more than the largest float '
+                                   f'along {", ".join(axes)}')
     return World(centers=fcnd_to_enu(rows[:, :3]), half_sizes=fcnd_to_enu(rows[:, 3:]),
                  lat0_deg=lat0_deg, lon0_deg=lon0_deg)
 
@@ -154,6 +169,8 @@ def load_colliders(path: str | os.PathLike[str]) -> World:
         raise WorldFileNotFoundError(f'{path}: no such map file') from None
     except IsADirectoryError:
         raise WorldFormatError(f'{path}: is a directory, not a colliders.csv file') from None
+    except ValueError as exc:  # a NUL in the name: no file has it
+        raise WorldFileNotFoundError(f'{path}: no such map file ({exc})') from None
     try:
         text = data.decode('utf-8')
     except UnicodeDecodeError as exc:
@@ -173,10 +190,14 @@ def world_path(name: str | os.PathLike[str] | None) -> Path:
     from quad_common.paths import ConfigNotFoundError, resolve_config_file
 
     path = Path(name or DEFAULT_WORLD)
-    if not path.exists() and path.parent == Path('.'):
+    try:
+        exists = path.exists()
+    except OSError:  # a name the file system refuses (too long): the loader reports it
+        return path
+    if not exists and path.parent == Path('.'):
         try:
             return resolve_config_file(path.name, 'worlds', suffix='.csv')
-        except ConfigNotFoundError:
+        except (ConfigNotFoundError, OSError):
             pass
     return path
 

@@ -16,11 +16,19 @@ stays idle. No hold (one point, or none): the setpoint is for its stamp only.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from geometry_msgs.msg import Transform, Twist
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from quad_common.ros.conversions import NS_PER_S, duration_msg, time_msg, time_ns
+from quad_common.ros.conversions import (
+    NS_PER_S,
+    checked_frame,
+    duration_msg,
+    time_msg,
+    time_ns,
+)
 from quad_common.rotations import euler_zyx_from_quat, quat_from_euler_zyx
 from quad_control.cascade import Setpoint
 
@@ -31,9 +39,11 @@ JOINT = 'base_link'
 def setpoint_msg(t_ns: int, setpoint: Setpoint | None, frame_id: str = 'map',
                  hold_ns: int = 0) -> MultiDOFJointTrajectory:
     """The message of a setpoint for time ``t_ns``, holding ``hold_ns`` (see the module
-    docstring); ``None`` gives the idle message."""
+    docstring); ``None`` gives the idle message. ValueError for a stamp or hold out of
+    builtin_interfaces' range, a frame no message carries, vectors that are not three numbers
+    or a heading that is not finite (the vectors' values are not checked)."""
     msg = MultiDOFJointTrajectory()
-    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), frame_id
+    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), checked_frame(frame_id)
     msg.joint_names = [JOINT]
     if setpoint is None:
         if hold_ns > 0:
@@ -46,6 +56,8 @@ def setpoint_msg(t_ns: int, setpoint: Setpoint | None, frame_id: str = 'map',
 
 
 def _point(setpoint: Setpoint, t_ns: int = 0) -> MultiDOFJointTrajectoryPoint:
+    if not math.isfinite(setpoint.yaw_rad):
+        raise ValueError(f'setpoint heading must be finite, got {setpoint.yaw_rad!r}')
     transform, velocity, acceleration = Transform(), Twist(), Twist()
     t = transform.translation
     t.x, t.y, t.z = (float(v) for v in setpoint.p_W)
@@ -95,7 +107,9 @@ def setpoint_from_msg(msg: MultiDOFJointTrajectory) -> tuple[int, Setpoint | Non
     if not (np.isfinite(p).all() and np.isfinite(q).all() and np.isfinite(v).all()
             and np.isfinite(a).all()):
         raise ValueError('setpoint has non-finite values')
-    if np.linalg.norm(q) < 1e-9:
-        raise ValueError('setpoint heading is a zero quaternion')
-    yaw = float(euler_zyx_from_quat(q / np.linalg.norm(q))[2])
+    with np.errstate(over='ignore'):  # a quaternion of 1e308s: its norm overflows
+        if np.linalg.norm(q) < 1e-9:
+            raise ValueError('setpoint heading is a zero quaternion')
+    unit = q / np.abs(q).max()  # scaled first, so that the norm of a huge one is finite
+    yaw = float(euler_zyx_from_quat(unit / np.linalg.norm(unit))[2])
     return stamp, Setpoint(p, v, a, yaw)

@@ -53,6 +53,7 @@ from quad_common.world_io import load_world
 from quad_estimation.config import EkfConfig
 
 WARN_PERIOD_S = 1.0
+NS_PER_S = 1_000_000_000
 #: Order of sensors with the same stamp: the IMU first (it moves the filter to that time).
 _ORDER = {'imu': 0, 'gps': 1, 'gps_vel': 2, 'mag': 3}
 
@@ -122,7 +123,9 @@ class EkfNode(Node):
     def _on_serialized(self, kind: str, cls: Any, data: bytes) -> None:
         try:
             msg = deserialize_message(data, cls)
-        except RuntimeError as exc:  # rclpy: RMWError for malformed CDR
+            if msg.header.stamp.nanosec >= NS_PER_S:  # no time: it could not be answered
+                raise ValueError(f'a stamp of {msg.header.stamp.nanosec} nanoseconds')
+        except (RuntimeError, ValueError) as exc:  # rclpy: RMWError for malformed CDR
             self.received += 1
             self._warn(f'{kind} message unreadable, ignored: {exc}')
             return

@@ -20,7 +20,9 @@ Bad input: a goal outside the map or inside a building (or its margin) is refuse
 error log and a stats status ``rejected``, and an empty plan is published (no poses: the mission
 holds and gives up); no path likewise (status ``no_path``). A vehicle that drifted into the
 inflated margin plans from the nearest free cell (status ``start_moved``, a warning). NaN in a
-message is ignored with a throttled warning.
+message, odometry or detections in another frame than ``map`` and a point cloud that cannot be
+read are ignored with a throttled warning (in lockstep such a detection is still answered, as
+one with no points).
 
 Lockstep (``lockstep: true``, in a lockstep graph): a goal or detection stamped t is handled
 once odometry stamped t or later has arrived (so the plan starts where the vehicle was at t,
@@ -157,6 +159,9 @@ class PlannerNode(Node):
             return
         if not has_estimate(msg):  # an estimator still initializing: no position yet
             return
+        if msg.frame_id not in ('', 'map'):
+            self._warn(f'odometry in frame {msg.frame_id!r} ignored, expected map')
+            return
         p = np.array(msg.position)
         if not all_finite(p):
             self._warn('odometry with non-finite position ignored')
@@ -168,14 +173,25 @@ class PlannerNode(Node):
             self._plan(goal)
         self._handle_waiting()
 
+    def _stamp_ns(self, msg: Any, what: str) -> int | None:
+        """A typed message's stamp [ns], or None (warned) when it is no time (nanoseconds
+        not below a second: answered, it could not be stamped)."""
+        if msg.header.stamp.nanosec >= NS_PER_S:
+            self._warn(f'{what} ignored: a stamp of {msg.header.stamp.nanosec} nanoseconds')
+            return None
+        return time_ns(msg.header.stamp)
+
     def _on_goal(self, msg: PoseStamped) -> None:
         goal = pose_point(msg)
+        stamp = self._stamp_ns(msg, 'goal')
+        if stamp is None:
+            return
         if msg.header.frame_id not in ('', 'map'):
             self._report('plan', 'rejected', f'goal in frame {msg.header.frame_id!r}, '
                                              'expected map')
             return
         if self.lockstep:
-            self._wait(time_ns(msg.header.stamp), 'goal', goal)
+            self._wait(stamp, 'goal', goal)
         elif self.position is None:
             self.pending_goal = goal
             self.get_logger().info('goal received; planning at the first odometry')
@@ -183,10 +199,18 @@ class PlannerNode(Node):
             self._plan(goal)
 
     def _on_detected(self, msg: PointCloud2) -> None:
-        points = cloud_points(msg)
+        stamp = self._stamp_ns(msg, 'detections')
+        if stamp is None:
+            return
+        try:
+            if msg.header.frame_id not in ('', 'map'):
+                raise ValueError(f'in frame {msg.header.frame_id!r}, expected map')
+            points = cloud_points(msg)
+        except ValueError as exc:  # answered as no detection: lockstep must not wait on it
+            self._warn(f'detections ignored: {exc}')
+            points = np.zeros((0, 3))
         points = points[np.isfinite(points).all(axis=1)]
         if self.lockstep:
-            stamp = time_ns(msg.header.stamp)
             if stamp <= self.answered_ns or any(w[:2] == (stamp, 'detected')
                                                 for w in self.waiting):
                 if stamp <= self.answered_ns:  # a repeat of one answered: answer again

@@ -13,9 +13,12 @@ little endian; ``00 00`` big endian is read too), then the fields in order, each
 its size counted from the end of the header, strings as a uint32 length that counts a
 terminating NUL, sequences as a uint32 count (a sequence of doubles is aligned to 8 only
 when it is not empty). The tests check every function against
-``rclpy.serialization`` both ways. Decoders raise ``ValueError`` naming what is wrong with
-bytes that are too short or malformed; values are not checked (NaN passes: the consumers
-check finiteness, as they do for message objects).
+``rclpy.serialization`` both ways. Encoders raise ``ValueError`` for a stamp outside
+builtin_interfaces/Time's int32 seconds, a string no CDR string holds (a NUL inside) and
+sequences of the wrong length; decoders raise ``ValueError`` naming what is wrong with
+bytes that are too short or malformed (a stamp's nanoseconds not below a second included, so
+a decoded stamp is always one builtin_interfaces/Time holds); values are not checked (NaN
+passes: the consumers check finiteness, as they do for message objects).
 """
 from __future__ import annotations
 
@@ -25,6 +28,8 @@ from functools import lru_cache
 from typing import NamedTuple
 
 NS_PER_S = 1_000_000_000
+#: The times a builtin_interfaces/Time (or Duration) holds [ns]: int32 seconds.
+STAMP_MIN_NS, STAMP_MAX_NS = -(2**31) * NS_PER_S, 2**31 * NS_PER_S - 1
 #: The encapsulation header of little-endian plain CDR (what rmw_fastrtps writes here).
 HEADER_LE = b'\x00\x01\x00\x00'
 #: Doubles in an Imu after its header: orientation 4, its covariance 9, angular velocity 3,
@@ -78,16 +83,49 @@ def _pad(offset: int, size: int) -> int:
     return -offset % size
 
 
-def _stamp(t_ns: int) -> tuple[int, int]:
-    t_ns = int(t_ns)
+def stamp_parts(t_ns: int) -> tuple[int, int]:
+    """(sec, nanosec) of a time in integer nanoseconds, as builtin_interfaces/Time holds it;
+    ValueError for a time outside its int32 seconds (a message would wrap it silently) or not
+    a number."""
+    try:
+        t_ns = int(t_ns)
+    except (OverflowError, ValueError):  # an infinite float, NaN
+        raise ValueError(f'stamp {t_ns!r} ns is not a time') from None
+    if not STAMP_MIN_NS <= t_ns <= STAMP_MAX_NS:
+        raise ValueError(f'stamp {t_ns} ns is outside builtin_interfaces/Time (int32 seconds)')
     return t_ns // NS_PER_S, t_ns % NS_PER_S
+
+
+_stamp = stamp_parts
+
+
+def string_bytes(text: str, what: str = 'string') -> bytes:
+    """A CDR string's bytes with their terminating NUL; ValueError for text no CDR string
+    holds (a NUL inside: every reader would stop there; characters UTF-8 cannot encode)."""
+    if '\x00' in text:
+        raise ValueError(f'{what} {text!r} holds a NUL character (a CDR string ends at one)')
+    try:
+        return text.encode() + b'\x00'
+    except UnicodeEncodeError as exc:
+        raise ValueError(f'{what} {text!r} is not encodable as UTF-8 ({exc.reason})') from None
+
+
+def _packed(layout: struct.Struct | str, what: str, *values: object) -> bytes:
+    """``struct.pack``; ValueError naming the message for values that do not fit its layout
+    (a sequence of the wrong length, something that is not a number)."""
+    try:
+        if isinstance(layout, str):
+            return struct.pack(layout, *values)
+        return layout.pack(*values)
+    except struct.error as exc:
+        raise ValueError(f'{what}: the values do not fit the message ({exc})') from None
 
 
 @lru_cache(maxsize=64)
 def _header_format(frame_id: str) -> tuple[str, int, bytes]:
     """The struct format of a std_msgs/Header (after the encapsulation), the offset after it
     and the frame id's bytes with their NUL."""
-    text = frame_id.encode() + b'\x00'
+    text = string_bytes(frame_id, 'frame_id')
     return f'iII{len(text)}s', 12 + len(text), text
 
 
@@ -100,7 +138,7 @@ def _imu_struct(frame_id: str) -> tuple[struct.Struct, bytes]:
 @lru_cache(maxsize=64)
 def _odometry_struct(frame_id: str, child_frame_id: str) -> tuple[struct.Struct, bytes, bytes]:
     fmt, end, text = _header_format(frame_id)
-    child = child_frame_id.encode() + b'\x00'
+    child = string_bytes(child_frame_id, 'child_frame_id')
     pad = _pad(end, 4)
     end += pad + 4 + len(child)
     return (struct.Struct(f'<4s{fmt}{pad}xI{len(child)}s{_pad(end, 8)}x{ODOMETRY_DOUBLES}d'),
@@ -109,7 +147,7 @@ def _odometry_struct(frame_id: str, child_frame_id: str) -> tuple[struct.Struct,
 
 def clock_cdr(t_ns: int) -> bytes:
     """A rosgraph_msgs/Clock (or a bare builtin_interfaces/Time) of ``t_ns``."""
-    return struct.pack('<4siI', HEADER_LE, *_stamp(t_ns))
+    return _packed('<4siI', 'Clock', HEADER_LE, *_stamp(t_ns))
 
 
 def imu_cdr(t_ns: int, orientation: Sequence[float], orientation_covariance: Sequence[float],
@@ -120,9 +158,9 @@ def imu_cdr(t_ns: int, orientation: Sequence[float], orientation_covariance: Seq
     """A sensor_msgs/Imu: quaternion (x, y, z, w) 4, the three vectors 3 each, the three
     covariances 9 each (row-major)."""
     layout, text = _imu_struct(frame_id)
-    return layout.pack(HEADER_LE, *_stamp(t_ns), len(text), text, *orientation,
-                       *orientation_covariance, *angular_velocity, *angular_velocity_covariance,
-                       *linear_acceleration, *linear_acceleration_covariance)
+    return _packed(layout, 'Imu', HEADER_LE, *_stamp(t_ns), len(text), text, *orientation,
+                   *orientation_covariance, *angular_velocity, *angular_velocity_covariance,
+                   *linear_acceleration, *linear_acceleration_covariance)
 
 
 def odometry_cdr(t_ns: int, position: Sequence[float], orientation: Sequence[float],
@@ -132,9 +170,9 @@ def odometry_cdr(t_ns: int, position: Sequence[float], orientation: Sequence[flo
     """A nav_msgs/Odometry: position 3, quaternion (x, y, z, w) 4, twist linear and angular 3
     each (in the child frame), covariances 36 each (row-major)."""
     layout, text, child = _odometry_struct(frame_id, child_frame_id)
-    return layout.pack(HEADER_LE, *_stamp(t_ns), len(text), text, len(child), child,
-                       *position, *orientation, *pose_covariance, *linear, *angular,
-                       *twist_covariance)
+    return _packed(layout, 'Odometry', HEADER_LE, *_stamp(t_ns), len(text), text, len(child),
+                   child, *position, *orientation, *pose_covariance, *linear, *angular,
+                   *twist_covariance)
 
 
 def joint_state_cdr(t_ns: int, name: Sequence[str], position: Sequence[float] = (),
@@ -149,7 +187,7 @@ def joint_state_cdr(t_ns: int, name: Sequence[str], position: Sequence[float] = 
     values.append(len(name))
     end += pad + 4
     for entry in name:
-        data = entry.encode() + b'\x00'
+        data = string_bytes(entry, 'joint name')
         pad = _pad(end, 4)
         parts.append(f'{pad}xI{len(data)}s')
         values += [len(data), data]
@@ -164,7 +202,7 @@ def joint_state_cdr(t_ns: int, name: Sequence[str], position: Sequence[float] = 
             parts.append(f'{pad}x{len(seq)}d')
             values += [float(v) for v in seq]
             end += pad + 8 * len(seq)
-    return struct.pack('<4s' + ''.join(parts), HEADER_LE, *values)
+    return _packed('<4s' + ''.join(parts), 'JointState', HEADER_LE, *values)
 
 
 class _Reader:
@@ -215,17 +253,24 @@ class _Reader:
     def doubles(self, n: int) -> tuple[float, ...]:
         return self.take(f'{n}d', 8 * n, 8) if n else ()
 
-    def header(self) -> tuple[int, str]:
+    def stamp(self) -> int:
+        """A builtin_interfaces/Time [ns]; ValueError when its nanosec is not below a second
+        (every writer normalizes: 2**32 - 1 ns past the last int32 second is no time)."""
         sec, nanosec = self.take('iI', 8, 4)
-        return sec * NS_PER_S + nanosec, self.string()
+        if nanosec >= NS_PER_S:
+            raise ValueError(f'{self.what}: a stamp of {nanosec} nanoseconds (must be below '
+                             '1e9)')
+        return sec * NS_PER_S + nanosec
+
+    def header(self) -> tuple[int, str]:
+        return self.stamp(), self.string()
 
 
 def decode_stamp(data: bytes) -> int:
     """The time [ns] of a serialized message whose first field is a builtin_interfaces/Time:
     a rosgraph_msgs/Clock, or any message with a std_msgs/Header (a node taking a fast
     stream raw reads every stamp and decodes only the messages it uses)."""
-    sec, nanosec = _Reader(data, 'stamp').take('iI', 8, 4)
-    return sec * NS_PER_S + nanosec
+    return _Reader(data, 'stamp').stamp()
 
 
 @lru_cache(maxsize=64)
@@ -270,7 +315,7 @@ def decode_joint_state(data: bytes) -> JointStateData:
     """The fields of a serialized sensor_msgs/JointState."""
     global _last_names
     reader = _Reader(data, 'JointState')
-    stamp = reader.take('iI', 8, 4)
+    stamp = reader.stamp()
     last = _last_names
     if last is not None and last[0] == reader.order and \
             data[12:12 + len(last[1])] == last[1]:
@@ -281,5 +326,4 @@ def decode_joint_state(data: bytes) -> JointStateData:
         _last_names = (reader.order, bytes(data[12:4 + reader.offset]), frame, names,
                        reader.offset)
     position, velocity, effort = (reader.doubles(reader.count()) for _ in range(3))
-    return JointStateData(stamp[0] * NS_PER_S + stamp[1], frame, names, position, velocity,
-                          effort)
+    return JointStateData(stamp, frame, names, position, velocity, effort)

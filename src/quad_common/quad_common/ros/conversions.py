@@ -15,6 +15,7 @@ one implementation.
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -36,13 +37,17 @@ _XYZ_FIELDS = [PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, cou
 
 
 def time_msg(t_ns: int) -> Time:
-    """builtin_interfaces/Time of a time in integer nanoseconds."""
-    return Time(sec=int(t_ns // NS_PER_S), nanosec=int(t_ns % NS_PER_S))
+    """builtin_interfaces/Time of a time in integer nanoseconds; ValueError outside its int32
+    seconds (rosidl would wrap the seconds silently on the wire)."""
+    sec, nanosec = cdr.stamp_parts(t_ns)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def duration_msg(t_ns: int) -> Duration:
-    """builtin_interfaces/Duration of a span in integer nanoseconds (``time_ns`` reads it)."""
-    return Duration(sec=int(t_ns // NS_PER_S), nanosec=int(t_ns % NS_PER_S))
+    """builtin_interfaces/Duration of a span in integer nanoseconds (``time_ns`` reads it);
+    ValueError outside its int32 seconds."""
+    sec, nanosec = cdr.stamp_parts(t_ns)
+    return Duration(sec=sec, nanosec=nanosec)
 
 
 def time_ns(stamp: Any) -> int:
@@ -64,9 +69,11 @@ def odometry_bytes(t_ns: int, p_W: np.ndarray, q_WB: np.ndarray, v_W: np.ndarray
 
     ``pose_cov``/``twist_cov`` are 6x6 (x, y, z, rot x, rot y, rot z); zero when not given.
     """
-    return cdr.odometry_cdr(t_ns, _floats(p_W, 3), _floats(q_WB, 4), _covariance36(pose_cov),
-                            rotate_inverse(q_WB, v_W), _floats(omega_B, 3),
-                            _covariance36(twist_cov),
+    q_WB = _floats(q_WB, 4, 'q_WB')
+    return cdr.odometry_cdr(t_ns, _floats(p_W, 3, 'p_W'), q_WB,
+                            _covariance36(pose_cov, 'pose_cov'),
+                            rotate_inverse(q_WB, _floats(v_W, 3, 'v_W')),
+                            _floats(omega_B, 3, 'omega_B'), _covariance36(twist_cov, 'twist_cov'),
                             frame_id, child_frame_id)
 
 
@@ -83,12 +90,26 @@ _NO_COVARIANCE = (0.0,) * 36
 _UNKNOWN_COVARIANCE = (-1.0,) + (0.0,) * 35
 
 
-def _floats(values: Any, n: int) -> list[float]:
-    return np.asarray(values, dtype=float).reshape(n).tolist()
+def _floats(values: Any, n: int, name: str) -> list[float]:
+    """``n`` floats of an array of any shape; ValueError naming ``name`` otherwise."""
+    try:
+        out = np.asarray(values, dtype=float).reshape(-1).tolist()
+    except (TypeError, ValueError, OverflowError) as exc:  # ragged, not numbers, 10**400
+        raise ValueError(f'{name} must be {n} numbers ({exc})') from None
+    if len(out) != n:
+        raise ValueError(f'{name} must be {n} numbers, got {len(out)}')
+    return out
 
 
-def _covariance36(cov: np.ndarray | None) -> Any:
-    return _NO_COVARIANCE if cov is None else np.asarray(cov, dtype=float).reshape(36).tolist()
+def _covariance36(cov: np.ndarray | None, name: str) -> Any:
+    return _NO_COVARIANCE if cov is None else _floats(cov, 36, name)
+
+
+def checked_frame(frame_id: str) -> str:
+    """``frame_id``, or ValueError if a message cannot carry it (a NUL inside, where every
+    reader's string ends; text UTF-8 cannot encode)."""
+    cdr.string_bytes(frame_id, 'frame_id')
+    return frame_id
 
 
 def no_estimate_bytes(t_ns: int, frame_id: str = 'map',
@@ -150,10 +171,16 @@ def odometry_arrays(msg: Odometry | bytes | cdr.OdometryData) -> dict[str, np.nd
 
 
 def cloud_msg(t_ns: int, points: np.ndarray, frame_id: str = 'map') -> PointCloud2:
-    """sensor_msgs/PointCloud2 of (N, 3) points as float32 x, y, z, unordered (height 1)."""
-    points = np.ascontiguousarray(np.asarray(points, dtype=np.float32).reshape(-1, 3))
+    """sensor_msgs/PointCloud2 of (N, 3) points as float32 x, y, z, unordered (height 1);
+    values beyond float32's range become +-inf (``is_dense`` false, as for NaN). ValueError for
+    points that are not (N, 3) numbers, a stamp out of range or a frame no message carries."""
+    try:
+        with np.errstate(over='ignore'):  # beyond float32's range: +-inf, and not dense
+            points = np.ascontiguousarray(np.asarray(points, dtype=np.float32).reshape(-1, 3))
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f'points must be (N, 3) numbers ({exc})') from None
     msg = PointCloud2()
-    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), frame_id
+    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), checked_frame(frame_id)
     msg.height, msg.width = 1, len(points)
     msg.fields = _XYZ_FIELDS
     msg.is_bigendian, msg.point_step, msg.row_step = False, 12, 12 * len(points)
@@ -164,10 +191,14 @@ def cloud_msg(t_ns: int, points: np.ndarray, frame_id: str = 'map') -> PointClou
 
 def cloud_points(msg: PointCloud2) -> np.ndarray:
     """(N, 3) float64 x, y, z of a PointCloud2 with float32 x, y, z fields (any point step);
-    ValueError if the fields are missing or the data is short."""
+    ValueError if the fields are missing or outside the point, or the data is short."""
     offsets = {f.name: f.offset for f in msg.fields if f.datatype == PointField.FLOAT32}
     if not {'x', 'y', 'z'} <= offsets.keys():
         raise ValueError('point cloud has no float32 x, y, z fields')
+    for axis in 'xyz':
+        if offsets[axis] + 4 > msg.point_step:
+            raise ValueError(f'point cloud field {axis} at offset {offsets[axis]} does not fit '
+                             f'a point of {msg.point_step} bytes')
     count = msg.width * msg.height
     data = bytes(msg.data)
     if msg.point_step < 12 or len(data) < count * msg.point_step:
@@ -189,9 +220,10 @@ def imu_bytes(t_ns: int, accel_B: np.ndarray, gyro_B: np.ndarray,
     if q_WB is None:
         orientation, orientation_cov = (0.0, 0.0, 0.0, 0.0), _UNKNOWN_ORIENTATION
     else:
-        orientation, orientation_cov = _floats(q_WB, 4), _NO_COVARIANCE[:9]
-    return cdr.imu_cdr(t_ns, orientation, orientation_cov, _floats(gyro_B, 3),
-                       _diagonal(gyro_var), _floats(accel_B, 3), _diagonal(accel_var), frame_id)
+        orientation, orientation_cov = _floats(q_WB, 4, 'q_WB'), _NO_COVARIANCE[:9]
+    return cdr.imu_cdr(t_ns, orientation, orientation_cov, _floats(gyro_B, 3, 'gyro_B'),
+                       _diagonal(gyro_var, 'gyro_var'), _floats(accel_B, 3, 'accel_B'),
+                       _diagonal(accel_var, 'accel_var'), frame_id)
 
 
 def imu_msg(t_ns: int, accel_B: np.ndarray, gyro_B: np.ndarray,
@@ -205,11 +237,11 @@ def imu_msg(t_ns: int, accel_B: np.ndarray, gyro_B: np.ndarray,
 _UNKNOWN_ORIENTATION = (-1.0,) + (0.0,) * 8
 
 
-def _diagonal(values: np.ndarray | None) -> list[float]:
+def _diagonal(values: np.ndarray | None, name: str) -> list[float]:
     out = [0.0] * 9
     if values is not None:
-        for i, v in enumerate(np.asarray(values, dtype=float).reshape(3)):
-            out[4 * i] = float(v)
+        for i, v in enumerate(_floats(values, 3, name)):
+            out[4 * i] = v
     return out
 
 
@@ -221,7 +253,8 @@ def all_finite(*values: Any) -> bool:
 def motor_command_bytes(t_ns: int, thrusts_n: np.ndarray) -> bytes:
     """sensor_msgs/JointState, serialized: one entry per rotor, ``effort`` = commanded thrust
     [N]."""
-    return cdr.joint_state_cdr(t_ns, ROTOR_NAMES, effort=_floats(thrusts_n, len(ROTOR_NAMES)))
+    return cdr.joint_state_cdr(t_ns, ROTOR_NAMES,
+                               effort=_floats(thrusts_n, len(ROTOR_NAMES), 'thrusts_n'))
 
 
 def motor_command_msg(t_ns: int, thrusts_n: np.ndarray) -> JointState:
@@ -253,16 +286,20 @@ def motor_command_arrays(msg: JointState | bytes | cdr.JointStateData) -> np.nda
 
 def pose_stamped_msg(t_ns: int, p_W: np.ndarray, yaw_rad: float = 0.0,
                      frame_id: str = 'map') -> PoseStamped:
-    """geometry_msgs/PoseStamped at ``p_W`` [m] facing ``yaw_rad`` [rad, ENU]."""
+    """geometry_msgs/PoseStamped at ``p_W`` [m] facing ``yaw_rad`` [rad, ENU]; ValueError for
+    a position that is not three numbers, a yaw that is not finite, a stamp out of range or a
+    frame no message carries (the position's values are not checked: NaN passes)."""
     msg = PoseStamped()
-    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), frame_id
+    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), checked_frame(frame_id)
     _set_pose(msg, p_W, yaw_rad)
     return msg
 
 
 def _set_pose(msg: PoseStamped, p_W: np.ndarray, yaw_rad: float) -> None:
+    if not math.isfinite(yaw_rad):
+        raise ValueError(f'yaw_rad must be finite, got {yaw_rad!r}')
     position, orientation = msg.pose.position, msg.pose.orientation
-    position.x, position.y, position.z = (float(v) for v in p_W)
+    position.x, position.y, position.z = _floats(p_W, 3, 'p_W')
     orientation.x, orientation.y, orientation.z, orientation.w = (
         float(v) for v in quat_from_euler_zyx(0.0, 0.0, yaw_rad))
 
@@ -275,16 +312,23 @@ def pose_point(msg: PoseStamped) -> np.ndarray:
 
 def path_msg(t_ns: int, points_W: np.ndarray, frame_id: str = 'map') -> Path:
     """nav_msgs/Path through ``points_W`` (N, 3) [m], every pose stamped ``t_ns`` and facing
-    along the next segment (the last along the one before)."""
+    along the next segment (the last along the one before; east when that is not finite).
+    ValueError for points that are not (N, 3) numbers, a stamp out of range or a frame no
+    message carries."""
     msg = Path()
-    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), frame_id
-    points = np.asarray(points_W, dtype=float).reshape(-1, 3)
+    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), checked_frame(frame_id)
+    try:
+        points = np.asarray(points_W, dtype=float).reshape(-1, 3)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f'points_W must be (N, 3) numbers ({exc})') from None
     for i, p in enumerate(points):
         j = min(i, len(points) - 2)
-        d = points[j + 1] - points[j] if len(points) > 1 else np.zeros(3)
+        with np.errstate(over='ignore', invalid='ignore'):  # inf - inf: no heading
+            d = points[j + 1] - points[j] if len(points) > 1 else np.zeros(3)
         pose = PoseStamped()
         pose.header = msg.header
-        _set_pose(pose, p, float(np.arctan2(d[1], d[0])) if np.any(d[:2]) else 0.0)
+        heading = np.isfinite(d[:2]).all() and np.any(d[:2])
+        _set_pose(pose, p, float(np.arctan2(d[1], d[0])) if heading else 0.0)
         msg.poses.append(pose)
     return msg
 
