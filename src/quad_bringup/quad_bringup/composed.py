@@ -43,7 +43,12 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from quad_common.ros.intra import install_bus, uninstall_bus
-    from quad_common.ros.node_main import SPIN_PERIOD_S, make_executor, profiled
+    from quad_common.ros.node_main import (
+        SPIN_PERIOD_S,
+        flush_publishers,
+        make_executor,
+        profiled,
+    )
 
     # signals end the spin between callbacks (see quad_common.ros.node_main)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
@@ -86,6 +91,8 @@ def main(argv: list[str] | None = None) -> int:
                     bus.drain(BUS_BATCH)
             done = [job for job in jobs if job.finished.done()]
             code = int(getattr(done[0], 'exit_code', 0)) if done else 0
+            if done:  # the graph's last messages reach the recorder before the process ends
+                flush_publishers(nodes)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except GraphError as exc:

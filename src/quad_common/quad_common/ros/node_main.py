@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import sys
+import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
@@ -102,6 +103,7 @@ def _spin_node(node: Any, drain_s: float) -> int:
         linger_end = time.monotonic() + LINGER_S
         while time.monotonic() < linger_end and rclpy.ok(context=node.context):
             executor.spin_once(timeout_sec=0.05)
+        flush_publishers([node])
     deadline = time.monotonic() + drain_s
     quiet_since = time.monotonic()
     while time.monotonic() < deadline and time.monotonic() - quiet_since < DRAIN_QUIET_S:
@@ -118,6 +120,29 @@ def _spin_node(node: Any, drain_s: float) -> int:
 
 #: A node that finished its job keeps spinning this long before it exits [s].
 LINGER_S = 0.5
+#: Longest wait at exit for reliable subscribers to acknowledge what was published [s].
+FLUSH_TIMEOUT_S = 3.0
+
+
+def flush_publishers(nodes: Sequence[Any], timeout_s: float = FLUSH_TIMEOUT_S) -> bool:
+    """Wait until every reliable subscriber (the recorder in its process) has acknowledged
+    every message the ``nodes`` published, for up to ``timeout_s`` in all; True if all were.
+    A node's last messages (a mission's final event) are otherwise lost when its process
+    exits before a starved recorder took them."""
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + timeout_s
+    acked = True
+    for node in nodes:
+        for publisher in list(node.publishers):
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            try:
+                acked &= bool(publisher.wait_for_all_acked(Duration(seconds=left)))
+            except Exception:  # noqa: BLE001 - a best-effort wait at exit
+                acked = False
+    return acked
 #: With draining: the wait after the last message before stopping [s].
 DRAIN_QUIET_S = 0.3
 
