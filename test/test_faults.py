@@ -214,3 +214,32 @@ def test_a_landing_with_the_position_lost_is_taken_as_down_by_the_clock():
             break
     assert out.state is MissionState.DISARMING and 'down by the clock' in out.event
     assert tk - t0 == pytest.approx(6.5 + 3.0, abs=0.03)
+
+
+# -- the scenario runner ---------------------------------------------------------------------------
+def test_the_control_scenarios_take_gusts_and_degraded_motors_only():
+    from quad_bringup.scenarios import build_scenarios, run_scenario
+
+    hover = build_scenarios()['fcnd2']  # FCND's attitude scenario: a hard roll-rate start
+    calm = run_scenario(hover, 0, None)
+    for spec in ('wind-gust@0.2:0.5', 'motor-degraded:0@0.1'):
+        hit = run_scenario(hover, 0, None, faults=parse_faults([spec]))
+        drift = max(float(np.abs(hit.traces[v].p_W - calm.traces[v].p_W).max())
+                    for v in hit.traces)
+        assert drift > 0.005, spec  # the vehicle felt it ...
+        assert hit.to_dict()['faults'] == [spec]
+        assert np.allclose(hit.traces[next(iter(hit.traces))].p_W[:50],
+                           calm.traces[next(iter(calm.traces))].p_W[:50])  # ... not before
+    with pytest.raises(ValueError, match='gps-loss@1: the control scenarios'):
+        run_scenario(hover, 0, None, faults=parse_faults(['gps-loss@1']))
+
+
+def test_the_estimator_scenarios_take_sensor_faults_only():
+    from quad_bringup.ekf_scenarios import EKF_SCENARIOS, run_ekf_scenario
+
+    hover = EKF_SCENARIOS['ekf-hover']
+    lost = run_ekf_scenario(hover, 0, faults=parse_faults(['gps-loss@5']))
+    assert lost.run.degraded[-1] and lost.to_dict()['faults'] == ['gps-loss@5']
+    assert lost.run.diagnostics['gps_position']['accepted'] <= 52  # 10 Hz until 5 s
+    with pytest.raises(ValueError, match='wind-gust@1: the estimator scenarios'):
+        run_ekf_scenario(hover, 0, faults=parse_faults(['wind-gust@1']))

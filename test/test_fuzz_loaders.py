@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import yaml
 from fuzzing import FUZZ, HOSTILE_FLOATS, HOSTILE_NUMBERS, TEXT, YAML_VALUES, names_what
-from hypothesis import Phase, event, given, settings
+from hypothesis import event, given
 from hypothesis import strategies as st
 
 from quad_bringup.errors import UsageError
@@ -541,18 +541,9 @@ def mutated_mission(draw) -> object:
     return mission
 
 
-# These fail until quad_bringup/fly_command.py is fixed (see the issue-9 report): load_mission
-# reads the file's text without catching UnicodeDecodeError, joins the unknown keys as strings
-# (a key 0 is a TypeError), and hands the values on unchecked, so a mistyped value reaches
-# FlyConfig and check_config as a TypeError (a string timeout, a number as the point list) or
-# a numpy ValueError, not as a UsageError.
-NOT_YET = pytest.mark.xfail(strict=True, reason='load_mission does not check its file (a fix '
-                                                'for quad_bringup/fly_command.py is pending)')
-#: Their failure is expected: found, not shrunk (shrinking would only cost time).
-FUZZ_FIND = settings(FUZZ, phases=[Phase.explicit, Phase.generate])
+FUZZ_FIND = FUZZ
 
 
-@NOT_YET
 @FUZZ_FIND
 @given(mutated_mission())
 def test_a_mutated_mission_file_is_settings_or_a_usage_error(scratch, document):
@@ -568,7 +559,6 @@ def test_a_mutated_mission_file_is_settings_or_a_usage_error(scratch, document):
     assert set(settings) <= set(FlyConfig.__dataclass_fields__)
 
 
-@NOT_YET
 @FUZZ_FIND
 @given(st.binary(max_size=100).map(lambda b: b'\xff' + b))  # never UTF-8
 def test_mission_bytes_that_are_not_text_are_a_usage_error(scratch, data):
@@ -579,7 +569,6 @@ def test_mission_bytes_that_are_not_text_are_a_usage_error(scratch, data):
         load_mission(str(path))
 
 
-@NOT_YET
 @FUZZ_FIND
 @given(mutated_mission())
 def test_a_mutated_mission_checks_into_a_config_or_a_usage_error(scratch, document):

@@ -71,6 +71,7 @@ from quad_common.world import DEFAULT_LAT0_DEG, DEFAULT_LON0_DEG
 from quad_control.cascade import Cascade, CascadeConfig, Setpoint
 from quad_estimation.config import EkfConfig
 from quad_sim.dynamics import Quadrotor, QuadrotorConfig
+from quad_sim.faults import SENSOR_KINDS, Fault, FaultInjector
 from quad_sim.sensors import SensorConfig, SensorSchedule, make_sensor_models
 
 # The filter (filterpy) and scipy.stats are imported where they are used: they take 0.7 s, and
@@ -289,13 +290,16 @@ def run_seed(seed: int, duration_s: float = 20.0, *, path: str = 'lap',
              config: EkfConfig | None = None, gps_fault: GpsFault | None = None,
              init: str = 'perturbed', record_every: int = 10, baro: bool = False,
              check: Callable[[Ekf], None] | None = None,
-             keep_covariances: bool = False, keep_trace: bool = False) -> Run:
+             keep_covariances: bool = False, keep_trace: bool = False,
+             faults: Sequence[Fault] = ()) -> Run:
     """Run the EKF over the first ``duration_s`` of flight ``path`` with ``seed``'s noise.
 
     The flight is ``flight(flight_s, path)`` (default: the longer of :data:`FLIGHT_S` and
     ``duration_s``, so runs of one process share it). ``check(ekf)`` is called after every EKF
     call (for invariants at every step). ``keep_trace``: also keep the estimate at every tick
-    and the sensor samples (``Run.trace``, ``Run.samples``), for a bag.
+    and the sensor samples (``Run.trace``, ``Run.samples``), for a bag. ``faults``: sensor
+    faults (quad_sim.faults) applied to the samples fed; the flight is flown beforehand, so
+    faults of the dynamics do not apply (ValueError).
     """
     from quad_estimation.ekf import Ekf
     from quad_estimation.evaluation import error_state, nees
@@ -312,6 +316,12 @@ def run_seed(seed: int, duration_s: float = 20.0, *, path: str = 'lap',
     config = config or EkfConfig()
     if baro and not config.baro_enabled:
         config = dataclasses.replace(config, baro_enabled=True)
+    wrong = [f.spec for f in faults if f.kind not in SENSOR_KINDS]
+    if wrong:
+        raise ValueError(f'fault {wrong[0]}: the estimator scenarios fly their path '
+                         f'beforehand, so only {", ".join(SENSOR_KINDS)} apply; faults of the '
+                         'dynamics apply in the control scenarios and quad fly')
+    injector = FaultInjector(faults, kinds=SENSOR_KINDS)
     models = make_sensor_models(sensors, FRAME, seed)
     rates = {k: v for k, v in sensors.rates_hz().items() if baro or k != 'barometer'}
     schedule = SensorSchedule(rates)
@@ -336,9 +346,14 @@ def run_seed(seed: int, duration_s: float = 20.0, *, path: str = 'lap',
     for k in range(steps + 1):
         t_ns = int(fl.t_ns[k])
         t_s = t_ns / NS_PER_S
+        if injector:
+            injector.step(t_ns)
         for kind in schedule.due(t_ns):
             if kind == 'imu':
                 last_imu = models.imu.sample(t_s, fl.specific_force_B[k], fl.omega_B[k])
+                if injector:
+                    last_imu = injector.imu(last_imu, sensors.imu.accel_range_mps2,
+                                            sensors.imu.gyro_range_radps)
                 if samples is not None:
                     samples.imu_t_ns.append(t_ns)
                     samples.accel_B.append(last_imu.accel_B)
@@ -347,6 +362,10 @@ def run_seed(seed: int, duration_s: float = 20.0, *, path: str = 'lap',
                     ekf.predict_imu(t_ns, last_imu.accel_B, last_imu.gyro_B)
             elif kind == 'gps':
                 fix = models.gps.sample(t_s, fl.p_W[k], fl.v_W[k])
+                if injector:
+                    fix = injector.gps(fix, FRAME)
+                    if fix is None:
+                        continue
                 p = fix.p_enu_measured
                 if gps_fault is not None:
                     p = gps_fault(t_s, p)
@@ -366,6 +385,8 @@ def run_seed(seed: int, duration_s: float = 20.0, *, path: str = 'lap',
                     run.gps_vel_nis.append((t_s, result.velocity.nis, result.velocity.accepted))
             elif kind == 'magnetometer':
                 mag = models.magnetometer.sample(t_s, fl.q_WB[k])
+                if injector:
+                    mag = injector.magnetometer(mag, models.magnetometer.field_W, fl.q_WB[k])
                 if samples is not None:
                     samples.mag_t_ns.append(t_ns)
                     samples.mag_field_B.append(mag.field_B)
@@ -708,6 +729,8 @@ class EkfScenarioResult:
     run: Run
     flight: Flight
     """The truth (from tick 0; the run covers the first ``duration_s``)."""
+    faults: tuple[str, ...] = ()
+    """The faults injected (quad_sim.faults specs)."""
 
     @property
     def passed(self) -> bool:
@@ -722,14 +745,17 @@ class EkfScenarioResult:
         return {'scenario': self.scenario, 'seed': self.seed, 'noise': self.noise,
                 'passed': self.passed, 'duration_s': self.duration_s,
                 'wall_s': round(self.wall_s, 3), 'states': self.run.dim,
+                'faults': list(self.faults),
                 'metrics': [m.to_dict() for m in self.metrics], 'updates': counters}
 
 
 def run_ekf_scenario(scenario: EkfScenario, seed: int = 0, noise: bool = True,
                      config: EkfConfig | None = None,
-                     keep_trace: bool = False) -> EkfScenarioResult:
+                     keep_trace: bool = False,
+                     faults: Sequence[Fault] = ()) -> EkfScenarioResult:
     """Run ``scenario`` with ``seed``'s sensor noise (``noise=False``: noise-free sensors,
-    the filter unchanged) and grade it; ``keep_trace`` for a bag."""
+    the filter unchanged) and grade it; ``keep_trace`` for a bag; ``faults``: sensor faults
+    on top of the scenario's own."""
     began = time.perf_counter()
     sensors = SensorConfig()
     init = 'perturbed'
@@ -741,11 +767,13 @@ def run_ekf_scenario(scenario: EkfScenario, seed: int = 0, noise: bool = True,
         sensors = noise_free_sensors(sensors)
     run = run_seed(seed, scenario.duration_s, path=scenario.path,
                    flight_s=scenario.duration_s, sensors=sensors, config=config,
-                   gps_fault=scenario.gps_fault, init=init, keep_trace=keep_trace)
+                   gps_fault=scenario.gps_fault, init=init, keep_trace=keep_trace,
+                   faults=faults)
     metrics = GRADERS[scenario.kind](run, noise)
     return EkfScenarioResult(scenario.name, seed, noise, scenario.duration_s,
                              time.perf_counter() - began, metrics, run,
-                             flight(scenario.duration_s, scenario.path))
+                             flight(scenario.duration_s, scenario.path),
+                             tuple(f.spec for f in faults))
 
 
 def summarize(results: Sequence[EkfScenarioResult]) -> dict[str, Any]:

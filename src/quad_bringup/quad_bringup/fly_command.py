@@ -95,21 +95,56 @@ class FlyConfig:
         return self.resolution_3d_m if self.mode == 'grid3d' else self.resolution_m
 
 
+#: What each mission setting must be (the kind of FlyConfig's field; ``coerce_like``'s rules).
+_MISSION_KINDS = {'world': 'default_city', 'start': (0.0,), 'goal': (0.0,), 'hidden_ids': (0,),
+                  'faults': ('',)}
+#: Largest seed and building id a ROS integer parameter carries.
+_INT64_MAX = 2**63 - 1
+
+
 def load_mission(name: str = DEFAULT_MISSION) -> dict[str, Any]:
-    """The settings of a mission file (config/missions/NAME.yaml, or a path)."""
+    """The settings of a mission file (config/missions/NAME.yaml, or a path), each of its
+    FlyConfig field's kind; UsageError naming the file and the setting for anything else."""
+    import math
+
+    from quad_common.param_file import coerce_like
     from quad_common.paths import ConfigNotFoundError, resolve_config_file
 
     try:
         path = resolve_config_file(name, 'missions')
         data = yaml.safe_load(path.read_text(encoding='utf-8'))
-    except (ConfigNotFoundError, OSError, yaml.YAMLError) as exc:
+    except (ConfigNotFoundError, OSError, yaml.YAMLError, ValueError, RecursionError) as exc:
+        # ValueError: not UTF-8, a bad date, a 5000-digit integer; RecursionError: nesting
         raise usage_error(f'mission file {name!r}: {exc}') from exc
     if not isinstance(data, dict):
         raise usage_error(f'mission file {path}: expected a mapping of settings')
-    unknown = set(data) - set(FlyConfig.__dataclass_fields__)
+    fields = FlyConfig.__dataclass_fields__
+    unknown = sorted(str(k) for k in data if k not in fields)
     if unknown:
-        raise usage_error(f'mission file {path}: unknown setting(s) {", ".join(sorted(unknown))}')
-    return data
+        raise usage_error(f'mission file {path}: unknown setting(s) {", ".join(unknown)}')
+    settings: dict[str, Any] = {}
+    for key, value in data.items():
+        try:
+            value = coerce_like(_MISSION_KINDS.get(key, fields[key].default), value, key)
+        except ValueError as exc:
+            raise usage_error(f'mission file {path}: {exc}') from None
+        settings[key] = list(value) if isinstance(value, tuple) else value
+    missing = [key for key in ('world', 'start', 'goal') if key not in settings]
+    if missing:
+        raise usage_error(f'mission file {path}: missing setting(s) {", ".join(missing)}')
+    for key in ('start', 'goal'):
+        if len(settings[key]) != 3 or not all(math.isfinite(v) for v in settings[key]):
+            raise usage_error(f'mission file {path}: {key} must be three finite numbers '
+                              f'E,N,U, got {settings[key]}')
+    for key in ('resolution_m', 'resolution_3d_m', 'timeout_s'):
+        if key in settings and not (math.isfinite(settings[key]) and settings[key] > 0):
+            raise usage_error(f'mission file {path}: {key} must be a finite number > 0, got '
+                              f'{settings[key]}')
+    for key, values in (('seed', [settings.get('seed', 0)]),
+                        ('hidden_ids', settings.get('hidden_ids', []))):
+        if not all(0 <= v <= _INT64_MAX for v in values):
+            raise usage_error(f'mission file {path}: {key} must be in 0..2**63-1')
+    return settings
 
 
 def check_config(config: FlyConfig) -> Any:

@@ -45,8 +45,27 @@ def register(sub: Any) -> None:
                              'scenarios: the sensor messages fed to the EKF, its /odom, the '
                              'ground truth and /clock) to a bag (one run), or one bag per run '
                              'inside DIR')
+    parser.add_argument('--fault', action='append', metavar='KIND@T[:DURATION]',
+                        help='inject a fault (repeatable, as quad fly --fault): wind-gust and '
+                             'motor-degraded:I in the control scenarios, gps-loss, gps-glitch, '
+                             'imu-spike and mag-disturbance in the estimator scenarios; the '
+                             'run is graded against the same bars')
     parser.add_argument('--json', action='store_true', help='print one JSON document')
     parser.set_defaults(handler=cmd_scenario)
+
+
+def _faults(args: argparse.Namespace, kinds: tuple[str, ...], where: str) -> list[Any]:
+    """The ``--fault`` specs, parsed; UsageError for a bad one or one of another kind."""
+    from quad_sim.faults import FaultSpecError, parse_faults
+
+    try:
+        faults = parse_faults(getattr(args, 'fault', None) or [])
+    except FaultSpecError as exc:
+        raise usage_error(f'--fault: {exc}') from exc
+    for fault in faults:
+        if fault.kind not in kinds:
+            raise usage_error(f'--fault {fault.spec}: {where} take only {", ".join(kinds)}')
+    return faults
 
 
 def _check_record(record: Path | None) -> None:
@@ -75,6 +94,10 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         control = load_control_config(args.config)
     except (OSError, ValueError) as exc:
         raise usage_error(f'--config: {exc}') from exc
+    from quad_sim.faults import DYNAMICS_KINDS
+
+    faults = _faults(args, DYNAMICS_KINDS, 'the control scenarios (the cascade is fed the true '
+                     'state)')
     scenarios = build_scenarios(control.cascade)
     names = list(scenarios) if args.name == 'all' else [args.name]
     seeds = list(range(args.seed, args.seed + args.seeds))
@@ -86,7 +109,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     results = []
     for i, (name, seed) in enumerate(runs):
         progress(f'{name} seed {seed} ({i + 1}/{len(runs)})')
-        result = run_scenario(scenarios[name], seed, noise)
+        result = run_scenario(scenarios[name], seed, noise, faults=faults)
         results.append(result)
         if record is not None:
             bag = record if len(runs) == 1 else record / f'{name}-seed{seed}'
@@ -161,6 +184,10 @@ def cmd_ekf_scenario(args: argparse.Namespace) -> int:
         config = load_ekf_config(args.config)
     except (OSError, ValueError) as exc:
         raise usage_error(f'--config: {exc}') from exc
+    from quad_sim.faults import SENSOR_KINDS
+
+    faults = _faults(args, SENSOR_KINDS, 'the estimator scenarios (their path is flown '
+                     'beforehand)')
     scenario = EKF_SCENARIOS[args.name]
     seeds = list(range(args.seed, args.seed + args.seeds))
     record = Path(args.record) if args.record else None
@@ -170,7 +197,7 @@ def cmd_ekf_scenario(args: argparse.Namespace) -> int:
     for i, seed in enumerate(seeds):
         progress(f'{scenario.name} seed {seed} ({i + 1}/{len(seeds)})')
         result = run_ekf_scenario(scenario, seed, noise=not args.no_noise, config=config,
-                                  keep_trace=record is not None)
+                                  keep_trace=record is not None, faults=faults)
         if record is not None:
             bag = record if len(seeds) == 1 else record / f'{scenario.name}-seed{seed}'
             progress(f'writing {bag}')

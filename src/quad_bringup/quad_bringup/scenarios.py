@@ -49,6 +49,7 @@ from quad_common.rotations import euler_zyx_from_quat, quat_from_euler_zyx, quat
 from quad_common.vehicle import VehicleParams
 from quad_control.cascade import Cascade, CascadeConfig, Setpoint
 from quad_sim.dynamics import Quadrotor, QuadrotorConfig
+from quad_sim.faults import DYNAMICS_KINDS, Fault, FaultInjector
 
 #: Control period of every scenario [s] (FCND: 500 Hz controller, 1 kHz physics).
 CONTROL_PERIOD_S = 0.002
@@ -253,6 +254,8 @@ class ScenarioResult:
     wall_s: float
     traces: dict[str, Trace]
     metrics: list[MetricResult]
+    faults: tuple[str, ...] = ()
+    """The faults injected (quad_sim.faults specs)."""
 
     @property
     def passed(self) -> bool:
@@ -264,7 +267,7 @@ class ScenarioResult:
         return {'scenario': self.scenario, 'seed': self.seed, 'noise': self.noise,
                 'passed': self.passed, 'duration_s': self.duration_s,
                 'wall_s': round(self.wall_s, 3), 'vehicles': list(self.traces),
-                'metrics': [m.to_dict() for m in self.metrics]}
+                'faults': list(self.faults), 'metrics': [m.to_dict() for m in self.metrics]}
 
 
 class _SensedState:
@@ -299,10 +302,20 @@ class _SensedState:
 
 def run_scenario(scenario: Scenario, seed: int = 0, noise: NoiseConfig | None = None,
                  cascade: CascadeConfig | None = None,
-                 progress: Callable[[str], None] | None = None) -> ScenarioResult:
+                 progress: Callable[[str], None] | None = None,
+                 faults: Sequence[Fault] = ()) -> ScenarioResult:
     """Fly ``scenario``; ``noise`` None flies it noise-free. ``cascade``: the gains of vehicles
-    that do not bring their own (default CascadeConfig(), i.e. config/control.yaml's)."""
+    that do not bring their own (default CascadeConfig(), i.e. config/control.yaml's).
+    ``faults``: wind gusts and degraded motors (quad_sim.faults), on every vehicle; the
+    controller is fed the true state (with noise), so sensor faults do not apply (ValueError).
+    """
     began = time.perf_counter()
+    wrong = [f.spec for f in faults if f.kind not in DYNAMICS_KINDS]
+    if wrong:
+        raise ValueError(f'fault {wrong[0]}: the control scenarios feed the cascade the true '
+                         f'state, so only {", ".join(DYNAMICS_KINDS)} apply; sensor faults '
+                         'apply in the estimator scenarios and quad fly')
+    injector = FaultInjector(faults, kinds=DYNAMICS_KINDS)
     seeds = np.random.SeedSequence(seed).spawn(len(scenario.vehicles))
     nominal = VehicleParams()
     runs = []
@@ -319,6 +332,9 @@ def run_scenario(scenario: Scenario, seed: int = 0, noise: NoiseConfig | None = 
     steps = round(scenario.duration_s / CONTROL_PERIOD_S)
     for k in range(steps):
         t = k * CONTROL_PERIOD_S
+        if injector and injector.step(round(t * 1e9)):
+            for _, quad, *_ in runs:
+                quad.set_rotor_max(injector.rotor_fractions)
         for spec, quad, controller, sense, rows in runs:
             setpoint = spec.reference(t)
             p, v, q, w = sense(quad)
@@ -329,13 +345,16 @@ def run_scenario(scenario: Scenario, seed: int = 0, noise: NoiseConfig | None = 
             # grades it, before the step)
             rows.append((t, quad.p_W, quad.q_WB, quad.v_W, quad.omega_B, setpoint, thrusts))
             wind = spec.wind(t) if spec.wind else (0.0, 0.0, 0.0)
+            if injector:
+                wind = tuple(w + g for w, g in zip(wind, injector.gust_W, strict=True))
             quad.step(t, CONTROL_PERIOD_S, thrusts, wind)
         if progress and k % 500 == 0:
             progress(f'{scenario.name}: {t:.1f} / {scenario.duration_s:g} s')
     traces = {spec.name: _trace(spec.name, rows) for spec, *_, rows in runs}
     metrics = [grade(m, traces[m.vehicle]) for m in scenario.metrics]
     return ScenarioResult(scenario.name, seed, noise is not None, scenario.duration_s,
-                          time.perf_counter() - began, traces, metrics)
+                          time.perf_counter() - began, traces, metrics,
+                          tuple(f.spec for f in faults))
 
 
 def _trace(name: str, rows: list[tuple]) -> Trace:

@@ -64,7 +64,7 @@ from quad_common.ros.conversions import (
 )
 from quad_common.ros.intra import StreamPublisher, stream_subscription
 from quad_common.ros.node_main import run_node
-from quad_common.ros.qos import HISTORY_QOS, LATCHED_QOS, SENSOR_QOS
+from quad_common.ros.qos import HISTORY_QOS, LATCHED_QOS, PLAN_QOS, SENSOR_QOS
 from quad_common.world_io import load_world
 from quad_planning.grid import GridConfig
 from quad_planning.planner import CityPlanner, PlannerConfig, PlanningError, PlanResult
@@ -130,13 +130,16 @@ class PlannerNode(Node):
         # the whole history for a late joiner (the recorder): every plan, every report
         # (serialized, and in a composed process straight to the mission: a plan reaches it
         # before this node's lockstep answer reaches the simulator)
-        self.pub_plan = StreamPublisher(self, Path, 'plan', HISTORY_QOS)
+        self.pub_plan = StreamPublisher(self, Path, 'plan', PLAN_QOS)  # with a liveliness lease
         self.pub_stats = self.create_publisher(DiagnosticArray, 'planner/stats', HISTORY_QOS)
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, LATCHED_QOS)
         stream_subscription(self, Odometry, 'odom', self._on_odom, SENSOR_QOS)  # bytes
-        # the whole history: a planner restarted after a crash learns every obstacle found
-        self.create_subscription(PointCloud2, 'obstacles/detected', self._on_detected,
-                                 HISTORY_QOS)
+        # any publisher (volatile), and the history of one that keeps it (the scan): a planner
+        # restarted after a crash learns every obstacle found; a detection heard on both is
+        # handled once (by its stamp)
+        self.detection_stamps: set[int] = set()
+        for qos in (SENSOR_QOS, HISTORY_QOS):
+            self.create_subscription(PointCloud2, 'obstacles/detected', self._on_detected, qos)
         self.pub_ack = StreamPublisher(self, Clock, 'lockstep/planner', SENSOR_QOS) \
             if self.lockstep else None
         self._waiting_since: tuple[tuple[int, str], float] | None = None
@@ -218,7 +221,10 @@ class PlannerNode(Node):
                 return
             self._wait(stamp, 'detected', points)
         elif len(points):
-            self._detected(points)
+            stamp = time_ns(msg.header.stamp)
+            if stamp not in self.detection_stamps:  # not the same message from the history
+                self.detection_stamps.add(stamp)
+                self._detected(points)
 
     def _check_stale(self) -> None:
         """Lockstep: an input that waited ``STALE_S`` of wall time for its odometry is handled

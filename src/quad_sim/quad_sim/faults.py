@@ -31,6 +31,12 @@ import math
 import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from quad_common.rotations import rotate_inverse
+from quad_sim.sensors import GpsSample, ImuSample, MagSample
 
 NS_PER_S = 1_000_000_000
 
@@ -45,6 +51,9 @@ DEFAULT_DURATION_S = {'gps-loss': math.inf, 'gps-glitch': 3.0, 'imu-spike': 0.00
 #: Faults the simulator applies; the scan node applies lidar-blackout, the injector node-crash.
 SIM_KINDS = ('gps-loss', 'gps-glitch', 'imu-spike', 'mag-disturbance', 'wind-gust',
              'motor-degraded')
+#: Of those, the kinds that change the sensors' samples, and those that change the dynamics.
+SENSOR_KINDS = ('gps-loss', 'gps-glitch', 'imu-spike', 'mag-disturbance')
+DYNAMICS_KINDS = ('wind-gust', 'motor-degraded')
 _NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
 
 
@@ -230,3 +239,76 @@ class FaultSchedule:
     def any_active(self, kind: str) -> bool:
         """Whether a fault of ``kind`` is active since the last ``step``."""
         return any(self.faults[i].kind == kind for i in self._on)
+
+
+class FaultInjector:
+    """What the active faults do to the sensors' samples and to the dynamics: the one place
+    where each fault's effect is written, for the simulator and the scenario runner.
+
+    ``step(t_ns)`` at each instant (increasing) starts and ends the faults due and returns
+    the changes; then ``gust_W``, ``rotor_fractions`` and the sample methods apply the faults
+    active since.
+    """
+
+    def __init__(self, faults: Sequence[Fault], config: FaultConfig | None = None,
+                 kinds: Sequence[str] = SIM_KINDS) -> None:
+        self.schedule = FaultSchedule(list(faults), kinds)
+        self.config = config or FaultConfig()
+        self.gust_W: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        """The wind the active gusts add [m/s; map ENU]."""
+        self.rotor_fractions: list[float] | None = None
+        """Each rotor's maximum thrust as a fraction of the nominal, or None (all nominal)."""
+
+    def __bool__(self) -> bool:
+        return bool(self.schedule)
+
+    def step(self, t_ns: int) -> list[FaultChange]:
+        """Start and end the faults due at ``t_ns``; update the gust and the rotor limits."""
+        changes = self.schedule.step(t_ns)
+        if changes:
+            fc, schedule = self.config, self.schedule
+            gusts = len(schedule.active('wind-gust'))
+            self.gust_W = (gusts * fc.wind_gust_mps[0], gusts * fc.wind_gust_mps[1],
+                           gusts * fc.wind_gust_mps[2])
+            degraded = {int(f.target) for f in schedule.active('motor-degraded')}
+            self.rotor_fractions = [fc.motor_degraded_fraction if i in degraded else 1.0
+                                    for i in range(4)] if degraded else None
+        return changes
+
+    def gps(self, sample: GpsSample, frame: Any) -> GpsSample | None:
+        """A fix as the active faults make it (None: lost); ``frame`` a LocalFrame."""
+        if self.schedule.any_active('gps-loss'):
+            return None
+        if not self.schedule.any_active('gps-glitch'):
+            return sample
+        p = sample.p_enu_measured + np.array(self.config.gps_glitch_offset_m)
+        lat, lon, alt = frame.enu_to_geodetic(p)
+        return GpsSample(float(lat), float(lon), float(alt), sample.v_enu,
+                         sample.position_covariance_enu, sample.velocity_covariance, p)
+
+    def imu(self, sample: ImuSample, accel_range_mps2: float,
+            gyro_range_radps: float) -> ImuSample:
+        """An IMU sample with the active spike added and clipped at the ranges."""
+        if not self.schedule.any_active('imu-spike'):
+            return sample
+        fc = self.config
+        accel = np.clip(sample.accel_B + fc.imu_spike_accel_mps2, -accel_range_mps2,
+                        accel_range_mps2)
+        gyro = np.clip(sample.gyro_B + fc.imu_spike_gyro_radps, -gyro_range_radps,
+                       gyro_range_radps)
+        clipped = bool((np.abs(accel) >= accel_range_mps2).any()
+                       or (np.abs(gyro) >= gyro_range_radps).any())
+        return ImuSample(accel, gyro, sample.accel_bias, sample.gyro_bias,
+                         clipped or sample.clipped)
+
+    def magnetometer(self, sample: MagSample, field_W: Sequence[float],
+                     q_WB: Sequence[float]) -> MagSample:
+        """A reading of the Earth field ``field_W`` turned about up by the disturbance:
+        ``R_BW Rz(a) m_W + noise = sample + R_BW (Rz(a) - I) m_W``."""
+        if not self.schedule.any_active('mag-disturbance'):
+            return sample
+        a, m = self.config.mag_disturbance_rad, field_W
+        turned = (math.cos(a) * m[0] - math.sin(a) * m[1] - m[0],
+                  math.sin(a) * m[0] + math.cos(a) * m[1] - m[1], 0.0)
+        extra = rotate_inverse(tuple(q_WB), turned)
+        return MagSample(sample.field_B + np.array(extra), sample.field_covariance)

@@ -147,6 +147,8 @@ class ScanNode(Node):
             except ValueError as exc:
                 self.get_logger().warn(f'ground truth ignored: {exc}',
                                        throttle_duration_sec=1.0)
+                self.last_ns = max(self.last_ns, t)
+                self._report(again=repeated)  # answered: a lockstep must not wait on it
                 return
             if self.faults and self._blackout(t):
                 self.pub_points.publish(cloud_msg(t, np.zeros((0, 3))))
@@ -154,7 +156,16 @@ class ScanNode(Node):
                 self.last_ns = max(self.last_ns, t)
                 self._report(again=repeated)
                 return
-            scan = self.lidar.scan(state['p_W'], state['q_WB'])
+            try:
+                scan = self.lidar.scan(state['p_W'], state['q_WB'])
+            except ValueError as exc:  # NaN, inf or a bad quaternion: nothing scanned
+                self.get_logger().warn(f'ground truth not scanned: {exc}',
+                                       throttle_duration_sec=1.0)
+                self.pub_points.publish(cloud_msg(t, np.zeros((0, 3))))
+                self.scans += 1
+                self.last_ns = max(self.last_ns, t)
+                self._report(again=repeated)
+                return
             self.pub_points.publish(cloud_msg(t, scan.points_W))
             new = self.memory.new_cells_of_scan(scan)  # face points nudged into their box
             if len(new):

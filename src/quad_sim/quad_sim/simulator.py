@@ -14,11 +14,10 @@ from typing import Any
 import numpy as np
 
 from quad_common.geodesy import LocalFrame
-from quad_common.rotations import rotate_inverse
 from quad_common.vehicle import VehicleParams
 from quad_common.world import World
 from quad_sim.dynamics import Quadrotor, QuadrotorConfig
-from quad_sim.faults import SIM_KINDS, Fault, FaultChange, FaultConfig, FaultSchedule
+from quad_sim.faults import SIM_KINDS, Fault, FaultChange, FaultConfig, FaultInjector
 from quad_sim.sensors import (
     GpsSample,
     ImuSample,
@@ -117,7 +116,7 @@ class Simulator:
         self.t_ns = 0
         self.command = np.zeros(4)
         self.rejected_commands = 0
-        self.fault_schedule = FaultSchedule(list(self.faults), SIM_KINDS)
+        self.injector = FaultInjector(self.faults, self.fault_config, SIM_KINDS)
         self.fault_changes: list[FaultChange] = []
         """Faults that started or ended, in time order (the node drains it)."""
         self._gust = (0.0, 0.0, 0.0)
@@ -152,7 +151,7 @@ class Simulator:
         end. Returns the outputs in time order."""
         outputs: list[Output] = []
         dt_ns = self.config.period_ns // self.config.substeps
-        faults = bool(self.fault_schedule)
+        faults = bool(self.injector)
         for _ in range(self.config.substeps):
             t_s = self.t_ns / NS_PER_S
             wind = self.wind_model.velocity_tuple_W(t_s)
@@ -179,7 +178,7 @@ class Simulator:
                 data = self.mag.sample(t_s, q)
             else:
                 continue
-            if self.fault_schedule:
+            if self.injector:
                 data = self._faulty(kind, data, q)
                 if data is None:
                     continue
@@ -189,44 +188,21 @@ class Simulator:
     # -- faults -------------------------------------------------------------------------------
     def _apply_faults(self) -> None:
         """Start and end the faults due at the current time; set the gust and rotor limits."""
-        changes = self.fault_schedule.step(self.t_ns)
-        if not changes:
-            return
-        self.fault_changes += changes
-        fc, schedule = self.fault_config, self.fault_schedule
-        gusts = schedule.active('wind-gust')
-        self._gust = tuple(float(len(gusts) * g) for g in fc.wind_gust_mps)
-        degraded = {int(f.target) for f in schedule.active('motor-degraded')}
-        self.quad.set_rotor_max([fc.motor_degraded_fraction if i in degraded else 1.0
-                                 for i in range(4)] if degraded else None)
+        changes = self.injector.step(self.t_ns)
+        if changes:
+            self.fault_changes += changes
+            self._gust = self.injector.gust_W
+            self.quad.set_rotor_max(self.injector.rotor_fractions)
 
     def _faulty(self, kind: str, data: object, q_WB: np.ndarray) -> object | None:
         """A sensor sample as the active faults make it (None: no sample)."""
-        schedule, fc = self.fault_schedule, self.fault_config
         if kind == 'gps' and isinstance(data, GpsSample):
-            if schedule.any_active('gps-loss'):
-                return None
-            if schedule.any_active('gps-glitch'):
-                p = data.p_enu_measured + np.array(fc.gps_glitch_offset_m)
-                lat, lon, alt = self.gps.frame.enu_to_geodetic(p)
-                return GpsSample(float(lat), float(lon), float(alt), data.v_enu,
-                                 data.position_covariance_enu, data.velocity_covariance, p)
-        elif kind == 'imu' and isinstance(data, ImuSample) and schedule.any_active('imu-spike'):
-            a_max, w_max = self.imu.config.accel_range_mps2, self.imu.config.gyro_range_radps
-            accel = np.clip(data.accel_B + fc.imu_spike_accel_mps2, -a_max, a_max)
-            gyro = np.clip(data.gyro_B + fc.imu_spike_gyro_radps, -w_max, w_max)
-            clipped = bool((np.abs(accel) >= a_max).any() or (np.abs(gyro) >= w_max).any())
-            return ImuSample(accel, gyro, data.accel_bias, data.gyro_bias,
-                             clipped or data.clipped)
-        elif kind == 'magnetometer' and isinstance(data, MagSample) \
-                and schedule.any_active('mag-disturbance'):
-            # read = R_BW Rz(a) m_W + noise = sample + R_BW (Rz(a) - I) m_W
-            a = fc.mag_disturbance_rad
-            m = self.mag.field_W
-            turned = np.array([math.cos(a) * m[0] - math.sin(a) * m[1],
-                               math.sin(a) * m[0] + math.cos(a) * m[1], m[2]])
-            extra = rotate_inverse(tuple(q_WB), tuple(turned - m))
-            return MagSample(data.field_B + np.array(extra), data.field_covariance)
+            return self.injector.gps(data, self.gps.frame)
+        if kind == 'imu' and isinstance(data, ImuSample):
+            config = self.imu.config
+            return self.injector.imu(data, config.accel_range_mps2, config.gyro_range_radps)
+        if kind == 'magnetometer' and isinstance(data, MagSample):
+            return self.injector.magnetometer(data, self.mag.field_W, q_WB)
         return data
 
     # -- state --------------------------------------------------------------------------------
