@@ -158,7 +158,7 @@ def _locate(path: str | os.PathLike[str]) -> tuple[Path, list[Path], list[Path],
     try:
         meta = md.read_metadata_file(path) or {}
     except (ValueError, OSError) as exc:
-        notes.append(f'{md.METADATA_FILE} ignored: {exc}')
+        notes.append(f'unreadable {md.METADATA_FILE} ignored: {exc}')
         meta = {}
     listed = [path / str(f) for f in meta.get('relative_file_paths', None) or []]
     files = {f.name: f for f in listed if f.is_file()}
@@ -166,7 +166,8 @@ def _locate(path: str | os.PathLike[str]) -> tuple[Path, list[Path], list[Path],
     missing = [f for f in listed if not f.is_file()]
     notes += [f'{f.name} is listed in {md.METADATA_FILE} but missing' for f in missing]
     if not files:
-        raise BagError(f'{path} is not a bag: it holds no .mcap file')
+        raise BagError(f'{path} is not a bag: it holds no .mcap file'
+                       + ''.join(f'; {note}' for note in notes))
     return path, sorted(files.values(), key=_order), missing, notes
 
 
