@@ -121,15 +121,21 @@ def test_a_wind_gust_pushes_and_a_degraded_motor_caps_its_thrust():
 PATH = np.array([[0.0, 0.0, 5.0], [60.0, 0.0, 5.0]])
 
 
-def _flying(fence: Geofence | None = None) -> tuple[Mission, float]:
-    """A mission in WAYPOINT at (10, 0, 5), its estimate settled (eph 0.1 m)."""
-    m = Mission(MissionConfig(), fence)
+#: The other failsafe tests move the estimate by metres between steps: no jump failsafe there.
+NO_JUMPS = MissionConfig(position_jump_m=1e6)
+
+
+def _flying(fence: Geofence | None = None,
+            config: MissionConfig = NO_JUMPS) -> tuple[Mission, float]:
+    """A mission in WAYPOINT at (10, 0, 5), its estimate settled (eph 0.1 m; given from
+    there on)."""
+    m = Mission(config, fence)
     m.start(np.array([60.0, 0.0, 0.0]), 0.0)
-    m.step(0.0, np.zeros(3), np.zeros(3), 0.0, 0.7)
+    m.step(0.0, np.zeros(3), np.zeros(3), 0.0)  # no sigma given: no preflight wait
     m.on_armed(True, 0.02)
-    m.step(0.02, np.zeros(3), np.zeros(3), 0.0, 0.7)
+    m.step(0.02, np.zeros(3), np.zeros(3), 0.0)
     m.on_plan(PATH, 0.04)
-    m.step(0.04, np.array([0.0, 0.0, 5.0]), np.zeros(3), 0.0, 0.7)  # the prior: no failsafe
+    m.step(0.04, np.array([0.0, 0.0, 5.0]), np.zeros(3), 0.0)
     assert m.state is MissionState.WAYPOINT
     out = m.step(0.06, np.array([10.0, 0.0, 5.0]), np.array([5.0, 0, 0]), 0.0, 0.1)
     assert out.event == '' and np.linalg.norm(out.setpoint.v_W) == pytest.approx(5.0)
@@ -216,7 +222,7 @@ def test_a_landing_with_the_position_lost_is_taken_as_down_by_the_clock():
     assert tk - t0 == pytest.approx(6.5 + 3.0, abs=0.03)
 
 
-# -- the scenario runner ---------------------------------------------------------------------------
+# -- the scenario runner ------------------------------------------------------------------
 def test_the_control_scenarios_take_gusts_and_degraded_motors_only():
     from quad_bringup.scenarios import build_scenarios, run_scenario
 
@@ -243,3 +249,22 @@ def test_the_estimator_scenarios_take_sensor_faults_only():
     assert lost.run.diagnostics['gps_position']['accepted'] <= 52  # 10 Hz until 5 s
     with pytest.raises(ValueError, match='wind-gust@1: the estimator scenarios'):
         run_ekf_scenario(hover, 0, faults=parse_faults(['wind-gust@1']))
+
+
+def test_an_estimate_that_jumps_lands_where_it_now_is_and_a_correction_does_not():
+    m, t = _flying(config=MissionConfig())
+    p = np.array([10.1, 0.0, 5.0])
+    out = m.step(t + 0.02, p, np.array([5.0, 0, 0]), 0.0, 0.1)
+    assert out.event == ''  # 0.1 m on at 5 m/s: where its velocity took it
+    out = m.step(t + 0.04, p + [0.1, 10.0, 0.0], np.array([5.0, 0, 0]), 0.0, 0.1)
+    assert out.state is MissionState.LANDING
+    assert out.event.startswith('failsafe: position estimate jumped 10.0 m')
+    np.testing.assert_allclose(out.setpoint.p_W[:2], [10.2, 10.0])  # no chase back
+    out = m.step(t + 0.06, [10.2, 0.0, 4.9], np.zeros(3), 0.0, 0.1)  # and back again
+    assert 'landing where it now is' in out.event
+    np.testing.assert_allclose(out.setpoint.p_W[:2], [10.2, 0.0])
+    # a GPS back after a loss corrects a large eph by metres: no jump
+    m2, t2 = _flying(config=MissionConfig())
+    m2.step(t2 + 0.02, [10.1, 0.0, 5.0], np.array([5.0, 0, 0]), 0.0, 1.5)
+    out = m2.step(t2 + 0.04, [10.2, 4.0, 5.0], np.array([5.0, 0, 0]), 0.0, 0.3)
+    assert 'jumped' not in out.event

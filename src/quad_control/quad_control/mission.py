@@ -107,6 +107,12 @@ gone or rejected)        ``position_lost_timeout_s`` land there     the path aga
                                                                      planner's)
 estimate outside the     land at the nearest point inside (abort)    -
 geofence
+estimate jumped (in      land where the estimate now is (abort); in  -
+TAKEOFF, WAYPOINT or     LANDING the landing point moves with it
+LANDING) by more than
+``position_jump_m`` +
+``position_jump_sigmas``
+eph beyond its velocity
 =======================  =========================================  ==========================
 
 The geofence (``Geofence``: map bounds and a ceiling) also clamps every setpoint to lie
@@ -239,6 +245,11 @@ class MissionConfig:
     position_lost_timeout_s: float = 5.0
     """Longest hold on the inertial estimate before landing where it holds [s] (the real
     position drifts from the estimate by metres within 10 s: the planner's margin is 5 m)."""
+    position_jump_m: float = 1.0
+    """An estimate that moves between two steps by more than its velocity explains, by more
+    than this [m] ..."""
+    position_jump_sigmas: float = 3.0
+    """... plus this many of its eph [1], has jumped (an estimator reset): land there."""
     arm_max_epv_m: float = 0.5
     """Preflight: arming waits until the vertical position sigma is within this [m] (and eph
     within ``eph_degraded_m``): the ground height is the estimate when it armed, and a fresh
@@ -257,11 +268,11 @@ class MissionConfig:
                      'touchdown_stall_m', 'touchdown_time_s', 'landing_grace_s',
                      'arm_timeout_s',
                      'plan_timeout_s', 'eph_degraded_m', 'degraded_speed_mps', 'eph_lost_m',
-                     'position_lost_timeout_s', 'arm_max_epv_m'):
+                     'position_lost_timeout_s', 'arm_max_epv_m', 'position_jump_m'):
             if getattr(self, name) <= 0.0:
                 raise ValueError(f'mission: {name} must be > 0, got {getattr(self, name)!r}')
         for name in ('deadband_m', 'deadband_per_speed_s', 'safety_distance_m',
-                     'safety_distance_per_speed_s'):
+                     'safety_distance_per_speed_s', 'position_jump_sigmas'):
             if getattr(self, name) < 0.0:
                 raise ValueError(f'mission: {name} must be >= 0, got {getattr(self, name)!r}')
         if not 0.0 < self.takeoff_fraction <= 1.0:
@@ -374,6 +385,7 @@ class Mission:
         self._lost_t: float | None = None  # since when the position is lost (holding) [s]
         self._lost_p: np.ndarray | None = None  # where it holds then
         self._planner_lost_t: float | None = None  # since when the planner is gone [s]
+        self._prev: tuple | None = None  # the last step's (t, p, v, eph), for jumps
         self._planner_hold_p: np.ndarray | None = None  # where it holds for it
         self._state = MissionState.MANUAL
         self._t_state = 0.0          # when the current state was entered [s]
@@ -546,6 +558,10 @@ class Mission:
         success: bool | None = None
         c, S = self.config, MissionState
         state = self._state
+        jump = self._jump(t_s, p, v, eph_m)
+        if jump is not None and state in _FLYING and self._armed:
+            events.append(self._on_jump(t_s, p, jump))
+        state = self._state
         if state in (S.TAKEOFF, S.WAYPOINT) and self._armed:
             events += self._failsafes(t_s, p, eph_m)
         state, age = self._state, t_s - self._t_state
@@ -679,6 +695,38 @@ class Mission:
         return 'failsafe: planner back: resuming'
 
     # -- internals ------------------------------------------------------------------------------
+    def _jump(self, t_s: float, p: np.ndarray, v: np.ndarray, eph: float | None
+              ) -> float | None:
+        """How far the estimate jumped since the last step beyond where its velocity took it
+        [m], when that is more than ``position_jump_m`` plus ``position_jump_sigmas`` of the
+        last step's eph (an estimator reset to a glitching GPS; a correction after a GPS loss
+        stays within its sigmas); else None."""
+        prev, self._prev = self._prev, (t_s, p.copy(), v.copy(), eph)
+        if prev is None or eph is None or prev[3] is None:  # no sigma: no position failsafe
+            return None
+        t0, p0, v0, eph0 = prev
+        d = float(np.linalg.norm(p - (p0 + v0 * max(t_s - t0, 0.0))))
+        c = self.config
+        bound = c.position_jump_m + c.position_jump_sigmas * (eph0 if eph0 is not None
+                                                              and math.isfinite(eph0) else 0.0)
+        return d if d > bound else None
+
+    def _on_jump(self, t_s: float, p: np.ndarray, jump: float) -> str:
+        """The estimate jumped in flight: the vehicle is not where the path assumed, so land
+        where the estimate now is (no move to chase the jump); in LANDING, go on landing there.
+        Returns the event."""
+        S = MissionState
+        why = f'failsafe: position estimate jumped {jump:.1f} m (an estimator reset)'
+        if self._state is S.LANDING:
+            self._landing_xy = p[:2].copy()
+            return f'{why}: landing where it now is'
+        self._aborted = True
+        self._lost_t = self._lost_p = None
+        self._planner_lost_t = self._planner_hold_p = None
+        self._end_hold()
+        self._begin_landing(p[:2], t_s)
+        return f'{why}: ' + self._goto(S.LANDING, t_s, 'landing where it now is', force=True)
+
     def _failsafes(self, t_s: float, p: np.ndarray, eph: float | None) -> list[str]:
         """Geofence and position-accuracy failsafes of a step in TAKEOFF or WAYPOINT; see the
         module docstring. Returns the events."""

@@ -136,8 +136,8 @@ class PlannerNode(Node):
         stream_subscription(self, Odometry, 'odom', self._on_odom, SENSOR_QOS)  # bytes
         # any publisher (volatile), and the history of one that keeps it (the scan): a planner
         # restarted after a crash learns every obstacle found; a detection heard on both is
-        # handled once (by its stamp)
-        self.detection_stamps: set[int] = set()
+        # handled once (by its stamp and points)
+        self.detections_seen: set[tuple[int, int]] = set()
         for qos in (SENSOR_QOS, HISTORY_QOS):
             self.create_subscription(PointCloud2, 'obstacles/detected', self._on_detected, qos)
         self.pub_ack = StreamPublisher(self, Clock, 'lockstep/planner', SENSOR_QOS) \
@@ -221,9 +221,9 @@ class PlannerNode(Node):
                 return
             self._wait(stamp, 'detected', points)
         elif len(points):
-            stamp = time_ns(msg.header.stamp)
-            if stamp not in self.detection_stamps:  # not the same message from the history
-                self.detection_stamps.add(stamp)
+            key = (time_ns(msg.header.stamp), hash(points.tobytes()))
+            if key not in self.detections_seen:  # not the same message from the history
+                self.detections_seen.add(key)
                 self._detected(points)
 
     def _check_stale(self) -> None:
