@@ -71,7 +71,7 @@ from quad_common.world import DEFAULT_LAT0_DEG, DEFAULT_LON0_DEG
 from quad_control.cascade import Cascade, CascadeConfig, Setpoint
 from quad_estimation.config import EkfConfig
 from quad_sim.dynamics import Quadrotor, QuadrotorConfig
-from quad_sim.faults import SENSOR_KINDS, Fault, FaultInjector
+from quad_sim.faults import SENSOR_KINDS, Fault, injector_for
 from quad_sim.sensors import SensorConfig, SensorSchedule, make_sensor_models
 
 # The filter (filterpy) and scipy.stats are imported where they are used: they take 0.7 s, and
@@ -316,12 +316,9 @@ def run_seed(seed: int, duration_s: float = 20.0, *, path: str = 'lap',
     config = config or EkfConfig()
     if baro and not config.baro_enabled:
         config = dataclasses.replace(config, baro_enabled=True)
-    wrong = [f.spec for f in faults if f.kind not in SENSOR_KINDS]
-    if wrong:
-        raise ValueError(f'fault {wrong[0]}: the estimator scenarios fly their path '
-                         f'beforehand, so only {", ".join(SENSOR_KINDS)} apply; faults of the '
-                         'dynamics apply in the control scenarios and quad fly')
-    injector = FaultInjector(faults, kinds=SENSOR_KINDS)
+    injector = injector_for(faults, SENSOR_KINDS, 'the estimator scenarios fly their path '
+                            'beforehand (faults of the dynamics: the control scenarios, quad '
+                            'fly)')
     models = make_sensor_models(sensors, FRAME, seed)
     rates = {k: v for k, v in sensors.rates_hz().items() if baro or k != 'barometer'}
     schedule = SensorSchedule(rates)

@@ -49,7 +49,7 @@ from quad_common.rotations import euler_zyx_from_quat, quat_from_euler_zyx, quat
 from quad_common.vehicle import VehicleParams
 from quad_control.cascade import Cascade, CascadeConfig, Setpoint
 from quad_sim.dynamics import Quadrotor, QuadrotorConfig
-from quad_sim.faults import DYNAMICS_KINDS, Fault, FaultInjector
+from quad_sim.faults import DYNAMICS_KINDS, Fault, injector_for
 
 #: Control period of every scenario [s] (FCND: 500 Hz controller, 1 kHz physics).
 CONTROL_PERIOD_S = 0.002
@@ -310,12 +310,8 @@ def run_scenario(scenario: Scenario, seed: int = 0, noise: NoiseConfig | None = 
     controller is fed the true state (with noise), so sensor faults do not apply (ValueError).
     """
     began = time.perf_counter()
-    wrong = [f.spec for f in faults if f.kind not in DYNAMICS_KINDS]
-    if wrong:
-        raise ValueError(f'fault {wrong[0]}: the control scenarios feed the cascade the true '
-                         f'state, so only {", ".join(DYNAMICS_KINDS)} apply; sensor faults '
-                         'apply in the estimator scenarios and quad fly')
-    injector = FaultInjector(faults, kinds=DYNAMICS_KINDS)
+    injector = injector_for(faults, DYNAMICS_KINDS, 'the control scenarios feed the cascade '
+                            'the true state (sensor faults: the estimator scenarios, quad fly)')
     seeds = np.random.SeedSequence(seed).spawn(len(scenario.vehicles))
     nominal = VehicleParams()
     runs = []

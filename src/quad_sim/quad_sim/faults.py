@@ -312,3 +312,13 @@ class FaultInjector:
                   math.sin(a) * m[0] + math.cos(a) * m[1] - m[1], 0.0)
         extra = rotate_inverse(tuple(q_WB), turned)
         return MagSample(sample.field_B + np.array(extra), sample.field_covariance)
+
+
+def injector_for(faults: Sequence[Fault], kinds: Sequence[str], why: str,
+                 config: FaultConfig | None = None) -> FaultInjector:
+    """An injector of ``faults`` that all are of ``kinds``; ValueError naming the first that
+    is not, with ``why`` (what the runner cannot simulate)."""
+    wrong = [f.spec for f in faults if f.kind not in kinds]
+    if wrong:
+        raise ValueError(f'fault {wrong[0]}: {why}, so only {", ".join(kinds)} apply')
+    return FaultInjector(faults, config, kinds)
