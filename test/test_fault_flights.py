@@ -103,8 +103,11 @@ def test_a_flight_with_a_fault_ends_as_the_failsafe_table_says(city, tmp_path, k
         assert 'planner killed by signal 9: restarting it (1 of 3)' in log
         plans = list(read_messages(bag, ['/plan']))
         assert len(plans) >= 2  # the first planner's, then the restarted one's
-    else:
-        assert 'killed by signal' not in log and 'exited with code' not in log
+    else:  # nothing died: only the mission's process ends, with the mission's verdict
+        assert 'killed by signal' not in log and 'restarting' not in log
+        exits = [line for line in log.splitlines() if 'exited with code' in line]
+        assert all(line.startswith('[launch] required node composed exited with code 3')
+                   for line in exits), exits
     # the remaining nodes ran to the end: the launch ended because the mission did
     assert 'required node mission finished' in log or 'required node composed' in log, \
         log[-2000:]

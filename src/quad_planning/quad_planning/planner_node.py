@@ -253,6 +253,19 @@ class PlannerNode(Node):
         # a detection with no plan to repair needs no position: handled at once (an estimator
         # still starting up publishes no odometry yet); ``stale``: the odometry of its time
         # never came (lost before this node matched), so the latest position is used
+        if self.position is None and self.result is None and any(
+                kind == 'detected' for _, kind, _ in self.waiting):
+            # no odometry and no plan yet, a goal waiting for one (a planner restarted in
+            # flight: the simulator waits for these answers before it sends odometry again):
+            # the detections go into the map now and are answered; the goal is planned with
+            # them at the first odometry
+            for item in [w for w in self.waiting if w[1] == 'detected']:
+                self.waiting.remove(item)
+                stamp, _, data = item
+                if len(data):
+                    self.planner.add_points(data)
+                self.answered_ns = max(self.answered_ns, stamp)
+                self.pub_ack.publish(clock_cdr(stamp))
         while self.waiting and (stale or self.waiting[0][0] <= self.t_ns or (
                 self.waiting[0][1] == 'detected' and self.goal is None)):
             if stale and self.position is None:

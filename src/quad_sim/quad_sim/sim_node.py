@@ -5,11 +5,11 @@ after the motor command stamped with the current time has arrived on ``motor_com
 after every node listed in ``lockstep_participants`` has reported on ``lockstep/<name>``
 (rosgraph_msgs/Clock) that it processed its inputs up to the current time. Without a command
 time stands still, and every 0.2 s of wall time the ground truth and clock of the current
-time are published again for nodes that joined late, and its IMU sample too (the estimator
-answers a repeated sample without applying it again, and its odometry gets a late or
-restarted controller or planner going). Real time (``lockstep: false``): a wall
-timer advances one period each ``control_period_s / realtime_factor`` with the last valid
-command.
+time are published again for nodes that joined late, and, while no command for the current
+time has come, its IMU sample too (the estimator answers a repeated sample without applying
+it again, and its odometry gets a late or restarted controller going). Real time
+(``lockstep: false``): a wall timer advances one period each ``control_period_s /
+realtime_factor`` with the last valid command.
 
 Clock: ``/clock`` goes out every ``clock_period_s`` of simulated time (0, the default: every
 control period), and whenever time starts or stands still (the heartbeat). No node of the
@@ -303,9 +303,10 @@ class SimNode(Node):
                 self.pub_clock.publish(clock_cdr(self.sim.t_ns))
         elif self._last_heartbeat_t == self.sim.t_ns:
             repeat = [Output('ground_truth', self.sim.t_ns, self.sim.ground_truth())]
-            if self._last_imu is not None and self._last_imu.t_ns == self.sim.t_ns:
-                # the estimator answers it with its odometry again (applied once): a late or
-                # restarted controller or planner learns the state time stands at
+            if not self._command_ready and self._last_imu is not None \
+                    and self._last_imu.t_ns == self.sim.t_ns:
+                # nobody answered it: the estimator answers it with its odometry again
+                # (applied once), and a late or restarted controller gets going
                 repeat.insert(0, self._last_imu)
             self._publish(repeat)
         self._last_heartbeat_t = self.sim.t_ns
