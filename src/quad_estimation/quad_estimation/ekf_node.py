@@ -10,7 +10,7 @@ estimate" (``quad_common.ros.conversions.no_estimate_msg``: first covariance -1)
 consumers of ``odom`` (a lockstep controller answering with idle rotors) hear of every IMU
 sample in one ordered stream; an IMU sample the filter rejects is answered with the latest
 estimate, and one repeated with the same stamp (a lockstep simulator's heartbeat for a late
-joiner) is answered without being applied again. On every GPS fix:
+joiner) is answered with the same odometry as the first time, without being applied again. On every GPS fix:
 ``ekf/diagnostics`` (diagnostic_msgs/DiagnosticArray, status ``ekf``: innovations' NIS, gating
 decisions and reasons per sensor, resets, the ``degraded`` flag after 5 s without GPS; level
 WARN while degraded or not initialized).
@@ -102,6 +102,7 @@ class EkfNode(Node):
                                 SENSOR_QOS)
         self.published = 0
         self.last_imu_ns = -1  # the stamp of the latest IMU sample taken
+        self.last_odom: bytes | None = None  # the odometry answering it (repeated as is)
         self.last_gps: Any = None
         self.get_logger().info(f'{self.ekf.dim} error states, map origin '
                                f'{world.lat0_deg:.6f}, {world.lon0_deg:.6f}, '
@@ -152,8 +153,14 @@ class EkfNode(Node):
     def _apply(self, kind: str, t_ns: int, msg: Any) -> None:
         ekf = self.ekf
         if kind == 'imu':
-            if t_ns == self.last_imu_ns:  # repeated (a simulator's heartbeat): answer only
-                self._publish_odom(t_ns)
+            if t_ns == self.last_imu_ns:  # repeated (a simulator's heartbeat): answer only,
+                # with the same odometry (what came since, a magnetometer reading of the same
+                # time, belongs to the next sample's), so the heartbeat changes nothing
+                if self.last_odom is not None:
+                    self.published += 1
+                    self.pub_odom.publish(self.last_odom)
+                else:
+                    self._publish_odom(t_ns)
                 return
             self.last_imu_ns = t_ns
             reason = ekf.predict_imu(t_ns, msg.linear_acceleration, msg.angular_velocity)
@@ -190,12 +197,13 @@ class EkfNode(Node):
         the sample was applied, else the latest), or "no estimate" before initialization."""
         self.published += 1  # odometry messages of either kind
         if not self.ekf.initialized:
-            self.pub_odom.publish(no_estimate_bytes(t_ns))
-            return
-        state = self.ekf.state
-        pose_cov, twist_cov = self.ekf.odometry_covariances()
-        self.pub_odom.publish(odometry_bytes(t_ns, state.p_W, state.q_WB, state.v_W,
-                                             state.omega_B, pose_cov, twist_cov))
+            self.last_odom = no_estimate_bytes(t_ns)
+        else:
+            state = self.ekf.state
+            pose_cov, twist_cov = self.ekf.odometry_covariances()
+            self.last_odom = odometry_bytes(t_ns, state.p_W, state.q_WB, state.v_W,
+                                            state.omega_B, pose_cov, twist_cov)
+        self.pub_odom.publish(self.last_odom)
 
     def _publish_diagnostics(self, t_ns: int) -> None:
         ekf = self.ekf
