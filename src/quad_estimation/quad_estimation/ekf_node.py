@@ -10,10 +10,10 @@ estimate" (``quad_common.ros.conversions.no_estimate_msg``: first covariance -1)
 consumers of ``odom`` (a lockstep controller answering with idle rotors) hear of every IMU
 sample in one ordered stream; an IMU sample the filter rejects is answered with the latest
 estimate, and one repeated with the same stamp (a lockstep simulator's heartbeat for a late
-joiner) is answered with the same odometry as the first time, without being applied again. On every GPS fix:
-``ekf/diagnostics`` (diagnostic_msgs/DiagnosticArray, status ``ekf``: innovations' NIS, gating
-decisions and reasons per sensor, resets, the ``degraded`` flag after 5 s without GPS; level
-WARN while degraded or not initialized).
+joiner) is answered with the same odometry as the first time, without being applied again.
+On every GPS fix: ``ekf/diagnostics`` (diagnostic_msgs/DiagnosticArray, status ``ekf``:
+innovations' NIS, gating decisions and reasons per sensor, resets, the ``degraded`` flag after
+5 s without GPS; level WARN while degraded or not initialized).
 
 Ordering (``imu_ordered``, the default): messages are buffered and applied in stamp order
 when the IMU sample of their time or a later one arrives (IMU before the other sensors of
