@@ -11,6 +11,7 @@ import functools
 import importlib
 import math
 import re
+import struct
 from typing import Any
 
 from hypothesis import HealthCheck, settings
@@ -157,9 +158,10 @@ def wire(msg: Any) -> Any:
 @st.composite
 def mutated_bytes(draw: Any, data: bytes) -> bytes:
     """Valid CDR bytes with one mutation: a byte changed, the end cut, bytes appended, a
-    4-byte length or count rewritten, the encapsulation flipped to big endian."""
+    4-byte length or count rewritten, the encapsulation flipped to big endian, a double
+    overwritten with a hostile one."""
     data = bytearray(data)
-    kind = draw(st.sampled_from(['byte', 'cut', 'append', 'uint32', 'endian']))
+    kind = draw(st.sampled_from(['byte', 'cut', 'append', 'uint32', 'endian', 'double']))
     if kind == 'byte':
         data[draw(st.integers(0, len(data) - 1))] = draw(st.integers(0, 255))
     elif kind == 'cut':
@@ -168,10 +170,14 @@ def mutated_bytes(draw: Any, data: bytes) -> bytes:
         data += draw(st.binary(min_size=1, max_size=16))
     elif kind == 'uint32':
         at = 4 * draw(st.integers(1, len(data) // 4 - 1))
-        data[at:at + 4] = draw(st.sampled_from([0, 1, 2**31, 2**32 - 1, len(data)])).to_bytes(
-            4, 'little')
-    else:
+        value = draw(st.one_of(st.sampled_from([0, 1, 2**31, 2**32 - 1, len(data)]),
+                               st.integers(0, 2**32 - 1)))
+        struct.pack_into('<I', data, at, value)
+    elif kind == 'endian':
         data[1] = 0
+    else:
+        at = draw(st.integers(4, max(4, len(data) - 8)))
+        struct.pack_into('<d', data, at, draw(HOSTILE_FLOATS))
     return bytes(data)
 
 

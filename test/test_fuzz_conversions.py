@@ -11,12 +11,11 @@ reshape errors are ValueErrors). Budget and seed: ``fuzzing.FUZZ``.
 from __future__ import annotations
 
 import math
-import struct
 
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Duration
-from fuzzing import FRAMES, FUZZ, HOSTILE_FLOATS, NASTY_FLOATS
+from fuzzing import FRAMES, FUZZ, HOSTILE_FLOATS, NASTY_FLOATS, mutated_bytes
 from geometry_msgs.msg import Transform, Twist
 from hypothesis import assume, event, given
 from hypothesis import strategies as st
@@ -188,30 +187,6 @@ def test_no_estimate_reads_as_no_estimate_or_is_refused(t_ns, frame, child):
         assert not has_estimate(data) and cdr.decode_odometry(data).stamp_ns == int(t_ns)
 
 
-def mutate(data: bytes, draw) -> bytes:
-    """One mutation of valid CDR bytes: a byte changed, some cut or added, a length or
-    count field rewritten, the encapsulation flipped to big endian."""
-    data = bytearray(data)
-    kind = draw(st.sampled_from(['byte', 'cut', 'append', 'uint32', 'endian', 'double']))
-    if kind == 'byte':
-        data[draw(st.integers(0, len(data) - 1))] = draw(st.integers(0, 255))
-    elif kind == 'cut':
-        data = data[:draw(st.integers(0, len(data) - 1))]
-    elif kind == 'append':
-        data += draw(st.binary(min_size=1, max_size=16))
-    elif kind == 'uint32':
-        at = 4 * draw(st.integers(1, len(data) // 4 - 1))
-        value = draw(st.one_of(st.sampled_from([0, 1, 2**31, 2**32 - 1, len(data)]),
-                               st.integers(0, 2**32 - 1)))
-        struct.pack_into('<I', data, at, value)
-    elif kind == 'endian':
-        data[1] = 0
-    else:
-        at = draw(st.integers(4, max(4, len(data) - 8)))
-        struct.pack_into('<d', data, at, draw(HOSTILE_FLOATS))
-    return bytes(data)
-
-
 def valid_messages() -> dict[str, bytes]:
     return {
         'Odometry': odometry_bytes(5 * NS + 3, [1, 2, 3], [0, 0, 0, 1], [4, 5, 6], [7, 8, 9],
@@ -232,7 +207,7 @@ DECODERS = {'Odometry': (cdr.decode_odometry, Odometry), 'Imu': (cdr.decode_imu,
 @FUZZ
 @given(st.sampled_from(sorted(DECODERS)), st.data())
 def test_mutated_bytes_decode_as_rclpy_reads_them_or_raise_value_error(kind, data):
-    raw = mutate(valid_messages()[kind], data.draw)
+    raw = data.draw(mutated_bytes(valid_messages()[kind]))
     decode, cls = DECODERS[kind]
     fields = expect(f'decode {kind}', decode, raw)
     if fields is None or cls is None:

@@ -28,7 +28,7 @@ from quad_common.ros.cdr import clock_cdr, decode_stamp
 from quad_common.ros.intra import StreamPublisher, stream_subscription
 from quad_common.ros.node_main import run_node
 from quad_common.ros.qos import HISTORY_QOS, SENSOR_QOS
-from quad_sim.conversions import fault_status_msg
+from quad_sim.conversions import fault_status_msgs
 from quad_sim.faults import FaultSchedule, FaultSpecError, parse_faults
 
 #: The lockstep report after the last crash: the largest time a Clock holds [ns].
@@ -94,9 +94,8 @@ class FaultInjectorNode(Node):
         for change in changes:
             if change.active:
                 self._crash(change.fault.target, t_ns)
-        if changes:
-            self.pub_faults.publish(fault_status_msg(
-                t_ns, [(c.fault, c.active) for c in changes], self.get_name()))
+        for msg in fault_status_msgs(changes, self.get_name()):
+            self.pub_faults.publish(msg)
         self.pending = [t for t in self.pending if t > t_ns]
         self._report()  # also answers the sim's repeated clock while it waits
 

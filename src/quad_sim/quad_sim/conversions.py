@@ -12,7 +12,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from quad_common.ros.conversions import time_msg
 from quad_common.world import World
-from quad_sim.faults import Fault
+from quad_sim.faults import FaultChange
 
 
 def navsatfix_msg(t_ns: int, lat_deg: float, lon_deg: float, alt_m: float,
@@ -77,21 +77,25 @@ def world_markers(world: World, frame_id: str = 'map', t_ns: int = 0,
     return out
 
 
-def fault_status_msg(t_ns: int, changes: list[tuple[Fault, bool]], source: str
-                     ) -> DiagnosticArray:
-    """``faults`` (diagnostic_msgs/DiagnosticArray) at ``t_ns``: one status per fault that
-    started (level WARN, message 'active') or ended (OK, 'ended'); name = the fault as the user
-    wrote it, hardware_id = ``source`` (the node that applies it), values kind, start_s,
-    duration_s ('inf' to the end), target."""
-    msg = DiagnosticArray()
-    msg.header.stamp = time_msg(t_ns)
-    for fault, active in changes:
+def fault_status_msgs(changes: list[FaultChange], source: str) -> list[DiagnosticArray]:
+    """``faults`` messages (diagnostic_msgs/DiagnosticArray), one per instant of ``changes``:
+    one status per fault that started (level WARN, message 'active') or ended (OK, 'ended');
+    name = the fault as the user wrote it, hardware_id = ``source`` (the node that applies it),
+    values kind, start_s, duration_s ('inf' to the end), target."""
+    by_time: dict[int, DiagnosticArray] = {}
+    for change in changes:
+        fault = change.fault
+        msg = by_time.get(change.t_ns)
+        if msg is None:
+            msg = by_time[change.t_ns] = DiagnosticArray()
+            msg.header.stamp = time_msg(change.t_ns)
         duration = 'inf' if math.isinf(fault.duration_s) else f'{fault.duration_s:g}'
         msg.status.append(DiagnosticStatus(
-            level=DiagnosticStatus.WARN if active else DiagnosticStatus.OK,
-            name=fault.spec, hardware_id=source, message='active' if active else 'ended',
+            level=DiagnosticStatus.WARN if change.active else DiagnosticStatus.OK,
+            name=fault.spec, hardware_id=source,
+            message='active' if change.active else 'ended',
             values=[KeyValue(key='kind', value=fault.kind),
                     KeyValue(key='start_s', value=f'{fault.start_s:g}'),
                     KeyValue(key='duration_s', value=duration),
                     KeyValue(key='target', value=fault.target)]))
-    return msg
+    return list(by_time.values())

@@ -193,6 +193,10 @@ class FaultChange:
     t_ns: int
     active: bool
 
+    def __str__(self) -> str:
+        return (f'fault {self.fault.spec} {"starts" if self.active else "ends"} at '
+                f'{self.t_ns / NS_PER_S:.3f} s')
+
 
 @dataclass
 class FaultSchedule:

@@ -44,7 +44,7 @@ from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
 from quad_common.ros.qos import HISTORY_QOS, SENSOR_QOS
 from quad_common.world import grid_origin
-from quad_sim.conversions import fault_status_msg
+from quad_sim.conversions import fault_status_msgs
 from quad_sim.faults import FaultSchedule, FaultSpecError, parse_faults
 from quad_sim.lidar import CellMemory, Lidar, LidarConfig
 from quad_sim.sim_node import load_world
@@ -142,52 +142,44 @@ class ScanNode(Node):
         repeated = t == self.last_ns
         if t >= self.next_ns:
             self.next_ns = t - t % self.period_ns + self.period_ns
-            try:
-                state = odometry_arrays(data)
-            except ValueError as exc:
-                self.get_logger().warn(f'ground truth ignored: {exc}',
-                                       throttle_duration_sec=1.0)
-                self.last_ns = max(self.last_ns, t)
-                self._report(again=repeated)  # answered: a lockstep must not wait on it
-                return
-            if self.faults and self._blackout(t):
-                self.pub_points.publish(cloud_msg(t, np.zeros((0, 3))))
-                self.scans += 1
-                self.last_ns = max(self.last_ns, t)
-                self._report(again=repeated)
-                return
+            self._scan(t, data)
+        self.last_ns = max(self.last_ns, t)
+        self._report(again=repeated)  # also after a scan that saw nothing: lockstep goes on
+
+    def _scan(self, t: int, data: bytes) -> None:
+        """The scan of time ``t``: its hits, and the cells never reported before; none in a
+        blackout or from a ground truth that cannot be scanned (NaN, a bad quaternion)."""
+        try:
+            state = odometry_arrays(data)
+        except ValueError as exc:
+            self.get_logger().warn(f'ground truth ignored: {exc}', throttle_duration_sec=1.0)
+            return
+        scan = None
+        if not (self.faults and self._blackout(t)):
             try:
                 scan = self.lidar.scan(state['p_W'], state['q_WB'])
-            except ValueError as exc:  # NaN, inf or a bad quaternion: nothing scanned
+            except ValueError as exc:
                 self.get_logger().warn(f'ground truth not scanned: {exc}',
                                        throttle_duration_sec=1.0)
-                self.pub_points.publish(cloud_msg(t, np.zeros((0, 3))))
-                self.scans += 1
-                self.last_ns = max(self.last_ns, t)
-                self._report(again=repeated)
-                return
-            self.pub_points.publish(cloud_msg(t, scan.points_W))
-            new = self.memory.new_cells_of_scan(scan)  # face points nudged into their box
-            if len(new):
-                msg = cloud_msg(t, new)
-                self.pub_new.publish(msg)
-                if self.acks:
-                    self.hold_ns, self.held = t, msg
-            self.scans += 1
-        self.last_ns = max(self.last_ns, t)
-        self._report(again=repeated)
-
+        self.scans += 1
+        if scan is None:
+            self.pub_points.publish(cloud_msg(t, np.zeros((0, 3))))
+            return
+        self.pub_points.publish(cloud_msg(t, scan.points_W))
+        new = self.memory.new_cells_of_scan(scan)  # face points nudged into their box
+        if len(new):
+            msg = cloud_msg(t, new)
+            self.pub_new.publish(msg)
+            if self.acks:
+                self.hold_ns, self.held = t, msg
 
     def _blackout(self, t_ns: int) -> bool:
         """Whether the lidar is blacked out at ``t_ns``; reports the changes on ``faults``."""
         changes = self.faults.step(t_ns)
-        if changes:
-            for change in changes:
-                self.get_logger().warn(f'fault {change.fault.spec} '
-                                       f'{"starts" if change.active else "ends"} at '
-                                       f'{t_ns / NS_PER_S:.3f} s')
-            self.pub_faults.publish(fault_status_msg(
-                t_ns, [(c.fault, c.active) for c in changes], self.get_name()))
+        for change in changes:
+            self.get_logger().warn(str(change))
+        for msg in fault_status_msgs(changes, self.get_name()):
+            self.pub_faults.publish(msg)
         return self.faults.any_active('lidar-blackout')
 
 

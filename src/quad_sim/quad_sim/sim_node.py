@@ -65,7 +65,7 @@ from quad_common.vehicle import VehicleParams
 from quad_common.world_io import WorldFormatError
 from quad_common.world_io import load_world as load_named_world
 from quad_sim.conversions import (
-    fault_status_msg,
+    fault_status_msgs,
     gps_velocity_msg,
     magnetic_field_msg,
     navsatfix_msg,
@@ -342,14 +342,10 @@ class SimNode(Node):
 
     def _publish_faults(self) -> None:
         changes, self.sim.fault_changes = self.sim.fault_changes, []
-        by_time: dict[int, list] = {}
         for change in changes:
-            by_time.setdefault(change.t_ns, []).append((change.fault, change.active))
-            self.get_logger().warn(f'fault {change.fault.spec} '
-                                   f'{"starts" if change.active else "ends"} at '
-                                   f'{change.t_ns / 1e9:.3f} s')
-        for t_ns, items in by_time.items():
-            self.pub_faults.publish(fault_status_msg(t_ns, items, self.get_name()))
+            self.get_logger().warn(str(change))
+        for msg in fault_status_msgs(changes, self.get_name()):
+            self.pub_faults.publish(msg)
 
 
 NODE_CLASS = SimNode

@@ -119,7 +119,6 @@ class Simulator:
         self.injector = FaultInjector(self.faults, self.fault_config, SIM_KINDS)
         self.fault_changes: list[FaultChange] = []
         """Faults that started or ended, in time order (the node drains it)."""
-        self._gust = (0.0, 0.0, 0.0)
         self._apply_faults()
 
     # -- commands -----------------------------------------------------------------------------
@@ -155,8 +154,9 @@ class Simulator:
         for _ in range(self.config.substeps):
             t_s = self.t_ns / NS_PER_S
             wind = self.wind_model.velocity_tuple_W(t_s)
-            if self._gust != (0.0, 0.0, 0.0):
-                wind = tuple(w + g for w, g in zip(wind, self._gust, strict=True))
+            gust = self.injector.gust_W
+            if gust != (0.0, 0.0, 0.0):
+                wind = tuple(w + g for w, g in zip(wind, gust, strict=True))
             self.quad.step(t_s, dt_ns / NS_PER_S, self.command, wind)
             self.t_ns += dt_ns
             if faults:  # those of this instant act on its samples and on the next step
@@ -191,7 +191,6 @@ class Simulator:
         changes = self.injector.step(self.t_ns)
         if changes:
             self.fault_changes += changes
-            self._gust = self.injector.gust_W
             self.quad.set_rotor_max(self.injector.rotor_fractions)
 
     def _faulty(self, kind: str, data: object, q_WB: np.ndarray) -> object | None:
