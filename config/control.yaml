@@ -101,6 +101,8 @@
       degraded_speed_mps: 2.0      # ... to this path speed [m/s]
       eph_lost_m: 0.6              # position lost above this [m]: hold on the inertial estimate
       position_lost_timeout_s: 5.0  # ... then land where it holds after this long [s]
+      overload_timeout_s: 5.0      # the graph overloaded (the controller acting on a stale
+                                   # estimate): hold, then land after this long [s]
       position_jump_m: 1.0         # an estimate moving between steps more than its velocity
       position_jump_sigmas: 3.0    # explains by this [m] + this many eph [1] jumped: land there
       arm_max_epv_m: 0.5           # preflight: arm once epv is within this (and eph within

@@ -98,3 +98,61 @@ def building_markers_msg(centers, half_sizes, ids):
         marker.color.a = 1.0
         msg.markers.append(marker)
     return msg
+
+
+def keyframe_states(keyframes, t_s):
+    """Ground truth along ``keyframes`` ``(t [s], east [m], up [m], tilt [deg])`` at times
+    ``t_s`` (T,): (p_W (T, 3) [m; map ENU], v_W (T, 3) [m/s], q_WB (T, 4) x, y, z, w).
+    Position and tilt are linear between keyframes and held after the last; the velocity is
+    the slope of the segment a time starts (zero after the last keyframe); the tilt is a roll
+    about the body's x axis."""
+    import numpy as np
+
+    k = np.asarray(keyframes, dtype=float).reshape(-1, 4)
+    t_s = np.asarray(t_s, dtype=float)
+    east, up, tilt = (np.interp(t_s, k[:, 0], k[:, j]) for j in (1, 2, 3))
+    p_W = np.column_stack([east, np.zeros_like(t_s), up])
+    slopes = np.diff(k[:, 1:3], axis=0) / np.diff(k[:, 0])[:, None]
+    slopes = np.vstack([np.zeros((1, 2)), slopes, np.zeros((1, 2))])  # before, ..., after
+    segment = np.searchsorted(k[:, 0], t_s, side='right')
+    v_W = np.column_stack([slopes[segment, 0], np.zeros_like(t_s), slopes[segment, 1]])
+    half = np.radians(tilt) / 2.0
+    q_WB = np.column_stack([np.sin(half), np.zeros_like(t_s), np.zeros_like(t_s),
+                            np.cos(half)])
+    return p_W, v_W, q_WB
+
+
+def keyframe_truth_messages(keyframes, rate_hz=100.0, duration_s=None):
+    """(topic, log time [ns], message) of /clock and /ground_truth/odom every 1 / rate_hz
+    from t = 0 to ``duration_s`` (default: the last keyframe) along ``keyframes`` (see
+    keyframe_states); log time = T0_NS + simulated time."""
+    import numpy as np
+    from rosgraph_msgs.msg import Clock
+
+    from quad_common.ros.conversions import odometry_msg, time_msg
+
+    end = keyframes[-1][0] if duration_s is None else duration_s
+    t_ns = np.round(np.arange(int(round(end * rate_hz)) + 1) * 1e9 / rate_hz).astype(np.int64)
+    p_W, v_W, q_WB = keyframe_states(keyframes, t_ns / 1e9)
+    out = []
+    for k, t in enumerate(t_ns.tolist()):
+        out.append(('/clock', T0_NS + t, Clock(clock=time_msg(t))))
+        out.append(('/ground_truth/odom', T0_NS + t + 1,
+                    odometry_msg(t, p_W[k], q_WB[k], v_W[k], np.zeros(3))))
+    return out
+
+
+def diagnostics_msg(t_ns: int, name: str, level: int = 0, message: str = 'ok', **values):
+    """diagnostic_msgs/DiagnosticArray stamped ``t_ns`` with one status ``name`` at ``level``
+    (0 OK, 1 WARN), ``message`` and ``values`` as text key-values (as /sim/diagnostics and
+    /controller/diagnostics report)."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    from quad_common.ros.conversions import time_msg
+
+    msg = DiagnosticArray()
+    msg.header.stamp = time_msg(t_ns)
+    msg.status.append(DiagnosticStatus(
+        level=bytes([level]), name=name, message=message, hardware_id=name,
+        values=[KeyValue(key=k, value=str(v)) for k, v in values.items()]))
+    return msg

@@ -16,17 +16,25 @@ from std_msgs.msg import String
 from bag_helpers import (
     T0_NS,
     building_markers_msg,
+    diagnostics_msg,
+    keyframe_truth_messages,
     planner_stats_msg,
     write_messages_bag,
     write_small_bag,
 )
 from quad_bringup.bag.reader import BagError
 from quad_bringup.flight_summary import (
+    GROUND_TOLERANCE_M,
+    IMPACT_SPEED_MPS,
+    NOT_UPRIGHT_TILT_DEG,
+    REST_SPEED_MPS,
+    REST_TIME_S,
     current_targets,
     interpolate_truth,
     load_flight,
     summarize,
     summarize_flight,
+    tilt_deg,
 )
 from quad_bringup.report import read_fly_json, write_report
 from quad_common.ros.conversions import (
@@ -41,7 +49,7 @@ from quad_common.world_io import save_colliders
 from quad_control.cascade import Setpoint
 from quad_control.conversions import setpoint_msg
 
-STEP_NS = 20_000_000  # 50 Hz ground truth here (a real bag has 500 Hz: same code path)
+STEP_NS = 20_000_000  # 50 Hz ground truth here (a real bag has 100 Hz: same code path)
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 #: The box beside the route (nearest face y = 7, top at the flight altitude) and one far away.
 NEAR = ([50.0, 12.0, 5.0], [5.0, 5.0, 5.0])
@@ -278,7 +286,8 @@ def test_the_report_writes_its_plots_and_a_summary_with_the_metrics(tmp_path):
                   '| repair latency p95 | 48.000 ms |', '| hover time waiting for plans | '
                   '0.500 s |', '| EKF position RMSE | 0.500 m |', '| flight time (takeoff to '
                   'landing) | 9.000 s |', '| hidden buildings detected | 1 of 1 |',
-                  '| collision | no |', 'dstar_lite in grid2d'):
+                  '| collision | no |\n| crash | none |', 'dstar_lite in grid2d',
+                  '## Timing\n\nNot recorded: the bag has no /sim/diagnostics'):
         assert value in text, value
     for name in names:
         if name.endswith('.png'):
@@ -494,3 +503,234 @@ def test_a_truncated_flight_bag_gets_a_report_of_what_it_holds(tmp_path):
     assert s.final_position_m == pytest.approx([100.0, 0.0, 10.0])
     assert 'motor-degraded@6:2' in [f['spec'] for f in s.faults]  # in the second file
     assert any(p.name == 'summary.md' for p in write_report(both, world=CITY))
+
+
+# -- crashes (ground truth at 100 Hz unless said; keyframes (t [s], east [m], up [m], tilt
+# [deg]), linear between them, see bag_helpers.keyframe_states) ---------------------------
+#: Takeoff at 1 s, 5 m up at 3.5 s, a landing at 0.5 m/s from 5 s to 15 s, at rest 2 degrees
+#: off level (a landing's few degrees) until 17 s.
+LANDING = [(0, 0, 0, 0), (1, 0, 0, 0), (3.5, 0, 5, 0), (5, 0, 5, 0), (15, 0, 0, 2),
+           (17, 0, 0, 2)]
+#: Issue 17's flip: 1.1 m up at 2.5 s tilted 3 degrees, 172 degrees at 3.0 s, down to the
+#: ground at 3.67 m/s by 3.3 s, then lying at 86 degrees until 6 s. The tilt passes 90 degrees
+#: at 2.5 + 87 / 338 = 2.757 s (2.76 s at 100 Hz, 91 degrees); the vehicle is within 0.1 m of
+#: the ground from 3.2727 s (3.28 s) and at rest from 3.3 s.
+FLIP = [(0, 0, 0, 0), (1, 0, 0, 0), (2.5, 0, 1.1, 3), (3.0, 0, 1.1, 172), (3.3, 0, 0, 86),
+        (6.0, 0, 0, 86)]
+
+
+def truth_bag(path, keyframes, rate_hz=100.0, extra=()):
+    """A bag of /clock and /ground_truth/odom along keyframes, plus ``extra``."""
+    return write_messages_bag(path, keyframe_truth_messages(keyframes, rate_hz) + list(extra))
+
+
+def crashes_of(tmp_path, keyframes, rate_hz=100.0):
+    s = summarize(truth_bag(tmp_path / 'bag', keyframes, rate_hz))
+    assert s.crash == (s.crashes[0] if s.crashes else None)
+    return s.crashes
+
+
+def test_the_thresholds_are_the_documented_ones():
+    # a landing sinks at most max_descent_mps 2 m/s; the mission's touchdown rules
+    assert (IMPACT_SPEED_MPS, REST_SPEED_MPS, REST_TIME_S) == (3.0, 0.2, 0.5)
+    assert (NOT_UPRIGHT_TILT_DEG, GROUND_TOLERANCE_M) == (30.0, 0.1)
+
+
+def test_tilt_is_the_angle_between_body_z_and_world_up():
+    half = np.radians([0.0, 30.0, 90.0, 172.0, 180.0]) / 2
+    rolls = np.column_stack([np.sin(half), 0 * half, 0 * half, np.cos(half)])
+    np.testing.assert_allclose(tilt_deg(rolls), [0, 30, 90, 172, 180], atol=1e-9)
+    pitch_yaw = [[0, np.sin(0.25), 0, np.cos(0.25)], [0, 0, np.sin(1.0), np.cos(1.0)]]
+    np.testing.assert_allclose(tilt_deg(pitch_yaw), [np.degrees(0.5), 0.0], atol=1e-9)
+    assert tilt_deg([[0, 0, 0, 2.0]])[0] == 0.0  # any norm
+    assert np.isnan(tilt_deg([[0, 0, 0, 0]])[0])
+
+
+def test_a_landing_at_half_a_metre_per_second_is_no_crash(tmp_path):
+    s = summarize(truth_bag(tmp_path / 'bag', LANDING))
+    assert s.crash is None and s.crashes == []
+    assert s.to_dict()['crash'] is None and s.to_dict()['crashes'] == []
+
+
+@pytest.mark.parametrize('rate_hz', [100.0, 500.0])
+def test_issue_17s_flip_is_a_flip_then_an_impact_then_not_upright(tmp_path, rate_hz):
+    crashes = crashes_of(tmp_path, FLIP, rate_hz)
+    assert [c['kind'] for c in crashes] == ['flip', 'impact', 'not_upright']
+    period = 1.0 / rate_hz  # the first sample past each threshold, whatever the rate
+    assert crashes[0]['t_s'] == pytest.approx(2.5 + 87 / 338, abs=period)
+    assert crashes[1]['t_s'] == pytest.approx(3.0 + 1.0 / (1.1 / 0.3), abs=period)
+    assert crashes[2]['t_s'] == pytest.approx(3.3, abs=1e-9)
+    if rate_hz == 100.0:
+        assert [c['detail'] for c in crashes] == [
+            'tilt 91 deg at 2.76 s, 1.1 m up (172 deg at most)',
+            '3.7 m/s down onto the ground at 3.28 s',
+            'lying at 86 deg on the ground from 3.30 s (at rest 2.70 s in that run)']
+
+
+@pytest.mark.parametrize('tilt, expected', [(89.5, None), (90.5, 1.5), (172.0, 1.5)])
+def test_a_flip_is_a_tilt_past_90_degrees(tmp_path, tilt, expected):
+    # hovering 1.1 m up, the tilt steps at 1.5 s and holds
+    crashes = crashes_of(tmp_path, [(0, 0, 0, 0), (1, 0, 1.1, 0), (1.49, 0, 1.1, 0),
+                                    (1.5, 0, 1.1, tilt), (3, 0, 1.1, tilt)])
+    assert [(c['kind'], c['t_s']) for c in crashes] == ([] if expected is None
+                                                        else [('flip', expected)])
+
+
+@pytest.mark.parametrize('speed, expected', [
+    (2.0, None),    # the fastest commanded sink
+    (2.9, None),
+    (3.1, 8.38),    # within 0.1 m of the ground from 5.5 + 8.9 / 3.1 = 8.371 s
+    (6.0, 6.99),    # from 6.983 s
+    (20.0, 5.95),   # 0.2 m per sample: the band is skipped, the sample before holds the speed
+])
+def test_an_impact_is_reaching_the_ground_faster_than_3_mps(tmp_path, speed, expected):
+    # climb to 9 m at 2 m/s by 5.5 s, fall straight down at `speed`, rest level
+    ground = 5.5 + 9.0 / speed
+    crashes = crashes_of(tmp_path, [(0, 0, 0, 0), (1, 0, 0, 0), (5.5, 0, 9, 0),
+                                    (ground, 0, 0, 0), (ground + 2, 0, 0, 0)])
+    if expected is None:
+        assert crashes == []
+    else:
+        assert [(c['kind'], c['t_s']) for c in crashes] == [('impact', expected)]
+        assert crashes[0]['detail'].startswith(f'{speed:.1f} m/s down onto the ground at ')
+
+
+@pytest.mark.parametrize('tilt, rest_s, creep_mps, lying', [
+    (86.0, 2.0, 0.0, True),    # issue 17's vehicle on its side
+    (31.0, 2.0, 0.0, True),
+    (29.0, 2.0, 0.0, False),   # a hard landing's lean, not a crash
+    (86.0, 0.55, 0.0, True),   # at rest 0.54 s (first to last sample)
+    (86.0, 0.45, 0.0, False),  # 0.44 s: still moving after a tumble
+    (86.0, 2.0, 0.15, True),   # creeping slower than 0.2 m/s is at rest
+    (86.0, 2.0, 0.25, False),  # sliding
+])
+def test_not_upright_is_lying_tilted_at_rest_for_half_a_second(tmp_path, tilt, rest_s,
+                                                              creep_mps, lying):
+    # a hop landed at 0.5 m/s by 4 s; at 10 s the tilt steps to `tilt` for `rest_s` while
+    # creeping east at `creep_mps`, then the vehicle slides off east at 1 m/s
+    crashes = crashes_of(tmp_path, [
+        (0, 0, 0, 0), (1, 0, 0, 0), (2, 0, 1, 0), (4, 0, 0, 0), (9.99, 0, 0, 0),
+        (10, 0, 0, tilt), (10 + rest_s, creep_mps * rest_s, 0, tilt),
+        (11 + rest_s, creep_mps * rest_s + 1, 0, tilt)])
+    assert [(c['kind'], c['t_s']) for c in crashes] == ([('not_upright', 10.0)] if lying
+                                                        else [])
+    if lying:
+        assert crashes[0]['detail'].startswith(f'lying at {tilt:.0f} deg on the ground from '
+                                               '10.00 s')
+
+
+def test_the_report_has_a_crash_line_and_marks_the_crashes_on_the_altitude_plot(tmp_path):
+    from quad_bringup import report
+
+    bag = truth_bag(tmp_path / 'flip', FLIP)
+    paths = write_report(bag)
+    assert 'altitude.png' in {p.name for p in paths}
+    text = (bag / 'report' / 'summary.md').read_text()
+    assert '| collision | no |\n| crash | flip: ' in text  # next to each other
+    crash = text.split('| crash | ')[1].split(' |\n')[0]
+    assert crash == ('flip: tilt 91 deg at 2.76 s, 1.1 m up (172 deg at most); then impact: '
+                     '3.7 m/s down onto the ground at 3.28 s; then not upright: lying at 86 '
+                     'deg on the ground from 3.30 s (at rest 2.70 s in that run)')
+    document = json.loads((bag / 'report' / 'summary.json').read_text())
+    assert document['crash']['kind'] == 'flip'
+    assert [c['kind'] for c in document['crashes']] == ['flip', 'impact', 'not_upright']
+    summary = summarize(bag)
+    fig, ax = report.plt.subplots()
+    ax.set_xlim(0.0, 6.0)
+    report._mark_crashes(ax, summary.crashes)
+    assert [round(line.get_xdata()[0], 9) for line in ax.lines] == [2.76, 3.28, 3.3]
+    assert [line.get_label() for line in ax.lines][0] == 'crash: flip at 2.76 s'
+    assert [t.get_text() for t in ax.texts] == ['flip ', 'impact ', 'not upright ']
+    report.plt.close(fig)
+
+
+# -- timing health --------------------------------------------------------------------------
+def sim_status(t_s, periods, late, missed, worst_ms, wall_s):
+    return diagnostics_msg(ns(t_s), 'sim', lockstep='False', periods=periods,
+                           late_commands=late, missed_commands=missed,
+                           worst_lateness_ms=worst_ms, sim_time_s=t_s, wall_time_s=wall_s,
+                           clock_rate=round(t_s / wall_s, 4) if wall_s else 0.0)
+
+
+def controller_status(t_s, age_ms, worst_ms, stale, level=0):
+    return diagnostics_msg(ns(t_s), 'controller', level,
+                           'ok' if level == 0 else f'estimate stale: {age_ms:.0f} ms old',
+                           estimate_age_ms=age_ms, worst_estimate_age_ms=worst_ms,
+                           stale_commands=stale, max_estimate_age_ms=20.0)
+
+
+def timing_messages():
+    """A realtime landing's diagnostics: the sim's totals every second and at its end (17 s:
+    8500 periods, 12 late, 3 missed, 4.5 ms worst, 17 s in 17.2 s of wall time), the
+    controller's every 0.1 s, stale 3.0-3.5 s and 7.2-7.3 s (42 ms worst, 5 stale commands
+    per stale report: 40), its change to WARN at 3.0 s published after the periodic OK of the
+    same stamp; each controller array also carries another node's status."""
+    out = []
+    for t in range(18):
+        periods = 500 * t
+        late, missed = (0, 0) if t < 3 else (12, 3) if t > 7 else (8, 1)
+        out.append(('/sim/diagnostics', T0_NS + ns(t) + 7,
+                    sim_status(float(t), periods, late, missed, 0.0 if t < 3 else 4.5,
+                               t * 17.2 / 17.0)))
+    stale = 0
+    for k in range(171):
+        t = round(k * 0.1, 1)
+        warn = 3.0 <= t <= 3.5 or 7.2 <= t <= 7.3
+        stale += 5 if warn else 0
+        worst = 6.0 if t < 3.0 else 42.0
+        log = T0_NS + ns(t) + 8
+        if t == 3.0:
+            out.append(('/controller/diagnostics', log, controller_status(t, 6.0, 6.0, 0)))
+        msg = controller_status(t, 42.0 if warn else 6.0, worst, stale, 1 if warn else 0)
+        msg.status.insert(0, diagnostics_msg(0, 'other', 2).status[0])  # not the controller's
+        out.append(('/controller/diagnostics', log + 1, msg))
+    return out
+
+
+def test_timing_health_comes_from_the_last_diagnostics(tmp_path):
+    bag = truth_bag(tmp_path / 'bag', LANDING, extra=timing_messages())
+    s = summarize(bag)
+    assert (s.clock_rate, s.control_periods, s.late_control_periods,
+            s.missed_control_periods, s.worst_lateness_ms) == (
+        pytest.approx(17.0 / 17.2, abs=1e-4), 8500, 12, 3, 4.5)
+    assert (s.worst_estimate_age_ms, s.stale_commands) == (42.0, 40)
+    assert s.overload_warnings == [3.0, 7.2]
+    assert s.crash is None and s.notes == ['no /mission/state: flight time from the '
+                                           'ground-truth altitude',
+                                           'no world given and no /world/markers in the bag: '
+                                           'clearance not measured',
+                                           'no /odom in the bag: EKF error not measured']
+    document = json.loads(json.dumps(s.to_dict()))
+    assert document['late_control_periods'] == 12 and document['overload_warnings'] == [3.0,
+                                                                                        7.2]
+    write_report(bag)
+    timing = (bag / 'report' / 'summary.md').read_text().split('## Timing')[1].split('##')[0]
+    for row in ('| clock rate (simulated / wall time) | 0.988 |',
+                '| control periods stepped | 8500 |',
+                '| late control periods (command after the step) | 12 |',
+                '| missed control periods (no command, the last held) | 3 |',
+                '| worst command lateness | 4.500 ms |',
+                '| worst estimate age (command time - odometry stamp) | 42.000 ms |',
+                '| commands on a stale estimate | 40 |',
+                '| overload warnings (controller OK to WARN) | 2: at 3.000 s, 7.200 s |'):
+        assert row in timing, row
+
+
+def test_a_controller_that_starts_stale_warns_and_one_without_sim_diagnostics_is_none(tmp_path):
+    extra = [('/controller/diagnostics', T0_NS + ns(t) + 8,
+              controller_status(t, 30.0, 30.0, 1, level=1 if t < 0.5 else 0))
+             for t in (0.1, 0.2, 1.0)]
+    s = summarize(truth_bag(tmp_path / 'bag', LANDING, extra=extra))
+    assert s.overload_warnings == [0.1]
+    assert (s.worst_estimate_age_ms, s.stale_commands) == (30.0, 1)
+    assert s.clock_rate is None and s.control_periods is None and s.worst_lateness_ms is None
+
+
+def test_an_old_bag_has_no_timing_health_and_no_note_about_it(mission_bag):
+    s = summarize(mission_bag, world=CITY)
+    document = s.to_dict()
+    for key in ('clock_rate', 'control_periods', 'late_control_periods',
+                'missed_control_periods', 'worst_lateness_ms', 'worst_estimate_age_ms',
+                'stale_commands', 'overload_warnings'):
+        assert key in document and document[key] is None, key
+    assert s.notes == []

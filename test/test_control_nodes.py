@@ -7,14 +7,16 @@ import time
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_common.ros.conversions import (
+    imu_msg,
     motor_command_arrays,
     no_estimate_msg,
     odometry_arrays,
@@ -137,29 +139,49 @@ def test_a_held_setpoint_moves_on_with_its_velocity_and_acceleration_until_the_n
 
 def controller_probe(ros):
     """The motor commands a controller node sends (a list that fills) and publishers of its
-    odometry and setpoints, once the controller is subscribed to both."""
+    IMU samples, odometry and setpoints, once the controller is subscribed to all."""
     got = []
     probe = ros.node('probe')
     probe.create_subscription(JointState, 'motor_commands', got.append, SENSOR_QOS)
+    imu = probe.create_publisher(Imu, 'imu/data', SENSOR_QOS)
     odom = probe.create_publisher(Odometry, 'odom', SENSOR_QOS)
     commander = probe.create_publisher(MultiDOFJointTrajectory, 'setpoint', SENSOR_QOS)
-    ros.spin_until(lambda: odom.get_subscription_count() > 0
-                   and commander.get_subscription_count() > 0, 10.0, 'the controller')
-    return got, odom, commander
+    ros.spin_until(lambda: odom.get_subscription_count() > 0 and imu.get_subscription_count()
+                   > 0 and commander.get_subscription_count() > 0, 10.0, 'the controller')
+    return got, Inputs(imu, odom), commander
+
+
+class Inputs:
+    """The IMU and odometry publishers of a controller probe."""
+
+    def __init__(self, imu, odom) -> None:
+        self.imu_pub, self.odom_pub = imu, odom
+
+    def imu(self, t_ns: int, gyro=(0.0, 0.0, 0.0)) -> None:
+        self.imu_pub.publish(imu_msg(t_ns, np.array([0.0, 0.0, 9.80665]), np.array(gyro)))
+
+    def odom(self, msg) -> None:
+        self.odom_pub.publish(msg)
+
+
+def wait_for_odometry(ros, controller, t_ns: int) -> None:
+    ros.spin_until(lambda: controller.states.arrived_ns >= t_ns, 10.0, f'odometry of {t_ns}')
 
 
 def test_the_controller_follows_a_held_setpoint_and_waits_for_the_next(ros):
-    """With sync_setpoint, odometry inside a setpoint's hold is answered at once (the
-    setpoint moved on to its time); at the hold's end the controller waits for the next."""
+    """With sync_setpoint, IMU samples inside a setpoint's hold are answered at once (the
+    setpoint moved on to their time) on the odometry before them; at the hold's end the
+    controller waits for the next."""
     controller = ros.node('controller', ControllerNode)
-    got, odom, commander = controller_probe(ros)
+    got, inputs, commander = controller_probe(ros)
     commander.publish(setpoint_msg(0, Setpoint(np.array([0.0, 0.0, 1.0]),
                                                np.array([1.0, 0.0, 0.0])),
                                    hold_ns=10_000_000))
     ros.spin_until(lambda: controller.covered_ns == 9_999_999, 10.0, 'the setpoint')
+    inputs.odom(odometry_msg(0, [0, 0, 1], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0]))
+    wait_for_odometry(ros, controller, 0)
     for k in range(6):  # 0 .. 10 ms: the last is the next setpoint's time
-        odom.publish(odometry_msg(k * 2_000_000, [0, 0, 1], [0, 0, 0, 1], [0, 0, 0],
-                                  [0, 0, 0]))
+        inputs.imu(k * 2_000_000)
     ros.spin_until(lambda: len(got) >= 5, 10.0, 'five commands')
     ros.spin_for(0.3)
     assert [time_ns(m.header.stamp) for m in got] == [0, 2_000_000, 4_000_000, 6_000_000,
@@ -183,7 +205,7 @@ def test_the_controller_holds_a_setpoint_with_the_sim_in_lockstep_and_holds_on_n
     target = np.array([1.0, 0.5, 3.0])
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'the controller')
     pub.publish(setpoint_msg(0, Setpoint(target)))
-    ros.spin_until(lambda: len(rec.got['ground_truth/odom']) > 1500, 120.0, '3 s of flight')
+    ros.spin_until(lambda: len(rec.got['ground_truth/odom']) > 300, 120.0, '3 s of flight')
     truth = rec.truth()
     final = truth[-1]
     assert np.linalg.norm(final['p_W'] - target) < 0.05, final['p_W']
@@ -195,7 +217,7 @@ def test_the_controller_holds_a_setpoint_with_the_sim_in_lockstep_and_holds_on_n
     nan_sp.points[0].transforms[0].translation.z = math.nan
     pub.publish(nan_sp)
     count = len(truth)
-    ros.spin_until(lambda: len(rec.got['ground_truth/odom']) > count + 500, 60.0, '1 s more')
+    ros.spin_until(lambda: len(rec.got['ground_truth/odom']) > count + 100, 60.0, '1 s more')
 
     late = rec.truth()[count:]
     assert max(np.linalg.norm(s['p_W'] - target) for s in late) < 0.05
@@ -203,43 +225,61 @@ def test_the_controller_holds_a_setpoint_with_the_sim_in_lockstep_and_holds_on_n
     assert controller.setpoint is not None and np.allclose(controller.setpoint.p_W, target)
 
 
-def test_the_controller_answers_nan_odometry_with_its_last_command(ros):
+def test_the_controller_does_not_use_nan_odometry_and_says_when_it_gets_stale(ros):
+    """NaN odometry is not used: the estimate before it goes on, getting older, and once it
+    is older than max_estimate_age_s the controller says so on its diagnostics (WARN)."""
     controller = ros.node('controller', ControllerNode, parameter_overrides=params(
-        sync_setpoint=False))
-    got = []
-    probe = ros.node('probe')
-    probe.create_subscription(JointState, 'motor_commands', got.append, SENSOR_QOS)
-    odom = probe.create_publisher(Odometry, 'odom', SENSOR_QOS)
-    ros.spin_until(lambda: odom.get_subscription_count() > 0, 10.0, 'the controller')
-    odom.publish(odometry_msg(2_000_000, [0, 0, 0], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0]))
-    bad = odometry_msg(4_000_000, [math.nan, 0, 0], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0])
-    odom.publish(bad)
-    ros.spin_until(lambda: len(got) >= 2, 10.0, 'two commands')
-    assert [time_ns(m.header.stamp) for m in got] == [2_000_000, 4_000_000]
-    idle = controller.vehicle.thrust_min_n
-    for msg in got:  # no setpoint yet: idle, also for the NaN odometry
-        np.testing.assert_allclose(motor_command_arrays(msg), [idle] * 4)
+        sync_setpoint=False, max_estimate_age_s=0.03))
+    got, inputs, commander = controller_probe(ros)
+    status = []
+    ros.node('watch').create_subscription(DiagnosticArray, 'controller/diagnostics',
+                                          lambda m: status.extend(m.status), SENSOR_QOS)
+    commander.publish(setpoint_msg(0, Setpoint(np.array([0.0, 0.0, 1.0])), hold_ns=10**9))
+    ros.spin_until(lambda: controller.setpoint is not None, 10.0, 'the setpoint')
+    inputs.odom(odometry_msg(0, [0, 0, 1], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0]))
+    inputs.odom(odometry_msg(10_000_000, [math.nan, 0, 0], [0, 0, 0, 1], [0, 0, 0],
+                             [0, 0, 0]))
+    wait_for_odometry(ros, controller, 10_000_000)
+    for k in range(1, 21):  # 2 .. 40 ms on the odometry of 0
+        inputs.imu(k * 2_000_000)
+        ros.spin_until(lambda k=k: len(got) >= k, 10.0, f'command {k}')
+    assert [time_ns(m.header.stamp) for m in got] == [k * 2_000_000 for k in range(1, 21)]
+    assert all(np.isfinite(motor_command_arrays(m)).all() for m in got)
+    assert controller.stale_commands == 5  # 32 .. 40 ms: older than 30 ms
+    assert controller.worst_age_ms == pytest.approx(40.0)
+    ros.spin_until(lambda: any(s.level == DiagnosticStatus.WARN for s in status), 10.0,
+                   'the stale warning')
+    warn = next(s for s in status if s.level == DiagnosticStatus.WARN)
+    assert warn.message == 'estimate stale: 32 ms old'
+    values = {v.key: v.value for v in warn.values}
+    assert values['stale_commands'] == '1' and values['max_estimate_age_ms'] == '30'
 
 
 def test_the_controller_answers_no_estimate_at_once_with_idle_rotors(ros):
-    """An estimator still initializing says "no estimate" for each IMU sample: the controller
-    answers each at once with idle thrusts, without waiting for a setpoint of that time."""
+    """An estimator still initializing says "no estimate": the controller answers the IMU
+    samples after it at once with idle thrusts, without waiting for a setpoint; the sample
+    after the odometry period waits for that period's odometry (sync_setpoint)."""
     controller = ros.node('controller', ControllerNode)  # sync_setpoint: true
-    got, odom, commander = controller_probe(ros)
+    got, inputs, commander = controller_probe(ros)
+    inputs.odom(no_estimate_msg(0))
+    wait_for_odometry(ros, controller, 0)
     for k in range(1, 4):
-        odom.publish(no_estimate_msg(k * 2_000_000))
+        inputs.imu(k * 2_000_000)
     ros.spin_until(lambda: len(got) >= 3, 10.0, 'three commands')
     assert [time_ns(m.header.stamp) for m in got] == [2_000_000, 4_000_000, 6_000_000]
     idle = controller.vehicle.thrust_min_n
     for msg in got:
         np.testing.assert_allclose(motor_command_arrays(msg), [idle] * 4)
-    # the first estimate waits for its setpoint (sync_setpoint), then flies
-    odom.publish(odometry_msg(8_000_000, [0, 0, 1], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0]))
+    inputs.imu(12_000_000)  # pairs with the odometry of 10 ms: not there yet
     ros.spin_for(0.3)
     assert len(got) == 3
-    commander.publish(setpoint_msg(8_000_000, Setpoint(np.array([0.0, 0.0, 2.0]))))
+    # the first estimate waits for its setpoint (sync_setpoint), then flies
+    inputs.odom(odometry_msg(10_000_000, [0, 0, 1], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0]))
+    ros.spin_for(0.3)
+    assert len(got) == 3
+    commander.publish(setpoint_msg(12_000_000, Setpoint(np.array([0.0, 0.0, 2.0]))))
     ros.spin_until(lambda: len(got) >= 4, 10.0, 'the first real command')
-    assert time_ns(got[3].header.stamp) == 8_000_000
+    assert time_ns(got[3].header.stamp) == 12_000_000
     assert motor_command_arrays(got[3]).min() > idle + 0.1  # climbing toward 2 m
 
 

@@ -3,7 +3,8 @@
 :func:`load_flight` reads a bag (``quad_bringup.bag.reader.read_messages``, the only place a
 message is decoded) into numpy arrays, a :class:`FlightData`; :func:`summarize_flight` computes
 the metrics of a :class:`FlightSummary` from them; :func:`summarize` does both. Nothing is
-subsampled: the 500 Hz ground truth is used sample by sample, in vectorized chunks.
+subsampled: the ground truth (100 Hz; 500 Hz in older bags: nothing here assumes a rate) is
+used sample by sample, in vectorized chunks.
 
 Time. Every time here is simulated time [s]: a message's header stamp, or, for a message
 without one (``/mission/state``) and for when a message was *recorded*, its bag log time mapped
@@ -64,6 +65,30 @@ Definitions (positions [m; map ENU], the ground at z = 0):
 - ``failsafes``: every ``/mission/events`` message (std_msgs/String) whose text starts with
   ``failsafe: ``, ``{'t_s', 'text'}``, its time the log time mapped through ``/clock`` (the
   messages have no stamp).
+- ``crashes``: what the ground truth (``/ground_truth/odom``: pose in ``map`` ENU, twist in
+  ``base_link`` FLU, rotated here into ``map``) shows of a crash, each kind once at its first
+  occurrence, in order of time (:func:`crash_events`); ``crash`` the first of them (None: no
+  crash). The tilt is the angle between the body's z axis and the world's up; "on the ground"
+  is a height within ``GROUND_TOLERANCE_M`` of the ground height, taken as the first
+  ground-truth sample's height (the vehicle starts on the ground; roofs are not modelled, and a
+  bag that starts in the air would take that height for the ground). Kinds: ``flip``, the first
+  sample tilted more than ``FLIP_TILT_DEG``; ``impact``, the first sample on the ground whose
+  downward speed, or that of the sample before it, exceeds ``IMPACT_SPEED_MPS`` (the simulator
+  stops a vehicle at the ground, so the sample before holds the speed it arrived with when the
+  ground truth's rate is too low to catch it inside the tolerance); ``not_upright``, the first
+  run of samples on the ground slower than ``REST_SPEED_MPS`` and tilted more than
+  ``NOT_UPRIGHT_TILT_DEG`` lasting ``REST_TIME_S`` or more (first to last sample), at its
+  start. Each is ``{'kind', 't_s', 'detail'}``, ``detail`` the numbers as text. Collisions with
+  buildings are ``collided``/``collision`` above, apart from these.
+- timing health (:func:`timing_health`), from the last status (by stamp, then bag order) of
+  ``/sim/diagnostics`` (status ``sim``: ``clock_rate``, ``control_periods`` from ``periods``,
+  ``late_control_periods`` from ``late_commands``, ``missed_control_periods`` from
+  ``missed_commands``, ``worst_lateness_ms``) and of ``/controller/diagnostics`` (status
+  ``controller``: ``worst_estimate_age_ms``, ``stale_commands``); both carry running totals,
+  so the last one is the whole flight. ``overload_warnings``: the stamps [s] of the controller
+  statuses that went from OK to WARN or worse (the controller is taken to start OK, so a first
+  status that warns counts). Each field is None when its topic is not in the bag (a bag
+  recorded before these topics existed), or its key not in the status.
 - ``bag_truncated``: the bag was cut short (a recorder killed; see quad_bringup.bag.reader):
   the summary covers what it holds, and ``notes`` says where it ends.
 
@@ -99,8 +124,12 @@ MARKERS = '/world/markers'
 LOCKSTEP_PLANNER = '/lockstep/planner'
 FAULTS = '/faults'
 EVENTS = '/mission/events'
+SIM_DIAGNOSTICS = '/sim/diagnostics'
+CONTROLLER_DIAGNOSTICS = '/controller/diagnostics'
 TOPICS = (TRUTH, ODOM, CLOCK, PLAN, STATS, DETECTED, STATE, SETPOINT, GOAL, MARKERS,
-          LOCKSTEP_PLANNER, FAULTS, EVENTS)
+          LOCKSTEP_PLANNER, FAULTS, EVENTS, SIM_DIAGNOSTICS, CONTROLLER_DIAGNOSTICS)
+#: The status each diagnostics topic's publisher names (the others in the array are skipped).
+DIAGNOSTIC_NAMES = {SIM_DIAGNOSTICS: 'sim', CONTROLLER_DIAGNOSTICS: 'controller'}
 #: A /mission/events text that reports a failsafe action starts with this.
 FAILSAFE_PREFIX = 'failsafe: '
 #: /faults status messages: a fault began, a fault ended.
@@ -116,6 +145,32 @@ REQUEST_EVENTS = ('repair', 'replan')
 DETECTION_TOLERANCE_M = 1.0
 #: A setpoint this close to a plan segment lies on it [m] (the mission puts it exactly there).
 ON_SEGMENT_M = 1e-3
+#: A flip: the body's z axis tilted more than this from the world's up [deg]: past it the
+#: rotors push the vehicle down, not up (issue 17's definition).
+FLIP_TILT_DEG = 90.0
+#: On the ground: a height within this of the ground height [m]. The simulator holds a vehicle
+#: on the ground at exactly that height (a point body, z = 0); 0.1 m is the mission's
+#: ``disarm_altitude_m`` (config/control.yaml, its ground level) and a third of
+#: AIRBORNE_ALTITUDE_M, so a vehicle landing at 1 m/s has samples inside it at 10 Hz and more.
+GROUND_TOLERANCE_M = 0.1
+#: An impact: reaching the ground faster than this downward [m/s]. The controller sinks at most
+#: ``cascade.max_descent_mps`` (2 m/s, config/control.yaml) and the mission lands at
+#: ``mission.descent_speed_mps`` (1 m/s), slowing to a touchdown below 0.2 m/s: no landing
+#: arrives faster than 2 m/s, and 3 m/s leaves 1 m/s of margin above the fastest commanded sink.
+IMPACT_SPEED_MPS = 3.0
+#: At rest: a ground-truth speed below this [m/s] (the mission's ``touchdown_speed_mps``) ...
+REST_SPEED_MPS = 0.2
+#: ... for at least this long [s] (the mission's ``touchdown_time_s``, PX4's land detector).
+REST_TIME_S = 0.5
+#: Not upright: at rest on the ground tilted more than this [deg]. A landing comes down level
+#: and slowly, and the simulator keeps the attitude it touched down with (no legs level it): a
+#: few degrees; 30 is well above that and below the 40 degrees (``cascade.max_tilt_rad``, 0.7
+#: rad) the controller may tilt to in flight.
+NOT_UPRIGHT_TILT_DEG = 30.0
+#: The kinds of crash (``crashes``: each found once, at its first occurrence).
+CRASH_KINDS = ('flip', 'impact', 'not_upright')
+#: diagnostic_msgs/DiagnosticStatus OK (a level above it warns).
+_LEVEL_OK = 0
 #: visualization_msgs/Marker type and action of a building in /world/markers.
 _CUBE, _ADD = 1, 0
 _NS_PER_S = 1e9
@@ -203,6 +258,12 @@ class FlightData:
     """The bag was cut short (reader's ReadStatus)."""
     bag_notes: list[str] = field(default_factory=list)
     """What the reader found wrong with the bag's files."""
+    truth_q_WB: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    """Ground-truth attitudes (N, 4), x, y, z, w, body (``base_link`` FLU) to ``map`` ENU."""
+    sim_diagnostics: list[dict[str, Any]] = field(default_factory=list)
+    """Every ``sim`` status of ``/sim/diagnostics`` (:func:`_diagnostic_report`), by stamp."""
+    controller_diagnostics: list[dict[str, Any]] = field(default_factory=list)
+    """Every ``controller`` status of ``/controller/diagnostics``, likewise."""
 
     def sim_time_at(self, log_ns: np.ndarray | int) -> np.ndarray:
         """Simulated time [s] at bag log times [ns] (see the module docstring)."""
@@ -242,6 +303,15 @@ def _fault_report(msg: Any, status: Any) -> dict[str, Any]:
             'target': str(values.get('target', ''))}
 
 
+def _diagnostic_report(msg: Any, status: Any) -> dict[str, Any]:
+    """A diagnostics status as a dict: its key-values (numbers parsed), ``stamp_s`` (the
+    header's [s]), ``level`` (int) and ``message``; ``t_s`` and ``recorded_s`` added later."""
+    values = {kv.key: _parse_value(kv.value) for kv in status.values}
+    level = status.level[0] if isinstance(status.level, bytes) else int(status.level)
+    return {**values, 'stamp_s': _time_s(msg.header.stamp), 'level': level,
+            'message': str(status.message)}
+
+
 def _time_s(stamp: Any) -> float:
     return int(stamp.sec) + int(stamp.nanosec) / _NS_PER_S
 
@@ -256,7 +326,8 @@ def _odometry_row(msg: Any) -> list[float]:
 
 
 def _odometry_arrays(rows: list[list[float]]) -> tuple[np.ndarray, ...]:
-    """(t, p_W, v_W, position variances) sorted by stamp, one row per stamp (the last)."""
+    """(t, p_W, v_W, position variances, q_WB) sorted by stamp, one row per stamp (the
+    last)."""
     from scipy.spatial.transform import Rotation
 
     a = np.array(rows, dtype=float).reshape(-1, 14)
@@ -269,7 +340,7 @@ def _odometry_arrays(rows: list[list[float]]) -> tuple[np.ndarray, ...]:
     good = np.linalg.norm(q, axis=1) > 1e-12
     if good.any():
         v_W[good] = Rotation.from_quat(q[good]).apply(v_B[good])  # scipy: (x, y, z, w), R_WB
-    return a[:, 0], a[:, 1:4], v_W, a[:, 11:14]
+    return a[:, 0], a[:, 1:4], v_W, a[:, 11:14], q
 
 
 def _marker_world(msg: Any) -> World | None:
@@ -305,6 +376,8 @@ def load_flight(bag_dir: str | os.PathLike[str]) -> FlightData:
     lockstep_planner = False
     faults: list[tuple[int, dict[str, Any]]] = []
     events: list[tuple[int, str]] = []
+    diagnostics: dict[str, list[tuple[int, dict[str, Any]]]] = {
+        topic: [] for topic in DIAGNOSTIC_NAMES}
     nan3 = np.full(3, np.nan)
     read_status = ReadStatus()
     for topic, log_ns, msg in read_messages(bag_dir, TOPICS, read_status):
@@ -353,6 +426,9 @@ def load_flight(bag_dir: str | os.PathLike[str]) -> FlightData:
             faults += [(log_ns, _fault_report(msg, s)) for s in msg.status]
         elif topic == EVENTS:
             events.append((log_ns, str(msg.data)))
+        elif topic in DIAGNOSTIC_NAMES:
+            diagnostics[topic] += [(log_ns, _diagnostic_report(msg, s)) for s in msg.status
+                                   if s.name == DIAGNOSTIC_NAMES[topic]]
     if not truth:
         raise ValueError(f'{bag_dir}: the bag has no {TRUTH} messages; a flight summary needs '
                          'the ground truth')
@@ -373,8 +449,9 @@ def load_flight(bag_dir: str | os.PathLike[str]) -> FlightData:
         states=[], goals=[], marker_world=marker_world, clock_log_ns=clock_log_ns,
         clock_sim_s=clock_sim_s, lockstep_planner=lockstep_planner,
         bag_truncated=read_status.truncated, bag_notes=list(read_status.notes))
-    flight.truth_t_s, flight.truth_p_W, flight.truth_v_W, _ = _odometry_arrays(truth)
-    flight.odom_t_s, flight.odom_p_W, _, flight.odom_p_var = _odometry_arrays(odom)
+    (flight.truth_t_s, flight.truth_p_W, flight.truth_v_W, _,
+     flight.truth_q_WB) = _odometry_arrays(truth)
+    flight.odom_t_s, flight.odom_p_W, _, flight.odom_p_var, _ = _odometry_arrays(odom)
     order = np.argsort(flight.setpoint_t_s, kind='stable')
     flight.setpoint_t_s = flight.setpoint_t_s[order]
     flight.setpoint_p_W, flight.setpoint_v_W = (flight.setpoint_p_W[order],
@@ -392,7 +469,22 @@ def load_flight(bag_dir: str | os.PathLike[str]) -> FlightData:
             seen.add(key)
             flight.fault_reports.append({**report, 'recorded_s': float(at(log))})
     flight.mission_events = [(float(at(log)), text) for log, text in events]
+    flight.sim_diagnostics, flight.controller_diagnostics = (
+        _timed_reports(flight, diagnostics[topic]) for topic in DIAGNOSTIC_NAMES)
     return flight
+
+
+def _timed_reports(flight: FlightData,
+                   reports: list[tuple[int, dict[str, Any]]]) -> list[dict[str, Any]]:
+    """Diagnostics reports with ``recorded_s`` and ``t_s`` (the stamp; the recorded time for
+    an unstamped one), sorted by ``t_s`` (stable: bag order among equal stamps)."""
+    out = []
+    for log, report in reports:
+        recorded = float(flight.sim_time_at(log))
+        stamp = report['stamp_s']
+        out.append({**report, 'recorded_s': recorded,
+                    't_s': stamp if stamp > 0.0 or not math.isfinite(recorded) else recorded})
+    return sorted(out, key=lambda r: r['t_s'])
 
 
 # -- geometry -------------------------------------------------------------------------------
@@ -510,6 +602,137 @@ def failsafe_events(flight: FlightData) -> list[dict[str, Any]]:
             if text.startswith(FAILSAFE_PREFIX)]
 
 
+# -- crashes and timing health --------------------------------------------------------------
+def tilt_deg(q_WB: np.ndarray) -> np.ndarray:
+    """Tilt [deg] of attitudes ``q_WB`` (N, 4), x, y, z, w, body (FLU) to world (ENU), of any
+    norm: the angle between the body's z axis and the world's up, 0 level, 180 upside down
+    (from R_WB[2, 2] = 1 - 2 (x^2 + y^2) / |q|^2); NaN for a zero quaternion."""
+    q = np.asarray(q_WB, dtype=float).reshape(-1, 4)
+    norm2 = (q * q).sum(axis=1)
+    good = norm2 > 1e-12
+    cos = np.full(len(q), np.nan)
+    cos[good] = 1.0 - 2.0 * (q[good, 0] ** 2 + q[good, 1] ** 2) / norm2[good]
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def _crash(kind: str, t_s: float, detail: str) -> dict[str, Any]:
+    return {'kind': kind, 't_s': float(t_s), 'detail': detail}
+
+
+def find_flip(t_s: np.ndarray, height_m: np.ndarray,
+              tilt: np.ndarray) -> dict[str, Any] | None:
+    """The first sample tilted past FLIP_TILT_DEG, as a crash (``crashes`` in the module
+    docstring), or None; ``t_s`` (N,) [s], ``height_m`` (N,) above the ground [m], ``tilt``
+    (N,) [deg]."""
+    past = np.flatnonzero(tilt > FLIP_TILT_DEG)
+    if not len(past):
+        return None
+    k = int(past[0])
+    return _crash('flip', t_s[k], f'tilt {tilt[k]:.0f} deg at {t_s[k]:.2f} s, '
+                                  f'{height_m[k]:.1f} m up ({np.nanmax(tilt):.0f} deg at most)')
+
+
+def find_impact(t_s: np.ndarray, height_m: np.ndarray,
+                v_W: np.ndarray) -> dict[str, Any] | None:
+    """The first sample on the ground whose downward speed, or that of the sample before it,
+    exceeds IMPACT_SPEED_MPS, as a crash, or None; ``height_m`` (N,) above the ground [m],
+    ``v_W`` (N, 3) [m/s; map ENU]."""
+    down = -np.asarray(v_W, dtype=float).reshape(-1, 3)[:, 2]
+    before = np.concatenate([[np.nan], down[:-1]])
+    arriving = np.fmax(down, before)  # NaN only where both are
+    hits = np.flatnonzero((height_m <= GROUND_TOLERANCE_M) & (arriving > IMPACT_SPEED_MPS))
+    if not len(hits):
+        return None
+    k = int(hits[0])
+    return _crash('impact', t_s[k], f'{arriving[k]:.1f} m/s down onto the ground at '
+                                    f'{t_s[k]:.2f} s')
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) index of every run of True in a boolean array."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1).tolist(),
+                    (np.flatnonzero(edges == -1) - 1).tolist(), strict=True))
+
+
+def find_not_upright(t_s: np.ndarray, height_m: np.ndarray, v_W: np.ndarray,
+                     tilt: np.ndarray) -> dict[str, Any] | None:
+    """The first run of samples on the ground, slower than REST_SPEED_MPS and tilted more than
+    NOT_UPRIGHT_TILT_DEG, lasting REST_TIME_S or more (first to last sample), as a crash at its
+    start, or None; arguments as :func:`find_flip` and :func:`find_impact`."""
+    speed = np.linalg.norm(np.asarray(v_W, dtype=float).reshape(-1, 3), axis=1)
+    lying = ((height_m <= GROUND_TOLERANCE_M) & (speed < REST_SPEED_MPS)
+             & (tilt > NOT_UPRIGHT_TILT_DEG))
+    for a, b in _runs(lying):
+        if t_s[b] - t_s[a] >= REST_TIME_S:
+            return _crash('not_upright', t_s[a],
+                          f'lying at {np.median(tilt[a:b + 1]):.0f} deg on the ground from '
+                          f'{t_s[a]:.2f} s (at rest {t_s[b] - t_s[a]:.2f} s in that run)')
+    return None
+
+
+def crash_events(t_s: np.ndarray, p_W: np.ndarray, v_W: np.ndarray,
+                 q_WB: np.ndarray) -> list[dict[str, Any]]:
+    """Every kind of crash the ground truth shows, each at its first occurrence, in order of
+    time (``crashes`` in the module docstring): ``t_s`` (N,) [s], ``p_W`` (N, 3) [m; map ENU],
+    ``v_W`` (N, 3) [m/s; map ENU], ``q_WB`` (N, 4) x, y, z, w (an attitude of another length,
+    none known: only impacts are found). The ground height is the first sample's."""
+    t_s = np.asarray(t_s, dtype=float)
+    if not len(t_s):
+        return []
+    p_W = np.asarray(p_W, dtype=float).reshape(-1, 3)
+    height = p_W[:, 2] - p_W[0, 2]
+    q_WB = np.asarray(q_WB, dtype=float).reshape(-1, 4)
+    tilt = tilt_deg(q_WB) if len(q_WB) == len(t_s) else np.full(len(t_s), np.nan)
+    found = [find_flip(t_s, height, tilt), find_impact(t_s, height, v_W),
+             find_not_upright(t_s, height, v_W, tilt)]
+    return sorted((c for c in found if c is not None), key=lambda c: c['t_s'])
+
+
+def flight_crashes(flight: FlightData) -> list[dict[str, Any]]:
+    """:func:`crash_events` of a flight's ground truth."""
+    return crash_events(flight.truth_t_s, flight.truth_p_W, flight.truth_v_W,
+                        flight.truth_q_WB)
+
+
+def _optional(value: Any, kind: type) -> Any:
+    """``value`` as ``kind`` (int or float), None when it is missing or not a number."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    if kind is int:
+        return int(value) if math.isfinite(value) else None
+    return float(value)
+
+
+def overload_warnings(flight: FlightData) -> list[float] | None:
+    """Stamps [s] at which the controller's status went from OK to WARN or worse (the first
+    status counts when it warns); None without ``/controller/diagnostics``."""
+    if not flight.controller_diagnostics:
+        return None
+    times, ok = [], True
+    for report in flight.controller_diagnostics:
+        warns = report['level'] > _LEVEL_OK
+        if warns and ok:
+            times.append(float(report['t_s']))
+        ok = not warns
+    return times
+
+
+def timing_health(flight: FlightData) -> dict[str, Any]:
+    """The timing fields of a FlightSummary (module docstring): from the last ``sim`` and
+    ``controller`` statuses; None for what the bag does not hold."""
+    sim = flight.sim_diagnostics[-1] if flight.sim_diagnostics else {}
+    controller = flight.controller_diagnostics[-1] if flight.controller_diagnostics else {}
+    return {'clock_rate': _optional(sim.get('clock_rate'), float),
+            'control_periods': _optional(sim.get('periods'), int),
+            'late_control_periods': _optional(sim.get('late_commands'), int),
+            'missed_control_periods': _optional(sim.get('missed_commands'), int),
+            'worst_lateness_ms': _optional(sim.get('worst_lateness_ms'), float),
+            'worst_estimate_age_ms': _optional(controller.get('worst_estimate_age_ms'), float),
+            'stale_commands': _optional(controller.get('stale_commands'), int),
+            'overload_warnings': overload_warnings(flight)}
+
+
 def interpolate_truth(flight: FlightData, t_s: np.ndarray) -> np.ndarray:
     """Ground-truth positions (len(t_s), 3) at the given times, interpolated linearly; NaN
     outside the ground truth's span."""
@@ -605,6 +828,11 @@ class FlightSummary:
     collided: bool
     collision: dict[str, Any] | None
     """First sample inside a building: ``{'t_s': ..., 'building_id': ...}``."""
+    crash: dict[str, Any] | None
+    """The first crash the ground truth shows (:func:`crash_events`): ``{'kind': 'flip' |
+    'impact' | 'not_upright', 't_s': ..., 'detail': text with the numbers}``; None: none."""
+    crashes: list[dict[str, Any]]
+    """Every kind of crash found, each at its first occurrence, in order of time."""
     landed_state: str | None
     """The last /mission/state."""
     mission_states: list[dict[str, Any]]
@@ -640,6 +868,24 @@ class FlightSummary:
     (None: no end recorded), duration_s (planned; None: open-ended)."""
     failsafes: list[dict[str, Any]] = field(default_factory=list)
     """Failsafe actions of the mission (:func:`failsafe_events`): t_s, text."""
+    clock_rate: float | None = None
+    """Simulated over wall time since time started [1] (the last /sim/diagnostics; in lockstep
+    the real-time factor); None without that topic, as every timing field below."""
+    control_periods: int | None = None
+    """Control periods the simulator stepped."""
+    late_control_periods: int | None = None
+    """Periods whose motor command arrived after the simulator had stepped past them."""
+    missed_control_periods: int | None = None
+    """Periods stepped with no command for them (the last one held)."""
+    worst_lateness_ms: float | None = None
+    """The latest a command arrived after its period [ms]."""
+    worst_estimate_age_ms: float | None = None
+    """Oldest odometry a command acted on: command time minus odometry stamp [ms] (the last
+    /controller/diagnostics)."""
+    stale_commands: int | None = None
+    """Commands computed on an estimate older than the controller's limit."""
+    overload_warnings: list[float] | None = None
+    """Stamps [s] at which the controller's status went from OK to WARN (estimate stale)."""
     bag_truncated: bool = False
     """The bag was cut short; ``notes`` says where."""
     notes: list[str] = field(default_factory=list)
@@ -761,6 +1007,7 @@ def summarize_flight(flight: FlightData, world: World | None = None,
     allocations = [int(_number(s.get('allocations'), 0)) for s in stats]
 
     waits = plan_waits(flight)
+    crashes = flight_crashes(flight)
     rmse = max_error = None
     if len(flight.odom_t_s):
         _, error, _ = ekf_errors(flight)
@@ -779,8 +1026,8 @@ def summarize_flight(flight: FlightData, world: World | None = None,
         goal_m=None if goal_W is None else np.asarray(goal_W, float).tolist(),
         final_error_m=None if goal_W is None else float(np.linalg.norm(final - goal_W)),
         min_clearance_m=min_clearance, min_clearance_t_s=min_t, nearest_building_id=nearest_id,
-        collided=collided, collision=collision,
-        landed_state=flight.states[-1][1] if flight.states else None,
+        collided=collided, collision=collision, crash=crashes[0] if crashes else None,
+        crashes=crashes, landed_state=flight.states[-1][1] if flight.states else None,
         mission_states=[{'t_s': s, 'state': state} for s, state in flight.states],
         plans=sum(1 for plan in flight.plans if len(plan.waypoints_W)),
         replans=sum(1 for s in repairs if s.get('status') == 'ok'),
@@ -796,4 +1043,4 @@ def summarize_flight(flight: FlightData, world: World | None = None,
         ekf_position_rmse_m=rmse, ekf_position_max_error_m=max_error, hidden_ids=hidden,
         hidden_detected=hidden_detected, detected_voxels=len(flight.detections_W),
         faults=fault_intervals(flight), failsafes=failsafe_events(flight),
-        bag_truncated=flight.bag_truncated, notes=notes)
+        **timing_health(flight), bag_truncated=flight.bag_truncated, notes=notes)

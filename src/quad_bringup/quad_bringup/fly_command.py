@@ -38,7 +38,7 @@ DEFAULT_MISSION = 'default'
 PLANNERS = ALGORITHMS  # the planning core's names: dstar_lite, astar
 FLY_MODES = ('grid2d', 'grid3d', 'prm')
 #: Subscribers each topic must have before the sim starts the clock (the recorder is one).
-START_SUBSCRIBERS = {'imu/data': 2, 'gps/fix': 2, 'magnetic_field': 2,  # EKF
+START_SUBSCRIBERS = {'imu/data': 3, 'gps/fix': 2, 'magnetic_field': 2,  # EKF, controller
                      'ground_truth/odom': 2,  # scan
                      'odom': 4,  # controller, mission, planner
                      'setpoint': 2, 'plan': 2, 'goal_pose': 2, 'obstacles/detected': 2,
@@ -360,6 +360,9 @@ def _verdict(result: Any, summary: dict[str, Any], config: FlyConfig,
     if summary.get('collided') or collision:
         where = f' {collision}' if collision else ''
         return False, f'collision with a building{where}', EXIT_FAILED
+    crash = summary.get('crash')
+    if crash:
+        return False, f'crashed ({crash["kind"]}): {crash["detail"]}', EXIT_FAILED
     failed = result.failed_node
     if failed == 'mission' and result.failed_returncode == EXIT_FAILED:
         return False, f'mission failed (last state {summary.get("landed_state")})', EXIT_FAILED
@@ -487,6 +490,11 @@ def _fmt(value: Any, unit: str = '', digits: int = 2) -> str:
     return f'{value}{unit}'
 
 
+def _crash_text(doc: dict[str, Any]) -> str:
+    crashes = doc.get('crashes') or []
+    return '; '.join(f'{c["kind"]}: {c["detail"]}' for c in crashes) or 'none'
+
+
 def format_summary(doc: dict[str, Any]) -> str:
     """The summary a person reads after a flight."""
     config = doc['config']
@@ -508,6 +516,14 @@ def format_summary(doc: dict[str, Any]) -> str:
         f'max {_fmt(doc.get("repair_latency_max_ms"), " ms", 1)}; hover waiting for plans '
         f'{_fmt(doc.get("hover_time_s"), " s")}',
         f'  estimator        EKF position RMSE {_fmt(doc.get("ekf_position_rmse_m"), " m", 3)}',
+        f'  crash            {_crash_text(doc)}',
+        f'  timing           clock {_fmt(doc.get("clock_rate"), "x wall", 3)}, '
+        f'{_fmt(doc.get("late_control_periods"))} late and '
+        f'{_fmt(doc.get("missed_control_periods"))} missed of '
+        f'{_fmt(doc.get("control_periods"))} control periods (worst '
+        f'{_fmt(doc.get("worst_lateness_ms"), " ms")}), estimate age at most '
+        f'{_fmt(doc.get("worst_estimate_age_ms"), " ms", 1)}, '
+        f'{_fmt(doc.get("stale_commands"))} stale commands',
         f'  results          {doc["bag"]} (bag, {FLY_JSON}, {LAUNCH_LOG}); plots: quad report '
         f'{doc["bag"]}',
     ]

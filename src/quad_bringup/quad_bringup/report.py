@@ -8,7 +8,8 @@ computes its :class:`~quad_bringup.flight_summary.FlightSummary` and writes into
   buildings hidden from the planner red, the voxels the lidar found purple, every plan (older
   ones faded, the last one bold), the flown ground truth, the start and the goal;
 - ``altitude.png``: the ground-truth altitude (and setpoint, and EKF estimate) against time,
-  the mission states shaded;
+  the mission states shaded, each crash (flip, impact, not upright: ``FlightSummary.crashes``)
+  a dark red vertical line at its time, named;
 - ``target_distance.png``: the distance from the vehicle to its current target against time
   (the thesis' Fig. VIII.10), replans marked;
 - ``ekf_error.png``: the EKF position error per axis with its 3-sigma band (only with
@@ -20,7 +21,9 @@ computes its :class:`~quad_bringup.flight_summary.FlightSummary` and writes into
 - ``planner_stats.png``: time, expansions and allocations of every planner event;
 
 (a plot whose topic the bag lacks is not written, and summary.md says so)
-- ``summary.md``: the metrics as a table, the faults and failsafe actions, and how to read each
+- ``summary.md``: the metrics as a table (the crash, if any, next to the collision), the faults
+  and failsafe actions, the timing health of the graph (``/sim/diagnostics``,
+  ``/controller/diagnostics``; "not recorded" for a bag without them), and how to read each
   plot; ``summary.json``: the metrics as JSON (``FlightSummary.to_dict``).
 
 A bag cut short (its recorder killed) is reported on as far as it goes; summary.md says so.
@@ -75,7 +78,8 @@ PLOT_GUIDE = {
               'red is the clearance kept from a building found in flight.',
     ALTITUDE: 'ground-truth altitude against simulated time, with the setpoint (and the EKF '
               'estimate when recorded); the shaded bands are the mission states, hatched '
-              'bands the injected faults, red lines the failsafe actions.',
+              'bands the injected faults, red lines the failsafe actions, thick dark red lines '
+              '(named beside them) the crashes: flip, impact, not upright.',
     TARGET: 'distance from the vehicle to its current target against simulated time (the '
             'thesis\' Fig. VIII.10): blue to the waypoint being flown to (it falls to the '
             'dead-band and jumps at each new waypoint; flat while hovering), orange to the '
@@ -95,6 +99,9 @@ STATE_COLORS = {'MANUAL': '0.97', 'ARMING': '#fde9b0', 'PLANNING': '#fbd3a6',
 _HIDDEN_COLOR, _DETECTED_COLOR, _FLOWN_COLOR = 'tab:red', 'tab:purple', 'black'
 _PLAN_COLOR = 'tab:blue'
 _FAILSAFE_COLOR = 'tab:red'
+_CRASH_COLOR = 'darkred'
+#: Line style of each kind of crash on the altitude plot.
+_CRASH_STYLES = {'flip': '-', 'impact': '--', 'not_upright': '-.'}
 #: Colours of successive faults' bands (hatched, so they show over the mission states; red is
 #: the failsafes').
 _FAULT_COLORS = ('tab:purple', 'tab:brown', 'tab:olive', 'tab:cyan', 'tab:pink', 'tab:gray')
@@ -257,8 +264,23 @@ def _shade_faults(ax: Any, flight: FlightData, label: bool = True) -> None:
     ax.set_xlim(t0, t1)
 
 
-def plot_altitude(flight: FlightData, path: Path) -> Path:
-    """Altitude against time with the mission states (see PLOT_GUIDE)."""
+def _mark_crashes(ax: Any, crashes: Sequence[dict[str, Any]]) -> None:
+    """Each crash (``FlightSummary.crashes``) as a thick vertical line, named in the legend
+    with its time and beside the line (the names of successive crashes at rising heights, so
+    crashes a sample apart stay readable)."""
+    for k, crash in enumerate(crashes):
+        kind = str(crash['kind']).replace('_', ' ')
+        ax.axvline(crash['t_s'], color=_CRASH_COLOR, lw=2.2,
+                   ls=_CRASH_STYLES.get(str(crash['kind']), '-'), zorder=3,
+                   label=f'crash: {kind} at {crash["t_s"]:.2f} s')
+        ax.text(crash['t_s'], 0.03 + 0.3 * (k % 3), f'{kind} ', color=_CRASH_COLOR,
+                transform=ax.get_xaxis_transform(), rotation=90, ha='right', va='bottom',
+                fontsize=8, zorder=3)
+
+
+def plot_altitude(flight: FlightData, path: Path,
+                  crashes: Sequence[dict[str, Any]] = ()) -> Path:
+    """Altitude against time with the mission states and the crashes (see PLOT_GUIDE)."""
     fig, ax = plt.subplots(figsize=(11, 4.2))
     ax.plot(flight.truth_t_s, flight.truth_p_W[:, 2], color='black', lw=1.3,
             label='ground truth')
@@ -273,6 +295,7 @@ def plot_altitude(flight: FlightData, path: Path) -> Path:
     ax.set_ylim(min(0.0, float(flight.truth_p_W[:, 2].min())), 1.15 * top + 0.3)  # room for
     _shade_states(ax, flight)                                                    # the names
     _shade_faults(ax, flight)
+    _mark_crashes(ax, crashes)
     ax.set_xlabel('simulated time [s]')
     ax.set_ylabel('altitude [m]')
     ax.grid(alpha=0.3)
@@ -407,6 +430,7 @@ def metric_rows(summary: FlightSummary) -> list[tuple[str, str]]:
         ('last mission state', _fmt(s.landed_state)),
         ('minimum clearance to a true building', clearance),
         ('collision', collision),
+        ('crash', crash_text(s)),
         ('plans published (non-empty)', _fmt(s.plans)),
         ('replans (repair/replan, ok)', _fmt(s.replans)),
         ('first plan search time', _fmt(s.first_plan_time_ms, 'ms')),
@@ -424,6 +448,45 @@ def metric_rows(summary: FlightSummary) -> list[tuple[str, str]]:
         ('failsafe actions', _fmt(len(s.failsafes))),
         ('bag complete', 'no: cut short (see the notes)' if s.bag_truncated else 'yes'),
     ]
+
+
+def crash_text(summary: FlightSummary) -> str:
+    """The Crash line: 'none', or each kind found with its numbers, the first first."""
+    crashes = summary.crashes or ([summary.crash] if summary.crash is not None else [])
+    if not crashes:
+        return 'none'
+    return '; then '.join(f'{c["kind"].replace("_", " ")}: {c["detail"]}' for c in crashes)
+
+
+def timing_lines(summary: FlightSummary) -> list[str]:
+    """The Timing section of summary.md: the graph's timing health, or that the bag has none."""
+    s = summary
+    lines = ['', '## Timing', '']
+    if s.overload_warnings is None and all(v is None for v in (
+            s.clock_rate, s.control_periods, s.late_control_periods, s.missed_control_periods,
+            s.worst_lateness_ms, s.worst_estimate_age_ms, s.stale_commands)):
+        return lines + ['Not recorded: the bag has no /sim/diagnostics or '
+                        '/controller/diagnostics (it predates them).']
+    warnings = 'n/a'
+    if s.overload_warnings is not None:
+        warnings = (f'{len(s.overload_warnings)}' + (': at ' + ', '.join(
+            _fmt(t, 's') for t in s.overload_warnings) if s.overload_warnings else ''))
+    rows = [('clock rate (simulated / wall time)', _fmt(s.clock_rate)),
+            ('control periods stepped', _fmt(s.control_periods)),
+            ('late control periods (command after the step)', _fmt(s.late_control_periods)),
+            ('missed control periods (no command, the last held)',
+             _fmt(s.missed_control_periods)),
+            ('worst command lateness', _fmt(s.worst_lateness_ms, 'ms')),
+            ('worst estimate age (command time - odometry stamp)',
+             _fmt(s.worst_estimate_age_ms, 'ms')),
+            ('commands on a stale estimate', _fmt(s.stale_commands)),
+            ('overload warnings (controller OK to WARN)', warnings)]
+    lines += ['| measure | value |', '|---|---|']
+    lines += [f'| {name} | {value} |' for name, value in rows]
+    lines += ['', 'From the last /sim/diagnostics and /controller/diagnostics (running totals); '
+              'n/a: not in the bag. In lockstep the clock rate is the real-time factor; in '
+              'real time it should be 1.']
+    return lines
 
 
 def fault_lines(summary: FlightSummary) -> list[str]:
@@ -458,6 +521,7 @@ def summary_markdown(summary: FlightSummary, plots_written: Sequence[str],
               'each repair/replan) and the recording of the plan that answered it '
               '(quad_bringup.flight_summary).']
     lines += fault_lines(summary)
+    lines += timing_lines(summary)
     lines += ['', '## Plots', '']
     lines += [f'- `{name}`: {PLOT_GUIDE[name]}' for name in plots_written]
     if notes:
@@ -493,7 +557,7 @@ def write_report(bag_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str
         (bag_path if bag_path.is_dir() else bag_path.parent) / REPORT_DIR)
     out.mkdir(parents=True, exist_ok=True)
     written = [plot_top_view(flight, summary, true_world, summary.hidden_ids, out / TOP_VIEW),
-               plot_altitude(flight, out / ALTITUDE)]
+               plot_altitude(flight, out / ALTITUDE, summary.crashes)]
     notes = list(summary.notes)
     for name, present, missing, plot in (
             (TARGET, len(flight.setpoint_t_s), '/setpoint',

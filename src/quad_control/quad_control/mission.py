@@ -105,6 +105,9 @@ gone or rejected)        ``position_lost_timeout_s`` land there     the path aga
 ``on_planner_lost``      hold where it is, keeping the path; land    ``on_planner_back``, or a
 (planner dead)           there after ``plan_timeout_s`` (abort)     valid plan (a restarted
                                                                      planner's)
+``on_overloaded`` (the    hold where it is, keeping the path; land    ``on_overload_cleared``
+controller acts on a      there after ``overload_timeout_s`` (abort)
+stale estimate)
 estimate outside the     land at the nearest point inside (abort)    -
 geofence
 estimate jumped (in      land where the estimate now is (abort); in  -
@@ -160,6 +163,8 @@ from quad_control.cascade import Setpoint
 REQUEST_PERIOD_S = 1.0
 #: Slack on time comparisons [s], so that sums of control periods meet their deadlines.
 _TIME_EPS_S = 1e-6
+#: The holds for something outside the mission (``on_planner_lost``, ``on_overloaded``).
+PLANNER_LOST, OVERLOADED = 'planner lost', 'graph overloaded'
 #: Consecutive poses closer than this are one waypoint [m].
 _DUPLICATE_M = 1e-6
 
@@ -242,6 +247,8 @@ class MissionConfig:
     eph_lost_m: float = 0.6
     """Horizontal position sigma above which the position counts as lost [m] (about 4 s of GPS
     loss in flight): hold, then land."""
+    overload_timeout_s: float = 5.0
+    """Longest hold while the graph is overloaded before landing where it holds [s]."""
     position_lost_timeout_s: float = 5.0
     """Longest hold on the inertial estimate before landing where it holds [s] (the real
     position drifts from the estimate by metres within 10 s: the planner's margin is 5 m)."""
@@ -384,9 +391,10 @@ class Mission:
         self._preflight_said = False  # the wait for a settled estimate was logged
         self._lost_t: float | None = None  # since when the position is lost (holding) [s]
         self._lost_p: np.ndarray | None = None  # where it holds then
-        self._planner_lost_t: float | None = None  # since when the planner is gone [s]
+        # holds for something outside the mission (PLANNER_LOST, OVERLOADED): since when [s]
+        self._suspended: dict[str, float] = {}
         self._prev: tuple | None = None  # the last step's (t, p, v, eph), for jumps
-        self._planner_hold_p: np.ndarray | None = None  # where it holds for it
+        self._suspend_p: np.ndarray | None = None  # where it holds for them
         self._state = MissionState.MANUAL
         self._t_state = 0.0          # when the current state was entered [s]
         self._goal = np.zeros(3)
@@ -461,7 +469,7 @@ class Mission:
         self._aborted = False
         self._degraded = self._eph_settled = self._preflight_said = False
         self._lost_t = self._lost_p = None
-        self._planner_lost_t = self._planner_hold_p = None
+        self._end_suspensions()
         self._end_hold()
         self._set_path(np.zeros((0, 3)))
         return self._goto(MissionState.ARMING, t_s, f'goal {_fmt(goal)}')
@@ -498,8 +506,8 @@ class Mission:
             return 'plan rejected: fewer than 2 distinct poses'
         if state not in (MissionState.PLANNING, MissionState.TAKEOFF, MissionState.WAYPOINT):
             return f'plan ignored in {state.value}'
-        resumed = ' (hold ended)' if self.holding or self._planner_lost_t is not None else ''
-        self._planner_lost_t = self._planner_hold_p = None
+        resumed = ' (hold ended)' if self.holding or PLANNER_LOST in self._suspended else ''
+        self._resume(PLANNER_LOST)
         if state is MissionState.WAYPOINT:
             self._set_path(W)
             self._end_hold()
@@ -528,7 +536,7 @@ class Mission:
         self._aborted = True
         self._end_hold()
         self._lost_t = self._lost_p = None
-        self._planner_lost_t = self._planner_hold_p = None
+        self._end_suspensions()
         if state in (MissionState.ARMING, MissionState.PLANNING):
             return self._goto(MissionState.DISARMING, t_s, 'aborted on the ground')
         self._landing_xy = None  # where the next step finds it, also when it was holding
@@ -587,16 +595,8 @@ class Mission:
                                          f'no valid plan within {c.plan_timeout_s:g} s'))
         elif self._lost_t is not None and state in (S.TAKEOFF, S.WAYPOINT):
             pass  # holding on the inertial estimate (_failsafes decides when it ends)
-        elif self._planner_lost_t is not None and state in (S.TAKEOFF, S.WAYPOINT):
-            if self._planner_hold_p is None:
-                self._planner_hold_p = p.copy()
-            if t_s - self._planner_lost_t >= c.plan_timeout_s - _TIME_EPS_S:
-                self._aborted = True
-                self._begin_landing(self._planner_hold_p[:2], t_s)
-                self._planner_lost_t = self._planner_hold_p = None
-                events.append('failsafe: ' + self._goto(
-                    S.LANDING, t_s, f'planner not back within {c.plan_timeout_s:g} s, landing '
-                    'where it holds'))
+        elif self._suspended and state in (S.TAKEOFF, S.WAYPOINT):
+            events += self._suspension_step(t_s, p)
         elif self._holding and state in (S.TAKEOFF, S.WAYPOINT):
             if self._hold_p is None:  # where it was when the plan went away
                 self._hold_p = p.copy()
@@ -675,26 +675,77 @@ class Mission:
         next step finds the vehicle, keeping the path; ``on_planner_back`` or a new plan
         resumes, and after ``plan_timeout_s`` without either it lands there (abort). Returns
         the event ('' when nothing changes)."""
-        t_s = _time(t_s)
-        if self._state not in (MissionState.TAKEOFF, MissionState.WAYPOINT) \
-                or self._planner_lost_t is not None:
+        if not self._suspend(PLANNER_LOST, _time(t_s)):
             return ''
-        self._planner_lost_t = t_s
-        self._planner_hold_p = None
         return (f'failsafe: planner lost: holding for up to {self.config.plan_timeout_s:g} s '
                 'for it to come back, then landing')
 
     def on_planner_back(self, t_s: float) -> str:
         """The planner is there again: a hold for it ends and the path is flown on."""
         _time(t_s)
-        if self._planner_lost_t is None:
+        return 'failsafe: planner back: resuming' if self._resume(PLANNER_LOST) else ''
+
+    def on_overloaded(self, t_s: float, detail: str = '') -> str:
+        """The graph has fallen behind (the controller acts on a stale estimate): in flight
+        hold where the next step finds the vehicle, asking nothing fast of the controller;
+        ``on_overload_cleared`` resumes, and after ``overload_timeout_s`` it lands there
+        (abort). Returns the event ('' when nothing changes)."""
+        if not self._suspend(OVERLOADED, _time(t_s)):
             return ''
-        self._planner_lost_t = self._planner_hold_p = None
-        if self._state is MissionState.WAYPOINT and len(self._W) >= 2 and self._p is not None:
-            self._join()
-        return 'failsafe: planner back: resuming'
+        why = f' ({detail})' if detail else ''
+        return (f'failsafe: graph overloaded{why}: holding for up to '
+                f'{self.config.overload_timeout_s:g} s, then landing')
+
+    def on_overload_cleared(self, t_s: float) -> str:
+        """The graph keeps up again: a hold for it ends and the path is flown on."""
+        _time(t_s)
+        return 'failsafe: graph keeps up again: resuming' if self._resume(OVERLOADED) else ''
 
     # -- internals ------------------------------------------------------------------------------
+    def _suspend(self, reason: str, t_s: float) -> bool:
+        """Hold for ``reason`` from ``t_s`` (in TAKEOFF or WAYPOINT); False if nothing changes."""
+        if self._state not in (MissionState.TAKEOFF, MissionState.WAYPOINT) \
+                or reason in self._suspended:
+            return False
+        if not self._suspended:
+            self._suspend_p = None  # where the next step finds the vehicle
+        self._suspended[reason] = t_s
+        return True
+
+    def _resume(self, reason: str) -> bool:
+        """End the hold for ``reason``; the path is flown on once no hold is left. False if
+        there was none."""
+        if self._suspended.pop(reason, None) is None:
+            return False
+        if not self._suspended:
+            self._suspend_p = None
+            if self._state is MissionState.WAYPOINT and len(self._W) >= 2 \
+                    and self._p is not None:
+                self._join()
+        return True
+
+    def _end_suspensions(self) -> None:
+        self._suspended.clear()
+        self._suspend_p = None
+
+    def _suspension_step(self, t_s: float, p: np.ndarray) -> list[str]:
+        """A step while holding for something outside: land where it holds once a hold has
+        lasted its timeout."""
+        c = self.config
+        if self._suspend_p is None:
+            self._suspend_p = p.copy()
+        for reason, since in self._suspended.items():
+            limit = c.plan_timeout_s if reason == PLANNER_LOST else c.overload_timeout_s
+            if t_s - since >= limit - _TIME_EPS_S:
+                self._aborted = True
+                self._begin_landing(self._suspend_p[:2], t_s)
+                self._end_suspensions()
+                why = (f'planner not back within {limit:g} s' if reason == PLANNER_LOST
+                       else f'graph still overloaded after {limit:g} s')
+                return ['failsafe: ' + self._goto(MissionState.LANDING, t_s,
+                                                  f'{why}, landing where it holds')]
+        return []
+
     def _jump(self, t_s: float, p: np.ndarray, v: np.ndarray, eph: float | None
               ) -> float | None:
         """How far the estimate jumped since the last step beyond where its velocity took it
@@ -722,7 +773,7 @@ class Mission:
             return f'{why}: landing where it now is'
         self._aborted = True
         self._lost_t = self._lost_p = None
-        self._planner_lost_t = self._planner_hold_p = None
+        self._end_suspensions()
         self._end_hold()
         self._begin_landing(p[:2], t_s)
         return f'{why}: ' + self._goto(S.LANDING, t_s, 'landing where it now is', force=True)
@@ -883,8 +934,8 @@ class Mission:
         S = MissionState
         if self._state in (S.TAKEOFF, S.WAYPOINT) and self._lost_p is not None:
             return Setpoint(self._lost_p.copy(), yaw_rad=self._yaw)
-        if self._state in (S.TAKEOFF, S.WAYPOINT) and self._planner_lost_t is not None:
-            hold = self._planner_hold_p if self._planner_hold_p is not None else self._p
+        if self._state in (S.TAKEOFF, S.WAYPOINT) and self._suspended:
+            hold = self._suspend_p if self._suspend_p is not None else self._p
             if hold is not None:
                 return Setpoint(np.array(hold, dtype=float), yaw_rad=self._yaw)
         if self._state in (S.TAKEOFF, S.WAYPOINT) and self._hold_p is not None:

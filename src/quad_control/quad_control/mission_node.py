@@ -30,7 +30,9 @@ Failsafes (``quad_control.mission``): each step passes the odometry's horizontal
 sigma (the larger of its east and north variances' roots) as ``eph_m``; a planner whose
 ``plan`` publisher loses its liveliness (``PLAN_QOS``: a lease of 2 s; a SIGKILLed process says
 nothing) is a lost planner, one that is alive again is back; the geofence is
-``goal_bounds`` (the map) with ``ceiling_m``. Every event of the mission (transitions, holds,
+``goal_bounds`` (the map) with ``ceiling_m``; a ``controller/diagnostics`` status
+``controller`` at WARN (the controller acting on a stale estimate: the graph fell behind) is an
+overload (hold, then land after ``mission.overload_timeout_s``), one back at OK its end. Every event of the mission (transitions, holds,
 failsafe actions, whose text starts with ``failsafe:``) also goes out on ``mission/events``
 (std_msgs/String, the whole history for late joiners), so the bag shows what it did and why.
 """
@@ -40,6 +42,7 @@ import math
 from typing import Any
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor
@@ -145,6 +148,9 @@ class MissionNode(Node):
                 event_callbacks=SubscriptionEventCallbacks(
                     liveliness=self._on_planner_liveliness))
         stream_subscription(self, Odometry, 'odom', self._on_odom, SENSOR_QOS)  # bytes
+        # the controller's word on the graph keeping up (the overload failsafe)
+        self.create_subscription(DiagnosticArray, 'controller/diagnostics',
+                                 self._on_controller_status, SENSOR_QOS)
         if self.lockstep:  # retries an arm request the service was not ready for
             self.create_timer(0.05, self._release)
         self.create_subscription(PoseStamped, 'mission/goal', self._on_goal, SENSOR_QOS)
@@ -201,6 +207,18 @@ class MissionNode(Node):
             self._log(self.mission.on_planner_lost(t_s))
         elif info.alive_count > 0:
             self._log(self.mission.on_planner_back(t_s))
+
+    def _on_controller_status(self, msg: DiagnosticArray) -> None:
+        """A controller acting on a stale estimate (WARN) is an overloaded graph: the mission
+        holds, then lands; back to OK, it resumes."""
+        for status in msg.status:
+            if status.name != 'controller':
+                continue
+            t_s = self.t_ns / NS_PER_S
+            if status.level == DiagnosticStatus.WARN:
+                self._log(self.mission.on_overloaded(t_s, status.message))
+            elif status.level == DiagnosticStatus.OK:
+                self._log(self.mission.on_overload_cleared(t_s))
 
     def _on_odom(self, data: bytes) -> None:
         try:

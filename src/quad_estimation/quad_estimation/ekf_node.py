@@ -3,14 +3,16 @@
 Inputs: ``imu/data`` (sensor_msgs/Imu: specific force and rates in ``base_link``), ``gps/fix``
 (sensor_msgs/NavSatFix), ``gps/vel`` (geometry_msgs/TwistWithCovarianceStamped, ENU),
 ``magnetic_field`` (sensor_msgs/MagneticField). They drive ``quad_estimation.ekf.Ekf`` with
-their own stamps. Output after every IMU sample, stamped with it: ``odom`` (nav_msgs/Odometry,
-``map`` -> ``base_link``, twist in ``base_link``, the filter's covariance; orientation
-covariance about map's fixed axes). Until the filter is initialized the odometry says "no
-estimate" (``quad_common.ros.conversions.no_estimate_msg``: first covariance -1), so the
-consumers of ``odom`` (a lockstep controller answering with idle rotors) hear of every IMU
-sample in one ordered stream; an IMU sample the filter rejects is answered with the latest
-estimate, and one repeated with the same stamp (a lockstep simulator's heartbeat for a late
-joiner) is answered with the same odometry as the first time, without being applied again.
+their own stamps (every IMU sample is applied). Output at the navigation rate: after each IMU
+sample whose stamp is a multiple of ``odom_period_s`` (10 ms, ``quad_common.rates``; 0: after
+every sample), stamped with it, ``odom`` (nav_msgs/Odometry, ``map`` -> ``base_link``, twist in
+``base_link``, the filter's covariance; orientation covariance about map's fixed axes). Until
+the filter is initialized the odometry says "no estimate"
+(``quad_common.ros.conversions.no_estimate_msg``: first covariance -1), so its consumers (a
+lockstep controller answering with idle rotors) hear of every navigation period in one
+ordered stream; a sample the filter rejects is answered with the latest estimate, and an IMU
+sample repeated with the same stamp (a lockstep simulator's heartbeat for a late joiner) is
+answered with the last odometry again, without being applied again.
 On every GPS fix: ``ekf/diagnostics`` (diagnostic_msgs/DiagnosticArray, status ``ekf``:
 innovations' NIS, gating decisions and reasons per sensor, resets, the ``degraded`` flag after
 5 s without GPS; level WARN while degraded or not initialized).
@@ -42,6 +44,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, MagneticField, NavSatFix, NavSatStatus
 
 from quad_common.geodesy import LocalFrame
+from quad_common.rates import NAV_PERIOD_S, on_period, period_ns
 from quad_common.ros.cdr import decode_imu
 from quad_common.ros.conversions import no_estimate_bytes, odometry_bytes, time_msg, time_ns
 from quad_common.ros.intra import StreamPublisher, stream_subscription
@@ -80,6 +83,11 @@ class EkfNode(Node):
         self.sync = self.declare_parameter('imu_ordered', True, ParameterDescriptor(
             description='apply messages in stamp order as the IMU samples reach their '
                         'stamps')).value
+        self.odom_period_ns = period_ns(float(self.declare_parameter(
+            'odom_period_s', NAV_PERIOD_S, ParameterDescriptor(
+                description='simulated time between odometry messages [s]: after the IMU '
+                            'samples stamped on multiples of it (0: after every '
+                            'sample)')).value), 'ekf: odom_period_s')
         world = load_world(world_file or None)
         self.ekf = Ekf(declare_dataclass(self, 'ekf', EkfConfig),
                        LocalFrame(world.lat0_deg, world.lon0_deg),
@@ -154,7 +162,7 @@ class EkfNode(Node):
         ekf = self.ekf
         if kind == 'imu':
             if t_ns == self.last_imu_ns:  # repeated (a simulator's heartbeat): answer only,
-                # with the same odometry (what came since, a magnetometer reading of the same
+                # with the last odometry (what came since, a magnetometer reading of the same
                 # time, belongs to the next sample's), so the heartbeat changes nothing
                 if self.last_odom is not None:
                     self.published += 1
@@ -166,7 +174,8 @@ class EkfNode(Node):
             reason = ekf.predict_imu(t_ns, msg.linear_acceleration, msg.angular_velocity)
             if reason:
                 self._warn(f'IMU sample at {t_ns / 1e9:.3f} s: {reason}')
-            self._publish_odom(t_ns)
+            if on_period(t_ns, self.odom_period_ns):
+                self._publish_odom(t_ns)
         elif kind == 'gps':
             status = NavSatStatus.STATUS_NO_FIX if msg.status.status < 0 else 0
             cov = (None if msg.position_covariance_type == NavSatFix.COVARIANCE_TYPE_UNKNOWN

@@ -8,8 +8,17 @@ time stands still, and every 0.2 s of wall time the ground truth and clock of th
 time are published again for nodes that joined late, and, while no command for the current
 time has come, its IMU sample too (the estimator answers a repeated sample without applying
 it again, and its odometry gets a late or restarted controller going). Real time
-(``lockstep: false``): a wall timer advances one period each ``control_period_s /
-realtime_factor`` with the last valid command.
+(``lockstep: false``): the simulated clock follows the steady wall clock times
+``realtime_factor``: a wall timer steps every period that is due (several after a stall: the
+world does not wait) with the last valid command. A period stepped before its command (stamped
+with the period's start) arrived is late; a command that comes after its period was stepped is
+counted with its lateness (arrival minus step, wall time), one that never comes is missed.
+
+Timing health: ``sim/diagnostics`` (diagnostic_msgs/DiagnosticArray, status ``sim``) every
+``DIAGNOSTICS_PERIOD_S`` of simulated time carries the running totals: ``lockstep``,
+``periods``, ``late_commands``, ``missed_commands``, ``worst_lateness_ms``, ``sim_time_s``,
+``wall_time_s`` (since time started) and ``clock_rate`` (their ratio: in lockstep the
+real-time factor); WARN when a period was late.
 
 Clock: ``/clock`` goes out every ``clock_period_s`` of simulated time (0, the default: every
 control period), and whenever time starts or stands still (the heartbeat). No node of the
@@ -38,7 +47,7 @@ import time
 from typing import Any
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
@@ -51,11 +60,13 @@ from sensor_msgs.msg import Imu, JointState, MagneticField, NavSatFix
 from std_srvs.srv import SetBool
 from visualization_msgs.msg import MarkerArray
 
+from quad_common.rates import NAV_PERIOD_S, on_period, period_ns
 from quad_common.ros.cdr import clock_cdr, decode_joint_state, decode_stamp
 from quad_common.ros.conversions import (
     imu_bytes,
     motor_command_arrays,
     odometry_bytes,
+    time_msg,
 )
 from quad_common.ros.intra import StreamPublisher, local_subscriber_count, stream_subscription
 from quad_common.ros.node_main import run_node
@@ -87,6 +98,10 @@ WARN_PERIOD_S = 1.0
 EXIT_COLLISION = 3
 #: Wall period of the clock repeated while lockstep waits [s].
 HEARTBEAT_PERIOD_S = 0.2
+#: Simulated time between two sim/diagnostics [s].
+DIAGNOSTICS_PERIOD_S = 1.0
+#: Late periods remembered for matching their commands when they come (10 s at 500 Hz).
+LATE_MEMORY = 5000
 
 
 def load_world(name: str) -> Any:
@@ -141,6 +156,11 @@ class SimNode(Node):
         if not clock_period_s >= 0:
             raise ValueError(f'sim: clock_period_s must be >= 0, got {clock_period_s}')
         self.clock_period_ns = round(clock_period_s * 1e9)
+        self.truth_period_ns = period_ns(float(self.declare_parameter(
+            'ground_truth_period_s', NAV_PERIOD_S, ParameterDescriptor(
+                description='simulated time between ground-truth messages [s]: the control '
+                            'periods ending on multiples of it (0: every period)')).value),
+            'sim: ground_truth_period_s')
         self._clock_ns = -1  # the time the last /clock said
         if not self.realtime_factor > 0:
             raise ValueError(f'sim: realtime_factor must be > 0, got {self.realtime_factor}')
@@ -192,8 +212,11 @@ class SimNode(Node):
             self._publish(self.sim.outputs_now())
         else:  # the outputs of time 0 once everyone listens; until then the clock
             self.pub_clock.publish(clock_cdr(self.sim.t_ns))
+        self.timing = StepTiming(self.lockstep)
+        self.pub_diag = self.create_publisher(DiagnosticArray, 'sim/diagnostics', SENSOR_QOS)
+        self._diag_ns = 0
         if not self.lockstep:
-            self.create_timer(config.control_period_s / self.realtime_factor, self._step)
+            self.create_timer(config.control_period_s / self.realtime_factor, self._realtime)
         else:  # while waiting, repeat the clock so late joiners learn where time stands
             self.create_timer(HEARTBEAT_PERIOD_S, self._heartbeat)
         self._last_heartbeat_t = -1
@@ -210,6 +233,8 @@ class SimNode(Node):
             self.get_logger().warn(f'motor command unreadable, ignored: {exc}',
                                    throttle_duration_sec=WARN_PERIOD_S)
             return
+        if not self.lockstep:
+            self.timing.command_came(stamp, time.monotonic())
         if self.lockstep and stamp < self.sim.t_ns:
             self.get_logger().warn(f'motor command for {stamp} ns ignored: time is already '
                                    f'{self.sim.t_ns} ns', throttle_duration_sec=WARN_PERIOD_S)
@@ -272,9 +297,27 @@ class SimNode(Node):
             self._command_ready = False
             self._step()
 
+    def _realtime(self) -> None:
+        """Step every period the wall clock has made due since time started."""
+        now = time.monotonic()
+        if self.timing.wall0 is None:
+            self.timing.start(now, self.sim.t_ns)
+        due = self.timing.sim0_ns + (now - self.timing.wall0) * self.realtime_factor * 1e9
+        period = self.sim.config.period_ns
+        while self.sim.t_ns + period <= due and not (
+                self.finished is not None and self.finished.done()):
+            self._step()
+
     def _step(self) -> None:
         if self.finished is not None and self.finished.done():
             return  # ended by a collision: time stops there
+        now = time.monotonic()
+        if self.timing.wall0 is None:
+            self.timing.start(now, self.sim.t_ns)
+        self.timing.stepped(self.sim.t_ns, now)
+        if self.sim.t_ns - self._diag_ns >= DIAGNOSTICS_PERIOD_S * 1e9:
+            self._diag_ns = self.sim.t_ns
+            self.pub_diag.publish(self.timing.diagnostics(self.sim.t_ns, now, self.get_name()))
         self._publish(self.sim.advance(),
                       clock=self.sim.t_ns - self._clock_ns >= self.clock_period_ns)
         if self.collided < 0:
@@ -308,11 +351,12 @@ class SimNode(Node):
                 # nobody answered it: the estimator answers it with its odometry again
                 # (applied once), and a late or restarted controller gets going
                 repeat.insert(0, self._last_imu)
-            self._publish(repeat)
+            self._publish(repeat, truth=True)
         self._last_heartbeat_t = self.sim.t_ns
 
-    def _publish(self, outputs: list, clock: bool = True) -> None:
-        """The outputs as messages, then (with ``clock``) the clock of the current time."""
+    def _publish(self, outputs: list, clock: bool = True, truth: bool = False) -> None:
+        """The outputs as messages, then (with ``clock``) the clock of the current time; the
+        ground truth at its period (``truth``: whatever its time)."""
         sim = self.sim
         if sim.fault_changes:  # before the samples they change
             self._publish_faults()
@@ -332,7 +376,8 @@ class SimNode(Node):
             elif out.kind == 'magnetometer':
                 self.pub_mag.publish(serialize_message(magnetic_field_msg(
                     out.t_ns, data.field_B, data.field_covariance)))
-            elif out.kind == 'ground_truth':
+            elif out.kind == 'ground_truth' and (truth or on_period(out.t_ns,
+                                                                   self.truth_period_ns)):
                 self.pub_truth.publish(odometry_bytes(out.t_ns, data['p_W'], data['q_WB'],
                                                       data['v_W'], data['omega_B']))
         if clock:
@@ -346,6 +391,62 @@ class SimNode(Node):
             self.get_logger().warn(str(change))
         for msg in fault_status_msgs(changes, self.get_name()):
             self.pub_faults.publish(msg)
+
+
+class StepTiming:
+    """Whether each period's command came in time (see the module docstring)."""
+
+    def __init__(self, lockstep: bool) -> None:
+        self.lockstep = lockstep
+        self.wall0: float | None = None
+        self.sim0_ns = 0
+        self.periods = 0
+        self.late_periods = 0  # stepped before their command came
+        self.late_commands = 0  # ... whose command came afterwards
+        self.worst_lateness_s = 0.0
+        self.last_command_ns = -1
+        self._late: dict[int, float] = {}  # period start -> wall time it was stepped
+
+    def start(self, wall: float, t_ns: int) -> None:
+        """Time starts at ``t_ns``, wall time ``wall`` [s, steady]."""
+        self.wall0, self.sim0_ns = wall, t_ns
+
+    def command_came(self, stamp_ns: int, wall: float) -> None:
+        """A command for the period starting at ``stamp_ns`` arrived at ``wall``."""
+        self.last_command_ns = max(self.last_command_ns, stamp_ns)
+        stepped = self._late.pop(stamp_ns, None)
+        if stepped is not None:
+            self.late_commands += 1
+            self.worst_lateness_s = max(self.worst_lateness_s, wall - stepped)
+
+    def stepped(self, t_ns: int, wall: float) -> None:
+        """The period starting at ``t_ns`` is being stepped at ``wall``."""
+        self.periods += 1
+        if self.lockstep or self.last_command_ns >= t_ns:
+            return
+        self.late_periods += 1
+        self._late[t_ns] = wall
+        if len(self._late) > LATE_MEMORY:
+            del self._late[next(iter(self._late))]
+
+    def diagnostics(self, t_ns: int, wall: float, name: str) -> DiagnosticArray:
+        """The running totals as a DiagnosticArray stamped ``t_ns``."""
+        wall_s = wall - self.wall0 if self.wall0 is not None else 0.0
+        sim_s = (t_ns - self.sim0_ns) / 1e9
+        values = {'lockstep': self.lockstep, 'periods': self.periods,
+                  'late_commands': self.late_commands,
+                  'missed_commands': self.late_periods - self.late_commands,
+                  'worst_lateness_ms': round(self.worst_lateness_s * 1e3, 3),
+                  'sim_time_s': round(sim_s, 6), 'wall_time_s': round(wall_s, 6),
+                  'clock_rate': round(sim_s / wall_s, 6) if wall_s > 0 else 0.0}
+        array = DiagnosticArray()
+        array.header.stamp = time_msg(t_ns)
+        array.status.append(DiagnosticStatus(
+            level=DiagnosticStatus.WARN if self.late_periods else DiagnosticStatus.OK,
+            name='sim', hardware_id=name,
+            message=f'{self.late_periods} late periods' if self.late_periods else 'ok',
+            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()]))
+        return array
 
 
 NODE_CLASS = SimNode
