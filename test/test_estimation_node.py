@@ -106,12 +106,13 @@ def test_bad_messages_are_rejected_and_the_estimate_stays_finite(ros):
             fix.publish(f)
         clock.publish(Clock(clock=time_msg(t)))
         ros.spin_for(0.002)
-    ros.spin_until(lambda: ekf.ekf.initialized and len(out) >= 199, 20.0, 'initialization')
-    # every IMU sample is answered, in order: "no estimate" until the filter initializes
-    assert [time_ns(m.header.stamp) for m in out] == [k * 2_000_000 for k in range(1, 200)]
+    ros.spin_until(lambda: ekf.ekf.initialized and len(out) >= 39, 20.0, 'initialization')
+    # the samples on the 10 ms grid (odom_period_s) are answered, in order: "no estimate"
+    # until the filter initializes
+    assert [time_ns(m.header.stamp) for m in out] == [k * 10_000_000 for k in range(1, 40)]
     known = [has_estimate(m) for m in out]
     first = known.index(True)
-    assert 0 < first < 150 and all(known[first:]), first
+    assert 0 < first < 30 and all(known[first:]), first
     assert all(m.pose.covariance[0] == -1.0 for m in out[:first])
     assert all(m.pose.covariance[0] > 0.0 for m in out[first:])
     before = len(out)
@@ -136,11 +137,11 @@ def test_bad_messages_are_rejected_and_the_estimate_stays_finite(ros):
         t = 500_000_000 + k * 2_000_000
         imu.publish(imu_msg(t, [0.0, 0.0, g], [0.0, 0.0, 0.0]))
         clock.publish(Clock(clock=time_msg(t)))
-    ros.spin_until(lambda: len(out) >= before + 21, 10.0, 'estimates after the bad input')
-    # the rejected samples are answered too (with the latest estimate), so a lockstep
-    # controller is never left without odometry for a time
-    assert [time_ns(m.header.stamp) for m in out[before:before + 2]] == [500_000_000,
-                                                                         100_000_000]
+    ros.spin_until(lambda: len(out) >= before + 5, 10.0, 'estimates after the bad input')
+    # the rejected samples on the grid are answered too (with the latest estimate), so a
+    # lockstep controller is never left without odometry for a period
+    assert [time_ns(m.header.stamp) for m in out[before:]] == [
+        500_000_000, 100_000_000, 510_000_000, 520_000_000, 530_000_000]
     assert all(has_estimate(m) for m in out[before:])
     for msg in out:
         state = odometry_arrays(msg)

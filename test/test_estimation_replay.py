@@ -22,6 +22,7 @@ import pytest
 
 from harness import replay_ekf_inputs, run_quad
 from quad_bringup.bag.reader import read_messages
+from quad_common.rates import NAV_PERIOD_S
 from quad_common.ros.conversions import has_estimate, odometry_arrays, time_ns
 from quad_estimation.ekf_node import EkfNode
 from quad_estimation.evaluation import attitude_error
@@ -62,8 +63,10 @@ def test_a_recorded_bag_replayed_into_the_ekf_node_follows_its_ground_truth(ros,
     estimates = {t: odometry_arrays(m)
                  for t, m in replay_ekf_inputs(ros, ekf, inputs).items() if has_estimate(m)}
 
-    # an estimate for (nearly) every IMU stamp, each at a stamp of the bag's ground truth
-    assert len(estimates) >= 0.95 * len(imu_stamps)
+    # an estimate for (nearly) every IMU stamp on the odometry's 10 ms grid, each at a stamp
+    # of the bag's ground truth
+    on_grid = [t for t in imu_stamps if t % round(NAV_PERIOD_S * 1e9) == 0]
+    assert len(estimates) >= 0.95 * len(on_grid)
     assert set(estimates) <= set(truth)
     late = [t for t in sorted(estimates) if t >= SETTLE_S * 1e9]
     pos = np.array([np.linalg.norm(estimates[t]['p_W'] - truth[t]['p_W']) for t in late])

@@ -188,6 +188,37 @@ def test_a_lost_planner_holds_and_lands_when_it_does_not_come_back():
     np.testing.assert_allclose(out.setpoint.p_W[:2], [12, 0])
 
 
+def test_an_overloaded_graph_holds_resumes_and_lands_when_it_does_not_keep_up():
+    """The controller acting on a stale estimate (controller/diagnostics WARN) holds the
+    mission where it is; back to OK the path goes on; overloaded for overload_timeout_s (5 s)
+    it lands where it holds, and a lost planner at the same time is one hold, not two."""
+    m, t = _flying()
+    event = m.on_overloaded(t, 'estimate stale: 42 ms old')
+    assert event == ('failsafe: graph overloaded (estimate stale: 42 ms old): holding for up '
+                     'to 5 s, then landing')
+    assert m.on_overloaded(t + 0.01) == ''  # already holding for it
+    out = m.step(t + 0.02, np.array([11.0, 0, 5]), np.array([4.0, 0, 0]), 0.0, 0.1)
+    np.testing.assert_allclose(out.setpoint.p_W, [11, 0, 5])
+    np.testing.assert_allclose(out.setpoint.v_W, 0.0)
+    assert m.on_overload_cleared(t + 1.0) == 'failsafe: graph keeps up again: resuming'
+    assert m.on_overload_cleared(t + 1.1) == ''
+    out = m.step(t + 1.02, np.array([11.0, 0, 5]), np.zeros(3), 0.0, 0.1)
+    assert out.setpoint.v_W[0] > 1.0  # on along the same path
+    assert m.on_overloaded(t + 2.0) != '' and m.on_planner_lost(t + 2.5) != ''
+    out = m.step(t + 2.02, np.array([12.0, 0, 5]), np.zeros(3), 0.0, 0.1)
+    np.testing.assert_allclose(out.setpoint.p_W, [12, 0, 5])
+    assert m.on_planner_back(t + 3.0) != ''  # still overloaded: still holding
+    out = m.step(t + 3.02, np.array([12.2, 0, 5]), np.zeros(3), 0.0, 0.1)
+    np.testing.assert_allclose(out.setpoint.p_W, [12, 0, 5])
+    out = m.step(t + 6.99, np.array([12.0, 0, 5]), np.zeros(3), 0.0, 0.1)
+    assert out.state is MissionState.WAYPOINT
+    out = m.step(t + 7.0, np.array([12.0, 0, 5]), np.zeros(3), 0.0, 0.1)
+    assert out.state is MissionState.LANDING
+    assert out.event.startswith('failsafe: ') and 'graph still overloaded after 5 s' in out.event
+    np.testing.assert_allclose(out.setpoint.p_W[:2], [12, 0])
+    assert m.on_overloaded(t + 7.1) == ''  # landing: nothing to hold
+
+
 def test_the_geofence_clamps_setpoints_and_a_breach_lands_inside():
     fence = Geofence((-5.0, 20.0), (-10.0, 10.0), ceiling_m=30.0, margin_m=2.0)
     m, t = _flying(fence)

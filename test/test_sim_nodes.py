@@ -58,7 +58,7 @@ def test_rates_in_simulated_time(ros):
     sim_node(ros, start_position_m=[0.0, 0.0, 10.0])
     pilot = Pilot(ros, [HOVER_N] * 4, stop_ns=1_000_000_000)
     ros.spin_until(lambda: pilot.clock_ns >= 1_000_000_000 and
-                   len(got['ground_truth/odom']) >= 500, 60.0, '1 s of simulated time')
+                   len(got['ground_truth/odom']) >= 100, 60.0, '1 s of simulated time')
     ros.spin_for(0.3)
 
     def after_start(topic):  # t = 0 may come before the subscriptions match: count from there
@@ -75,7 +75,7 @@ def test_rates_in_simulated_time(ros):
     assert after_start('imu/data') == [2_000_000 * k for k in range(1, 501)]  # 500 Hz
     assert after_start('magnetic_field') == [10_000_000 * k for k in range(1, 101)]  # 100 Hz
     assert after_start('gps/fix') == [100_000_000 * k for k in range(1, 11)]  # 10 Hz
-    assert after_start('ground_truth/odom') == [2_000_000 * k for k in range(1, 501)]
+    assert after_start('ground_truth/odom') == [10_000_000 * k for k in range(1, 101)]  # 100 Hz
     truth = got['ground_truth/odom'][-1]
     assert truth.header.frame_id == 'map' and truth.child_frame_id == 'base_link'
     imu = got['imu/data'][-1]
@@ -121,7 +121,7 @@ def test_two_lockstep_runs_with_the_same_seed_are_identical():
             runs.append(_run(ros, seed=7, steps=300))
         finally:
             ros.close()
-    assert runs[0].shape[1] == 7 and len(runs[0]) >= 300
+    assert runs[0].shape[1] == 7 and len(runs[0]) >= 60  # 0.6 s of ground truth at 100 Hz
     assert np.array_equal(runs[0], runs[1])
     assert np.abs(runs[0][-1, :3] - runs[0][0, :3]).max() > 1e-3  # it did move
 

@@ -16,7 +16,8 @@ time ``t`` of an IMU sample from the newest estimate stamped before ``t`` (stamp
 Time: integer nanoseconds. Frames: ``map`` ENU, ``base_link`` FLU, quaternions x, y, z, w.
 
 Deterministic pairing (lockstep): estimates come every ``period_ns`` (their stamps on that
-grid). The estimate for ``t`` is the one on the grid's last point before ``t``, so an
+grid). The estimate for ``t`` is the one on the grid's last point before ``t`` (at ``t`` = 0,
+the one of time 0), so an
 estimate computed from the IMU sample of ``s`` is used from the next sample on, while the
 estimator runs beside the controller instead of before it; ``ready(t)`` says whether it (or a
 newer one) has arrived. An estimate that arrived unusable (NaN, a wrong frame) still counts
@@ -107,14 +108,12 @@ class EstimatePropagator:
 
     def needed_ns(self, t_ns: int) -> int:
         """The stamp of the estimate that pairs with the IMU sample of ``t_ns``: the grid's
-        last point before it."""
-        return (t_ns - 1) // self.period_ns * self.period_ns
+        last point before it, and at time 0 the estimate of time 0 (there is none before)."""
+        return max((t_ns - 1) // self.period_ns * self.period_ns, 0)
 
     def ready(self, t_ns: int) -> bool:
-        """Whether the estimate for ``t_ns`` (or a newer one) has arrived; always before the
-        first grid point (nothing could have)."""
-        needed = self.needed_ns(t_ns)
-        return needed < 0 or self.arrived_ns >= needed
+        """Whether the estimate for ``t_ns`` (or a newer one) has arrived."""
+        return self.arrived_ns >= self.needed_ns(t_ns)
 
     def state_at(self, t_ns: int) -> State | None:
         """The state at the IMU sample of ``t_ns`` (``add_gyro`` first) from the newest estimate
