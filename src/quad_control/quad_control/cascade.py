@@ -51,17 +51,23 @@ The loops, outside in:
 A loop whose gain is 0 is off (FCND's scenarios 1 and 2 switch the position loops off that
 way): with ``kp_vel_xy = 0`` the lateral command is the acceleration feed-forward alone,
 likewise vertically, and the velocity integral runs only with ``kp_vel_z > 0``.
+
+The period's arithmetic is on Python floats (3-vectors as tuples, the mixer's and the rotors'
+constants precomputed): a numpy call on a 3-vector costs more than its arithmetic, and the
+update runs 500 times a second on the control loop's critical path. ``update`` takes arrays
+or sequences and returns an array.
 """
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from quad_common.rotations import rotation_matrix, wrap_angle
+from quad_common.rotations import TWO_PI, rotation_rows
 from quad_common.vehicle import VehicleParams, mixer_matrix
-from quad_control.mixer import allocate, largest_torque
+from quad_control.mixer import Mixer, Thrusts, allocate
 from quad_control.pid import Pid, PidConfig
 
 #: The delivered collective may differ from the asked one by this before it counts as
@@ -169,8 +175,15 @@ def sqrt_rate(error: float, gain: float, decel: float) -> float:
     return math.sqrt(2.0 * decel * (error - 0.5 * linear))
 
 
+Vector = tuple[float, float, float]
+Rows = tuple[Vector, Vector, Vector]
+"""A rotation matrix's rows (``quad_common.rotations.rotation_rows``)."""
+
+
 class Cascade:
-    """See the module docstring. ``update`` returns the four rotor thrust commands [N]."""
+    """See the module docstring. ``update`` returns the four rotor thrust commands [N].
+    ``vehicle`` and ``config`` are read once, when the cascade is made (their constants are
+    precomputed)."""
 
     def __init__(self, vehicle: VehicleParams, config: CascadeConfig | None = None) -> None:
         self.vehicle = vehicle
@@ -181,21 +194,48 @@ class Cascade:
         self.velocity_integral = Pid(PidConfig(ki=c.ki_vel_z,
                                                integral_limit=c.integral_limit_mps2))
         self.inertia = np.array(vehicle.inertia_kgm2, dtype=float)
-        self._torque_per_thrust = mixer_matrix(vehicle)[1:]
-        self._rate_gains = self.inertia * np.array(c.kp_pqr, dtype=float)  # [N m per rad/s]
         self.collective_saturated = False
         """The mixer could not give last period's collective (it gave way to attitude)."""
-        self.rotor_thrusts_n: np.ndarray | None = None
-        """The modelled thrust of each rotor now [N] (None before the first command)."""
-        self._accel_xy: np.ndarray | None = None
+        self._mixer = Mixer(vehicle)
+        self._constants(vehicle, c)
+        self._rotors: Thrusts | None = None  # the rotor model [N]
+        self._accel_xy: tuple[float, float] | None = None  # the filtered command [m/s^2; map]
+
+    def _constants(self, v: VehicleParams, c: CascadeConfig) -> None:
+        """The loops' constants as floats."""
+        self._inertia: Vector = tuple(self.inertia.tolist())  # [kg m^2; FLU]
+        # torque about x, y, z (FLU) per newton of each rotor [N m / N]
+        self._torque_per_thrust = tuple(tuple(row) for row in mixer_matrix(v)[1:].tolist())
+        # the body-rate loop's gains, I kp_pqr [N m per rad/s]
+        self._rate_gains = tuple((self.inertia * np.array(c.kp_pqr, dtype=float)).tolist())
+        self._gain_xy = _ratio(c.kp_pos_xy, c.kp_vel_xy)  # velocity per position error [1/s]
+        self._gain_z = _ratio(c.kp_pos_z, c.kp_vel_z)
+        # the deceleration the position loop plans to stop with [m/s^2]
+        self._brake_xy = c.position_brake_ratio * v.gravity_mps2 * math.tan(c.max_tilt_rad)
+        self._cos_max_tilt = math.cos(c.max_tilt_rad)
+        self._sin_max_tilt = math.sin(c.max_tilt_rad)
+        self._collective_range = 4 * v.thrust_min_n, 4 * v.thrust_max_n  # [N]
+        target = c.motor_lag_target_s  # the rotor lead's gains, rising and falling [1]
+        self._lead = None if not target > 0 else (max(v.motor_tau_up_s / target - 1.0, 0.0),
+                                                  max(v.motor_tau_down_s / target - 1.0, 0.0))
 
     def reset(self) -> None:
         """Forget the integrators, filters and the rotor model (e.g. when landed)."""
         self.altitude_integral.reset()
         self.velocity_integral.reset()
         self.collective_saturated = False
-        self.rotor_thrusts_n = None
+        self._rotors = None
         self._accel_xy = None
+
+    @property
+    def rotor_thrusts_n(self) -> np.ndarray | None:
+        """The modelled thrust of each rotor now [N] (None before the first command)."""
+        return None if self._rotors is None else np.array(self._rotors)
+
+    @rotor_thrusts_n.setter
+    def rotor_thrusts_n(self, thrusts_n: np.ndarray | None) -> None:
+        self._rotors = (None if thrusts_n is None else
+                        tuple(np.asarray(thrusts_n, dtype=float).reshape(4).tolist()))
 
     @property
     def thrust_scale(self) -> float:
@@ -208,47 +248,51 @@ class Cascade:
     def update(self, dt_s: float, setpoint: Setpoint, p_W: np.ndarray, v_W: np.ndarray,
                q_WB: np.ndarray, omega_B: np.ndarray) -> np.ndarray:
         """One control period: the estimate in, four thrusts out (within the rotors' range).
-        ValueError for NaN or infinite inputs or a period that is not > 0, before any state
-        changes: the caller holds its last command."""
-        arrays = (setpoint.p_W, setpoint.v_W, setpoint.a_W, p_W, v_W, q_WB, omega_B)
-        if not all(np.isfinite(np.asarray(a, dtype=float)).all() for a in arrays) or \
-                not math.isfinite(setpoint.yaw_rad):
+        ValueError for NaN or infinite inputs, a vector that is not three numbers or a period
+        that is not > 0, before any state changes: the caller holds its last command."""
+        sp_p, sp_v, sp_a = _vector(setpoint.p_W), _vector(setpoint.v_W), _vector(setpoint.a_W)
+        p, v, omega = _vector(p_W), _vector(v_W), _vector(omega_B)
+        q = np.asarray(q_WB, dtype=float).reshape(-1).tolist()
+        if not _finite([*sp_p, *sp_v, *sp_a, *p, *v, *q, *omega, setpoint.yaw_rad]):
             raise ValueError('cascade: a setpoint or state value is not finite')
         if not (math.isfinite(dt_s) and dt_s > 0):
             raise ValueError(f'cascade: dt_s must be finite and > 0, got {dt_s}')
-        R = rotation_matrix(q_WB)  # normalizes; ValueError for no rotation
-        p_W, v_W, omega_B = (np.asarray(a, dtype=float) for a in (p_W, v_W, omega_B))
-        c, m, g = self.config, self.vehicle.mass_kg, self.vehicle.gravity_mps2
+        R = rotation_rows(q)  # normalizes; ValueError for no rotation
 
-        specific_z = g + self._vertical_accel(dt_s, setpoint, p_W, v_W)
-        accel_xy = self._horizontal_accel(dt_s, setpoint, p_W, v_W)
+        specific_z = self.vehicle.gravity_mps2 + self._vertical_accel(
+            dt_s, sp_p[2], sp_v[2], sp_a[2], p[2], v[2])
+        accel_x, accel_y = self._horizontal_accel(dt_s, sp_p, sp_v, sp_a, p, v)
         # the force asked for, scaled by the thrust the vehicle turned out to need; tilt
         # compensation only up to the tilt limit: a vehicle knocked further over needs its
         # rotors for the torque that rights it, not for height
-        force = m * self.thrust_scale * np.array([accel_xy[0], accel_xy[1], specific_z])
-        lo, hi = 4 * self.vehicle.thrust_min_n, 4 * self.vehicle.thrust_max_n
-        wanted = force[2] / max(R[2, 2], math.cos(c.max_tilt_rad))
+        scale = self.vehicle.mass_kg * self.thrust_scale
+        force = scale * accel_x, scale * accel_y, scale * specific_z
+        lo, hi = self._collective_range
+        wanted = force[2] / max(R[2][2], self._cos_max_tilt)
         collective = min(max(wanted, lo), hi)
         axis_W = self._thrust_axis(force)
 
-        rate_cmd = np.zeros(3)
-        rate_cmd[:2] = self._tilt_rates(R, axis_W, collective)
-        rate_cmd[2] = self._yaw_rate(R, setpoint.yaw_rad, float(omega_B[2]))
-        torques = self._rate_gains * (rate_cmd - self._predicted_rates(omega_B))
-        thrusts = allocate(self.vehicle, collective, torques, c.max_collective_shift_n,
-                           math.inf)
+        rate_p, rate_q = self._tilt_rates(R, axis_W, collective)
+        rate_r = self._yaw_rate(R, setpoint.yaw_rad, omega[2])
+        now_p, now_q, now_r = self._predicted_rates(omega)
+        gain_p, gain_q, gain_r = self._rate_gains
+        torques = gain_p * (rate_p - now_p), gain_q * (rate_q - now_q), gain_r * (rate_r - now_r)
+        # the module's allocate (not self._mixer's): what the cascade asks of it is observable
+        thrusts = tuple(allocate(self.vehicle, collective, torques,
+                                 self.config.max_collective_shift_n, math.inf).tolist())
         self.collective_saturated = wanted != collective or \
-            abs(float(thrusts.sum()) - collective) > COLLECTIVE_TOLERANCE_N
-        return self._lead_rotors(dt_s, thrusts)
+            abs(sum(thrusts) - collective) > COLLECTIVE_TOLERANCE_N
+        return np.array(self._lead_rotors(dt_s, thrusts))
 
     # -- the loops ------------------------------------------------------------------------
-    def _vertical_accel(self, dt_s: float, setpoint: Setpoint, p_W: np.ndarray,
-                        v_W: np.ndarray) -> float:
-        """The vertical acceleration asked for [m/s^2] (the integrals enter as the thrust
-        scale); updates the integrals."""
+    def _vertical_accel(self, dt_s: float, sp_z: float, sp_vz: float, sp_az: float, z: float,
+                        vz: float) -> float:
+        """The vertical acceleration asked for [m/s^2] for the setpoint's height, climb rate
+        and acceleration and the vehicle's height and climb rate (the integrals enter as the
+        thrust scale); updates the integrals."""
         c = self.config
-        error_z = setpoint.p_W[2] - p_W[2]
-        wanted = _ratio(c.kp_pos_z, c.kp_vel_z) * error_z + setpoint.v_W[2]
+        error_z = sp_z - z
+        wanted = self._gain_z * error_z + sp_vz
         vz_cmd = min(max(wanted, -c.max_descent_mps), c.max_ascent_mps)
         # the integrals hold while the rotors could not give the collective asked for last
         # period and while the climb or sink rate is limited (no wind-up: the velocity error
@@ -256,93 +300,134 @@ class Cascade:
         # during a climb towards the height; it runs near the height, or when the vehicle is
         # not closing the gap (a heavier vehicle than modelled sinks: that is what it is for)
         free = vz_cmd == wanted and not self.collective_saturated
-        closing = error_z * (v_W[2] - setpoint.v_W[2]) > 0
+        closing = error_z * (vz - sp_vz) > 0
         near = (abs(error_z) <= c.integrate_within_m or not closing) and free
-        self.altitude_integral.update(setpoint.p_W[2], p_W[2], dt_s, integrate=near)
-        self.velocity_integral.update(vz_cmd, v_W[2], dt_s, integrate=free and c.kp_vel_z > 0)
-        return c.kp_vel_z * (vz_cmd - v_W[2]) + setpoint.a_W[2]
+        self.altitude_integral.update(sp_z, z, dt_s, integrate=near)
+        self.velocity_integral.update(vz_cmd, vz, dt_s, integrate=free and c.kp_vel_z > 0)
+        return c.kp_vel_z * (vz_cmd - vz) + sp_az
 
-    def _horizontal_accel(self, dt_s: float, setpoint: Setpoint, p_W: np.ndarray,
-                          v_W: np.ndarray) -> np.ndarray:
-        """The horizontal acceleration asked for [m/s^2; map], filtered; updates the filter."""
+    def _horizontal_accel(self, dt_s: float, sp_p: Sequence[float], sp_v: Sequence[float],
+                          sp_a: Sequence[float], p: Sequence[float],
+                          v: Sequence[float]) -> tuple[float, float]:
+        """The horizontal acceleration asked for [m/s^2; map], filtered, for the setpoint's
+        and the vehicle's position and velocity [map]; updates the filter."""
         c = self.config
-        error = setpoint.p_W[:2] - p_W[:2]
-        distance = float(np.linalg.norm(error))
-        brake = c.position_brake_ratio * self.vehicle.gravity_mps2 * math.tan(c.max_tilt_rad)
-        speed = sqrt_rate(distance, _ratio(c.kp_pos_xy, c.kp_vel_xy), brake)
-        v_cmd = (error * (speed / distance) if distance > 0 else np.zeros(2)) + setpoint.v_W[:2]
-        v_cmd *= min(1.0, c.max_speed_xy_mps / max(np.linalg.norm(v_cmd), 1e-9))
-        a_cmd = c.kp_vel_xy * (v_cmd - v_W[:2]) + setpoint.a_W[:2]
-        a_cmd *= min(1.0, c.max_accel_xy_mps2 / max(np.linalg.norm(a_cmd), 1e-9))
+        error_x, error_y = sp_p[0] - p[0], sp_p[1] - p[1]
+        distance = math.hypot(error_x, error_y)
+        speed = sqrt_rate(distance, self._gain_xy, self._brake_xy)
+        along = speed / distance if distance > 0 else 0.0
+        vx_cmd, vy_cmd = error_x * along + sp_v[0], error_y * along + sp_v[1]
+        limit = min(1.0, c.max_speed_xy_mps / max(math.hypot(vx_cmd, vy_cmd), 1e-9))
+        vx_cmd, vy_cmd = vx_cmd * limit, vy_cmd * limit
+        ax_cmd = c.kp_vel_xy * (vx_cmd - v[0]) + sp_a[0]
+        ay_cmd = c.kp_vel_xy * (vy_cmd - v[1]) + sp_a[1]
+        limit = min(1.0, c.max_accel_xy_mps2 / max(math.hypot(ax_cmd, ay_cmd), 1e-9))
+        ax_cmd, ay_cmd = ax_cmd * limit, ay_cmd * limit
         if self._accel_xy is None or c.accel_filter_s <= 0:
-            self._accel_xy = a_cmd
+            self._accel_xy = ax_cmd, ay_cmd
         else:
-            self._accel_xy = self._accel_xy + (1.0 - math.exp(-dt_s / c.accel_filter_s)) * (
-                a_cmd - self._accel_xy)
+            ax, ay = self._accel_xy
+            gain = 1.0 - math.exp(-dt_s / c.accel_filter_s)
+            self._accel_xy = ax + gain * (ax_cmd - ax), ay + gain * (ay_cmd - ay)
         return self._accel_xy
 
-    def _thrust_axis(self, force: np.ndarray) -> np.ndarray:
-        """The unit thrust direction [map] for a force, within the tilt limit of up."""
-        up = max(float(force[2]), 4 * self.vehicle.thrust_min_n)  # never down or sideways
-        horizontal = force[:2] / math.hypot(force[0], force[1], up)
-        largest = math.sin(self.config.max_tilt_rad)
-        horizontal = horizontal * min(1.0, largest / max(np.linalg.norm(horizontal), 1e-12))
-        return np.array([horizontal[0], horizontal[1],
-                         math.sqrt(max(0.0, 1.0 - float(horizontal @ horizontal)))])
+    def _thrust_axis(self, force: Vector) -> Vector:
+        """The unit thrust direction [map] for a force [N; map], within the tilt limit of up.
+        ValueError for a zero force on rotors that can stop (``thrust_min_n`` 0)."""
+        up = max(force[2], self._collective_range[0])  # never down or sideways
+        norm = math.hypot(force[0], force[1], up)
+        if not norm > 0:
+            raise ValueError('cascade: no thrust direction for a zero force')
+        x, y = force[0] / norm, force[1] / norm
+        limit = min(1.0, self._sin_max_tilt / max(math.hypot(x, y), 1e-12))
+        x, y = x * limit, y * limit
+        return x, y, math.sqrt(max(0.0, 1.0 - (x * x + y * y)))
 
-    def _tilt_rates(self, R: np.ndarray, axis_W: np.ndarray, collective: float) -> np.ndarray:
+    def _tilt_rates(self, R: Rows, axis_W: Vector, collective: float) -> tuple[float, float]:
         """Body rates p, q [rad/s] that turn the body z axis towards ``axis_W``."""
         c = self.config
-        goal_B = R.T @ axis_W
-        turn = np.array([-goal_B[1], goal_B[0]])  # e_z x goal: the shortest rotation's axis
-        sine = math.hypot(turn[0], turn[1])
-        angle = math.atan2(sine, goal_B[2])
+        (a, b, cc), (d, e, f), (g, h, i) = R
+        x, y, z = axis_W
+        goal_x, goal_y, goal_z = a * x + d * y + g * z, b * x + e * y + h * z, \
+            cc * x + f * y + i * z  # R^T axis_W: the goal in base_link
+        turn_x, turn_y = -goal_y, goal_x  # e_z x goal: the shortest rotation's axis
+        sine = math.hypot(turn_x, turn_y)
+        angle = math.atan2(sine, goal_z)
         if sine < 1e-9:
             if angle < 1.0:
-                return np.zeros(2)  # there already
-            turn, sine = np.array([1.0, 0.0]), 1.0  # upside down: any axis will do
-        unit = turn / sine
-        inertia = float(unit @ (self.inertia[:2] * unit))
-        authority = largest_torque(self.vehicle, collective, [unit[0], unit[1], 0.0],
-                                   c.max_collective_shift_n, math.inf) / inertia
-        return unit * sqrt_rate(angle, c.kp_bank, c.tilt_brake_ratio * authority)
+                return 0.0, 0.0  # there already
+            turn_x, turn_y, sine = 1.0, 0.0, 1.0  # upside down: any axis will do
+        unit_x, unit_y = turn_x / sine, turn_y / sine
+        inertia = unit_x * (self._inertia[0] * unit_x) + unit_y * (self._inertia[1] * unit_y)
+        authority = self._mixer.largest_torque(collective, unit_x, unit_y, 0.0,
+                                               c.max_collective_shift_n, math.inf) / inertia
+        rate = sqrt_rate(angle, c.kp_bank, c.tilt_brake_ratio * authority)
+        return unit_x * rate, unit_y * rate
 
-    def _yaw_rate(self, R: np.ndarray, yaw_rad: float, turning_radps: float) -> float:
+    def _yaw_rate(self, R: Rows, yaw_rad: float, turning_radps: float) -> float:
         """Body rate r [rad/s] that turns the heading to ``yaw_rad`` the short way (near a
         half turn: the way it already turns)."""
-        error = float(wrap_angle(yaw_rad - math.atan2(R[1, 0], R[0, 0])))
+        error = _wrapped(yaw_rad - math.atan2(R[1][0], R[0][0]))
         if abs(error) > math.pi - YAW_HYSTERESIS_RAD and abs(turning_radps) > \
                 YAW_TURNING_RADPS and error * turning_radps < 0:
             error -= math.copysign(2.0 * math.pi, error)
         return self.config.kp_yaw * error
 
-    def _predicted_rates(self, omega_B: np.ndarray) -> np.ndarray:
+    def _predicted_rates(self, omega_B: Sequence[float]) -> Sequence[float]:
         """The body rates now [rad/s]: the measured ones moved ``gyro_lag_s`` ahead with the
         angular acceleration of the modelled rotor thrusts."""
-        if self.rotor_thrusts_n is None or self.config.gyro_lag_s <= 0:
+        lag = self.config.gyro_lag_s
+        if self._rotors is None or lag <= 0:
             return omega_B
-        torque = self._torque_per_thrust @ self.rotor_thrusts_n
-        return omega_B + self.config.gyro_lag_s * torque / self.inertia
+        t0, t1, t2, t3 = self._rotors
+        tx, ty, tz = [m0 * t0 + m1 * t1 + m2 * t2 + m3 * t3
+                      for m0, m1, m2, m3 in self._torque_per_thrust]
+        ix, iy, iz = self._inertia
+        return (omega_B[0] + lag * tx / ix, omega_B[1] + lag * ty / iy,
+                omega_B[2] + lag * tz / iz)
 
-    def _lead_rotors(self, dt_s: float, thrusts: np.ndarray) -> np.ndarray:
+    def _lead_rotors(self, dt_s: float, thrusts: Thrusts) -> Thrusts:
         """The rotor commands that bring the modelled thrusts to ``thrusts`` within about
         ``motor_lag_target_s``; advances the rotor model by one period."""
-        v, target = self.vehicle, self.config.motor_lag_target_s
-        modelled = self.rotor_thrusts_n
+        v, modelled = self.vehicle, self._rotors
         if modelled is None:
-            self.rotor_thrusts_n = thrusts.copy()  # the rotors start at the first command
+            self._rotors = thrusts  # the rotors start at the first command
             return thrusts
         command = thrusts
-        if target > 0:
-            tau = np.where(thrusts > modelled, v.motor_tau_up_s, v.motor_tau_down_s)
-            gain = np.maximum(tau / target - 1.0, 0.0)
-            command = np.clip(thrusts + gain * (thrusts - modelled), v.thrust_min_n,
-                              v.thrust_max_n)
-        tau = np.where(command > modelled, v.motor_tau_up_s, v.motor_tau_down_s)
-        self.rotor_thrusts_n = command + (modelled - command) * np.exp(-dt_s / tau)
+        if self._lead is not None:
+            up, down = self._lead
+            lo, hi = v.thrust_min_n, v.thrust_max_n
+            led = [t + (up if t > m else down) * (t - m)
+                   for t, m in zip(thrusts, modelled, strict=True)]
+            command = tuple([lo if t < lo else hi if t > hi else t for t in led])  # clipped
+        up, down = math.exp(-dt_s / v.motor_tau_up_s), math.exp(-dt_s / v.motor_tau_down_s)
+        self._rotors = tuple([t + (m - t) * (up if t > m else down)
+                              for t, m in zip(command, modelled, strict=True)])
         return command
 
 
 def _ratio(kp_pos: float, kp_vel: float) -> float:
     """The parallel form's position gain as a velocity command's gain (0 when the loop is off)."""
     return kp_pos / kp_vel if kp_vel > 0 else 0.0
+
+
+_FLOAT64 = np.dtype(np.float64)
+
+
+def _vector(values: np.ndarray) -> list[float]:
+    """Three floats (ValueError if ``values`` is not three numbers)."""
+    if type(values) is np.ndarray and values.dtype is _FLOAT64 and values.shape == (3,):
+        return values.tolist()
+    return np.asarray(values, dtype=float).reshape(3).tolist()
+
+
+def _wrapped(angle_rad: float) -> float:
+    """``quad_common.rotations.wrap_angle`` of one float (without its test for an array)."""
+    wrapped = math.remainder(angle_rad, TWO_PI)
+    return math.pi if wrapped <= -math.pi else wrapped
+
+
+def _finite(values: list[float]) -> bool:
+    """Whether every value is finite (a finite sum says so at once; a sum that is not may be
+    an overflow of finite values)."""
+    return math.isfinite(sum(values)) or all(math.isfinite(value) for value in values)

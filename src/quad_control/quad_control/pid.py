@@ -65,10 +65,12 @@ class Pid:
         when given; otherwise the measurement is differenced over ``dt_s``. ``integrate=False``
         holds the integral (a cascade does so while an outer command is saturated).
         """
-        for name, value in (('setpoint', setpoint), ('measurement', measurement),
-                            ('dt_s', dt_s), ('feedforward', feedforward)):
-            if not math.isfinite(value):
-                raise ValueError(f'pid: {name} is not finite ({value})')
+        # a finite sum says at once that all four are (one that is not may be an overflow)
+        if not math.isfinite(setpoint + measurement + dt_s + feedforward):
+            for name, value in (('setpoint', setpoint), ('measurement', measurement),
+                                ('dt_s', dt_s), ('feedforward', feedforward)):
+                if not math.isfinite(value):
+                    raise ValueError(f'pid: {name} is not finite ({value})')
         if dt_s <= 0:
             raise ValueError(f'pid: dt_s must be > 0, got {dt_s}')
         if measurement_rate is None:
