@@ -115,7 +115,7 @@ def odometry_strategy(t_ns: int) -> st.SearchStrategy:
 @pytest.fixture
 def controller(ros):
     node = ros.node('controller', ControllerNode)  # sync_setpoint: the lockstep default
-    assert set(callbacks(node)) == {'odom', 'setpoint'}
+    assert set(callbacks(node)) == {'imu/data', 'odom', 'setpoint'}
     return Bench(node, 10_000 * MS, commands=recording(node.pub))
 
 
@@ -123,24 +123,37 @@ def hover_setpoint(t_ns: int) -> MultiDOFJointTrajectory:
     return setpoint_msg(t_ns, Setpoint(np.array([0.0, 0.0, 1.0])), hold_ns=20 * MS)
 
 
+def imu_strategy(t_ns: int) -> st.SearchStrategy:
+    """Raw IMU samples a subscriber may get: hostile bytes of every kind, and well-formed
+    samples with hostile values (NaN, inf, 1e308) at any time up to ``t_ns``."""
+    valid = imu_bytes(t_ns, np.array([0.0, 0.0, 9.8]), np.zeros(3))
+    hostile_values = st.builds(
+        lambda stamp, a, w: imu_bytes(stamp, np.array(a), np.array(w)),
+        st.integers(0, t_ns), *(st.lists(HOSTILE_FLOATS, min_size=3, max_size=3)
+                                for _ in range(2)))
+    return st.one_of(hostile_bytes(deserialize_message(valid, Imu)), hostile_values)
+
+
 @NODE_FUZZ
 @given(st.lists(st.one_of(
+    st.tuples(st.just('imu/data'), imu_strategy(20_000 * MS)),
     st.tuples(st.just('odom'), odometry_strategy(20_000 * MS)),
     st.tuples(st.just('setpoint'), hostile_messages(hover_setpoint(1_000 * MS)).map(wire))),
     min_size=1, max_size=4))
-def test_the_controller_survives_hostile_odometry_and_setpoints(controller, inputs):
+def test_the_controller_survives_hostile_imu_odometry_and_setpoints(controller, inputs):
     node, on, sent = controller.node, controller.on, controller.published['commands']
     for topic, msg in inputs:
         on[topic](msg)
-    t_ns = controller.advance(1_000 * MS)  # well after any valid stamp of the inputs
+    t_ns = controller.advance(1_000 * MS)  # well after any valid stamp, on the 10 ms grid
     before = len(sent)
     on['setpoint'](wire(hover_setpoint(t_ns)))
     on['odom'](odometry_bytes(t_ns, [0.0, 0.0, 1.0], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0],
                               np.eye(6), np.eye(6)))
+    on['imu/data'](imu_bytes(t_ns + 2 * MS, np.array([0.0, 0.0, 9.8]), np.zeros(3)))
     answers = [cdr.decode_joint_state(m) for m in sent[before:]]
-    assert any(a.stamp_ns == t_ns for a in answers), 'no motor command for the valid odometry'
+    assert any(a.stamp_ns == t_ns + 2 * MS for a in answers), 'no motor command for the IMU'
     thrusts = motor_command_arrays(answers[-1])
-    assert answers[-1].stamp_ns == t_ns and all_finite(thrusts), thrusts
+    assert answers[-1].stamp_ns == t_ns + 2 * MS and all_finite(thrusts), thrusts
     event(f'thrust {"above" if thrusts.min() > node.vehicle.thrust_min_n else "at"} idle')
 
 

@@ -7,7 +7,9 @@ with that node's ``exit_code``.
 
 The control loop's streams pass between the nodes directly (``quad_common.ros.intra``: the
 process installs a bus before it creates the nodes and runs its queue between executor
-steps), and still go out on DDS for the recorder and any other process.
+steps), and go out on DDS while another process listens. With ``--record DIR`` the recorder
+is a node of the process too (created first, destroyed last), recording every topic into DIR,
+the bus's streams straight from the bus: no message of the control loop crosses DDS.
 """
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ import importlib
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 from quad_bringup.graph import GraphError, load_graph, ros_arguments
 
@@ -28,6 +31,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point: ``python -m quad_bringup.composed GRAPH.yaml``."""
     parser = argparse.ArgumentParser(prog='quad_composed', description=__doc__.splitlines()[0])
     parser.add_argument('graph', help='graph file')
+    parser.add_argument('--record', metavar='DIR', help='record every topic into this bag')
     args, _ = parser.parse_known_args(argv)
     try:
         graph = load_graph(args.graph)
@@ -72,6 +76,10 @@ def main(argv: list[str] | None = None) -> int:
             # one executor for all: the SingleThreadedExecutor if a node needs it
             kinds = {getattr(c, 'executor_kind', None) for c in classes}
             executor = make_executor(kind='single' if 'single' in kinds else None)
+            if args.record:
+                recorder = _recorder(args.record)
+                nodes.append(recorder)
+                executor.add_node(recorder)
             for spec, node_class in zip(graph.nodes, classes, strict=True):
                 try:
                     node = node_class(cli_args=ros_arguments(spec, Path(scratch)),
@@ -93,6 +101,7 @@ def main(argv: list[str] | None = None) -> int:
             code = int(getattr(done[0], 'exit_code', 0)) if done else 0
             if done:  # the graph's last messages reach the recorder before the process ends
                 flush_publishers(nodes)
+            _drain(executor, bus)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except GraphError as exc:
@@ -107,6 +116,31 @@ def main(argv: list[str] | None = None) -> int:
             uninstall_bus()
             rclpy.try_shutdown()
     return code
+
+
+#: At the end, keep delivering while messages still come, up to this long [s].
+DRAIN_S = 1.0
+
+
+def _recorder(output: str) -> Any:
+    """The recorder node of the process: every topic into ``output``."""
+    from quad_bringup.recorder_node import RecorderNode
+
+    return RecorderNode(cli_args=['--ros-args', '-r', '__node:=recorder', '-p',
+                                  f'output:={output}', '-p', 'all_topics:=true'],
+                        use_global_arguments=False)
+
+
+def _drain(executor: Any, bus: Any) -> None:
+    """Deliver what is still queued on the bus and in DDS (the last events to the recorder)."""
+    import time
+
+    deadline = time.monotonic() + DRAIN_S
+    while time.monotonic() < deadline:
+        made = bus.drain(10_000)
+        executor.spin_once(timeout_sec=0.05)
+        if not made and not bus.queue:
+            break
 
 
 if __name__ == '__main__':

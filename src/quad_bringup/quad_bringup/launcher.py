@@ -1,6 +1,8 @@
 """Start the nodes of a graph, each in its own process, and stop them all cleanly (ROS-free).
 
-- The recorder (when asked) starts first, and the others only once it has created its bag.
+- The recorder (when asked) starts first, and the others only once it has created its bag;
+  with ``composed`` it is a node of the composed process instead (``quad_bringup.composed
+  --record``), recording the control loop's streams from the process's bus.
 - Each line a node prints is echoed as ``[name] line``.
 - On SIGINT or SIGTERM (or when ``duration_s`` has passed) every node gets SIGINT, then SIGTERM
   after ``stop_timeout_s``, then SIGKILL; the recorder is stopped last so it records everything.
@@ -160,8 +162,10 @@ class Launcher:
                 '-r', '__node:=recorder', '--params-file', str(params)]
 
     def composed_command(self) -> list[str]:
-        """One process running every node of the graph with one executor."""
-        return [sys.executable, '-m', 'quad_bringup.composed', str(self.graph.path)]
+        """One process running every node of the graph with one executor (and the recorder,
+        recording into ``record_dir`` from the process's bus)."""
+        record = ['--record', str(self.record_dir)] if self.record_dir is not None else []
+        return [sys.executable, '-m', 'quad_bringup.composed', str(self.graph.path), *record]
 
     def _wait_for_recorder(self) -> LaunchResult | None:
         assert self._recorder is not None and self.record_dir is not None
@@ -182,7 +186,7 @@ class Launcher:
         return None
 
     def _start(self) -> LaunchResult | None:
-        if self.record_dir is not None:
+        if self.record_dir is not None and not self.composed:
             self._recorder = self._spawn('recorder', self.recorder_command(), required=True,
                                          restart=True)
             failure = self._wait_for_recorder()

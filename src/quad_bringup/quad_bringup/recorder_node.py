@@ -10,6 +10,12 @@ message that arrives once the period has passed, the current chunk is closed, wr
 fsynced and metadata.yaml rewritten (``quad_bringup.bag.writer``), so a SIGKILL loses at most the
 messages of the last ``flush_period_s`` plus one flush; SIGINT/SIGTERM finalize the file.
 
+In a composed process (``quad_bringup.composed --record``) the recorder is one of its nodes:
+the topics published on the process's intra-process bus (``quad_common.ros.intra``: the
+control loop's streams) are taken from the bus as bytes, in publish order, without a DDS
+write; the others through DDS as usual. A killed process leaves its bag readable to the last
+flushed chunk, as a killed recorder does.
+
 Restart: with ``append`` (false by default) a recorder whose ``output`` already holds a bag (one
 that died) continues it in the next split file ``<bag>_<k>.mcap`` instead of refusing, and drops
 the transient-local history its publishers send it again that the earlier files already hold
@@ -29,6 +35,7 @@ from rclpy.parameter import Parameter
 
 from quad_bringup.bag.writer import COMPRESSION, BagWriter
 from quad_bringup.ros_qos import adapted_qos, qos_to_dict
+from quad_common.ros.intra import current_bus
 from quad_common.ros.msg_types import get_message_class
 from quad_common.ros.node_main import run_node
 
@@ -134,6 +141,12 @@ class RecorderNode(Node):
         except (ValueError, LookupError) as exc:
             self.get_logger().error(f'cannot record {topic} ({type_name}): {exc}')
             self._recorded[topic] = None
+            return
+        bus = current_bus()
+        if bus is not None and topic in bus.published:  # composed: straight from its nodes
+            bus.subscribe(topic, lambda data, t=topic: self._on_message(t, data))
+            self._recorded[topic] = bus
+            self.get_logger().info(f'Recording {topic} ({type_name}) from the process\'s bus')
             return
         self._recorded[topic] = self.create_subscription(
             msg_class, topic, lambda data, t=topic: self._on_message(t, data),

@@ -194,8 +194,9 @@ class ControllerNode(Node):
             self._warn(f'IMU time jumped {(t_ns - self.last_ns) / NS_PER_S:.3f} s: the cascade '
                        'starts over')
             self.cascade.reset()
-            self.states.reset()
+            self.states.restart(t_ns, round(MAX_TIME_JUMP_S * NS_PER_S))
             self.last_ns = self._diag_ns = None
+            self.pending = None
         self.imu_ns = t_ns
         if self.last_ns is not None and t_ns <= self.last_ns:  # a repeat (a heartbeat)
             self._publish(t_ns, self.last_command)

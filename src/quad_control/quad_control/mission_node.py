@@ -32,9 +32,10 @@ sigma (the larger of its east and north variances' roots) as ``eph_m``; a planne
 nothing) is a lost planner, one that is alive again is back; the geofence is
 ``goal_bounds`` (the map) with ``ceiling_m``; a ``controller/diagnostics`` status
 ``controller`` at WARN (the controller acting on a stale estimate: the graph fell behind) is an
-overload (hold, then land after ``mission.overload_timeout_s``), one back at OK its end. Every event of the mission (transitions, holds,
-failsafe actions, whose text starts with ``failsafe:``) also goes out on ``mission/events``
-(std_msgs/String, the whole history for late joiners), so the bag shows what it did and why.
+overload (hold, then land after ``mission.overload_timeout_s``), one back at OK its end.
+Every event of the mission (transitions, holds, failsafe actions, whose text starts with
+``failsafe:``) also goes out on ``mission/events`` (std_msgs/String, the whole history for
+late joiners), so the bag shows what it did and why.
 """
 from __future__ import annotations
 

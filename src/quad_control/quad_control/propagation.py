@@ -83,9 +83,14 @@ class EstimatePropagator:
         self.bias_B = [0.0, 0.0, 0.0]
         self._bias_ns: int | None = None
 
-    def reset(self) -> None:
-        """Forget everything (a clock restart)."""
-        self.__init__(self.period_ns, self.bias_filter_s)
+    def restart(self, t_ns: int, window_ns: int) -> None:
+        """Time jumped to ``t_ns`` (a restarted clock, a bogus stamp): forget the gyro and
+        every estimate farther than ``window_ns`` from it."""
+        kept = [e for e in self.estimates if abs(e.t_ns - t_ns) <= window_ns]
+        self.gyro.clear()
+        self.estimates = deque(kept, maxlen=ESTIMATE_HISTORY)
+        self.arrived_ns = max((e.t_ns for e in kept), default=-1)
+        self._bias_ns = None
 
     def add_gyro(self, t_ns: int, gyro_B: tuple[float, float, float]) -> None:
         """A gyro sample [rad/s; base_link] of time ``t_ns`` (in time order; a repeat of the

@@ -15,6 +15,13 @@ through the executor into the same process. With a bus installed (``install_bus`
   in publish order, so a callback that publishes never calls another callback from inside
   itself.
 
+A composed process records from the bus too: its recorder (``quad_bringup.recorder_node``,
+created with the nodes) takes the topics published on the bus (``IntraProcessBus.published``)
+as bytes from it, so with nobody else listening the streams need no DDS write at all: a
+``StreamPublisher`` on a bus skips DDS while its topic has no DDS subscriber (the count is
+read again every ``MATCH_REFRESH_S`` of wall time, so a subscriber in another process, a
+``quad bag record`` or a viewer, gets the stream from then on).
+
 Publishers in other processes on those topics are not heard by the composed nodes (each of
 these streams has one publisher in the graph). Without a bus (one process per node, tests)
 both helpers are plain rclpy: a raw DDS subscription and a publisher of bytes. Only
@@ -22,6 +29,7 @@ serialized messages (bytes) travel the bus, so a subscriber gets the same thing 
 """
 from __future__ import annotations
 
+import time
 from collections import deque
 from collections.abc import Callable
 from typing import Any
@@ -29,6 +37,8 @@ from typing import Any
 _BUS: IntraProcessBus | None = None
 #: Messages a StreamPublisher's DDS history keeps at least (for the recorder's repairs).
 WRITER_DEPTH = 1000
+#: How often a StreamPublisher on a bus reads its DDS subscription count again [s, wall].
+MATCH_REFRESH_S = 0.5
 
 
 class IntraProcessBus:
@@ -36,6 +46,8 @@ class IntraProcessBus:
 
     def __init__(self) -> None:
         self.routes: dict[str, list[Callable[[bytes], None]]] = {}
+        self.published: set[str] = set()
+        """The topics a StreamPublisher of this process publishes (resolved names)."""
         self.queue: deque[tuple[Callable[[bytes], None], bytes]] = deque()
         self.delivered = 0
 
@@ -112,7 +124,7 @@ class StreamPublisher:
     """
 
     def __init__(self, node: Any, msg_type: Any, topic: str, qos: Any) -> None:
-        from rclpy.qos import QoSProfile
+        from rclpy.qos import DurabilityPolicy, QoSProfile
 
         profile = qos if isinstance(qos, QoSProfile) else QoSProfile(depth=int(qos))
         deeper = QoSProfile(history=profile.history, depth=max(profile.depth, WRITER_DEPTH),
@@ -122,12 +134,29 @@ class StreamPublisher:
         self.publisher = node.create_publisher(msg_type, topic, deeper)
         self.topic = self.publisher.topic_name
         self.bus = _BUS
+        self._dds_readers = 1  # without a bus: always publish on DDS
+        self._refresh_at = 0.0
+        # a latched stream keeps its history on DDS for late joiners: always published there
+        self._always_dds = profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        if self.bus is not None:
+            self.bus.published.add(self.topic)
 
     def publish(self, data: bytes) -> None:
-        """Publish serialized ``data`` on DDS and on the bus."""
-        self.publisher.publish(data)
-        if self.bus is not None:
-            self.bus.publish(self.topic, data)
+        """Publish serialized ``data`` on DDS (on a bus: only while DDS has a subscriber)
+        and on the bus; a transient-local one always on DDS."""
+        bus = self.bus
+        if bus is None or self._always_dds:
+            self.publisher.publish(data)
+            if bus is not None:
+                bus.publish(self.topic, data)
+            return
+        now = time.monotonic()
+        if now >= self._refresh_at:
+            self._dds_readers = self.publisher.get_subscription_count()
+            self._refresh_at = now + MATCH_REFRESH_S
+        if self._dds_readers:
+            self.publisher.publish(data)
+        bus.publish(self.topic, data)
 
     def get_subscription_count(self) -> int:
         """DDS subscriptions plus the bus's callbacks on this topic."""
