@@ -591,3 +591,152 @@ def test_motor_noise_is_fcnd_uniform_seeded_and_unbiased_through_a_symmetric_lag
     assert np.abs(e).max() == 0.0  # a disarmed vehicle's rotors make no noise
     with pytest.raises(ValueError, match='motor_noise_n'):
         QuadrotorConfig(motor_noise_n=-0.1)
+
+
+def test_the_written_out_rk4_is_the_classical_rk4_of_the_rates():
+    # Quadrotor._rk4 writes the equations out at each stage; a textbook RK4 over _rates (the
+    # one statement of the equations) must give the same step, to rounding
+    quad = Quadrotor(VehicleParams(com_offset_m=(0.01, -0.02, 0.0), inertia_kgm2=(
+        0.002, 0.003, 0.005)))
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        s = rng.normal(size=13)
+        s[3:7] /= np.linalg.norm(s[3:7])
+        w0, w_mid, w_end = (tuple(rng.normal(size=4)) for _ in range(3))
+        wind, h = tuple(rng.normal(size=3)), 1e-3 * rng.uniform(0.5, 2.0)
+
+        def rates(y, wrench, wind=wind):
+            return np.array([*y[7:10], *quad._rates(*y[3:13], wrench, wind)])
+
+        k1 = rates(s, w0)
+        k2 = rates(s + 0.5 * h * k1, w_mid)
+        k3 = rates(s + 0.5 * h * k2, w_mid)
+        k4 = rates(s + h * k3, w_end)
+        expected = s + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        step = quad._rk4(s.tolist(), w0, w_mid, w_end, wind, h)
+        np.testing.assert_allclose(step, expected, rtol=0.0, atol=1e-14)
+
+
+# -- the recorded reference flight -------------------------------------------------------------
+REFERENCE = ROOT / 'test' / 'data' / 'sim_reference_flight.npz'
+#: The two recorded flights: name, motor noise [N], faults, periods of 2 ms.
+REFERENCE_FLIGHTS = (
+    ('noisy', 0.25, ('imu-spike@0.5', 'gps-glitch@1.5:0.5', 'wind-gust@1.0:1.0',
+                     'mag-disturbance@3.0:0.5', 'motor-degraded:2@3.2'), 2000),
+    ('quiet', 0.0, (), 1500))
+#: Ground truth and IMU biases are kept every TRUTH_EVERY-th period (the file stays small;
+#: the IMU's readings of every period follow the physics in between).
+TRUTH_EVERY = 10
+_ROLL, _PITCH, _YAW = (1, -1, 1, -1), (-1, -1, 1, 1), (-1, 1, 1, -1)  # mixer sign patterns
+
+
+def _reference_command(t_s: float, hover: float) -> list[float]:
+    """The thrusts [N] the reference flight commands at t_s [s]: hover, a climb, strong roll,
+    pitch and yaw torques, saturation at both limits, a drop to a touchdown, rest, take-off."""
+    if t_s < 0.2:
+        return [hover + 0.2 * math.sin(2 * math.pi * 3 * t_s)] * 4
+    if t_s < 0.5:
+        return [2.2] * 4
+    for start, pattern, size in ((0.5, _ROLL, 0.8), (0.6, _PITCH, 0.8), (0.7, _YAW, 1.0)):
+        if start <= t_s < start + 0.1:
+            sign = 1.0 if t_s < start + 0.05 else -1.0
+            return [hover + sign * size * p for p in pattern]
+    if t_s < 1.0:
+        return [hover + 0.3 * math.sin(2 * math.pi * 5 * t_s + i) for i in range(4)]
+    if t_s < 1.1:
+        return [4.5] * 4  # saturated: every rotor at thrust_max_n
+    if t_s < 1.2:
+        return [0.0, 0.0, 4.5, 0.0]  # below the minimum: clipped to thrust_min_n
+    if t_s < 3.0:
+        return [0.3] * 4  # sink, touch down, rest
+    return [2.0 + 0.2 * math.sin(2 * math.pi * 2 * t_s + i) for i in range(4)]
+
+
+def _reference_flight(noise_n: float, faults: tuple[str, ...], periods: int
+                      ) -> dict[str, np.ndarray]:
+    """Fly the reference flight on the default city (seed 1, gusty wind) and record it."""
+    from quad_common.world_io import load_world
+    from quad_sim.faults import parse_faults
+    from quad_sim.sensors import SensorConfig
+    from quad_sim.simulator import SimConfig, Simulator
+    vehicle = VehicleParams()
+    sim = Simulator(load_world('default_city'), vehicle, SensorConfig(),
+                    SimConfig(start_position_m=(-160.5, -240.5, 1.0), seed=1,
+                              motor_noise_n=noise_n),
+                    WindConfig(mean_W=(2.0, -1.0, 0.3), gust_std_mps=(1.0, 1.0, 0.3),
+                               gust_tau_s=1.5), parse_faults(faults))
+    sim.quad.arm()
+    rec: dict[str, list] = {k: [] for k in ('events', 'truth', 'landed', 'imu', 'imu_clipped',
+                                            'imu_bias', 'gps_deg', 'gps', 'mag')}
+    kinds = ('ground_truth', 'imu', 'gps', 'magnetometer')
+    for k in range(periods):
+        t_s = k * 0.002
+        if 2.6 <= t_s < 2.8:
+            sim.quad.disarm()
+        elif 2.8 <= t_s < 2.802:
+            sim.quad.arm()
+        sim.set_command(_reference_command(t_s, vehicle.hover_thrust_n))
+        if k % 7 == 0:
+            sim.set_command([math.nan] * 4)  # rejected: the last valid command is kept
+        for out in sim.advance():
+            rec['events'].append((kinds.index(out.kind), out.t_ns))
+            d = out.data
+            if out.kind == 'ground_truth':
+                rec['landed'].append(d['landed'])
+                if k % TRUTH_EVERY == 0:
+                    rec['truth'].append(np.concatenate([d['p_W'], d['q_WB'], d['v_W'],
+                                                        d['omega_B'], d['thrusts_n'],
+                                                        d['twelve'][3:6]]))
+            elif out.kind == 'imu':
+                rec['imu'].append(np.concatenate([d.accel_B, d.gyro_B]))
+                rec['imu_clipped'].append(d.clipped)
+                if k % TRUTH_EVERY == 0:
+                    rec['imu_bias'].append(np.concatenate([d.accel_bias, d.gyro_bias]))
+            elif out.kind == 'gps':
+                rec['gps_deg'].append((d.lat_deg, d.lon_deg))
+                rec['gps'].append(np.concatenate([[d.alt_m], d.v_enu, d.p_enu_measured,
+                                                  d.position_covariance_enu,
+                                                  d.velocity_covariance]))
+            else:
+                rec['mag'].append(np.concatenate([d.field_B, d.field_covariance]))
+    return {key: np.array(value) for key, value in rec.items()}
+
+
+def _record_reference() -> None:
+    """Write REFERENCE from the current implementation (run once, by hand)."""
+    arrays = {}
+    for name, noise, faults, periods in REFERENCE_FLIGHTS:
+        for key, value in _reference_flight(noise, faults, periods).items():
+            arrays[f'{name}_{key}'] = value
+    REFERENCE.parent.mkdir(exist_ok=True)
+    np.savez_compressed(REFERENCE, **arrays)
+
+
+#: Tolerances of the reference flight, absolute. Reordered float operations (a sum written out
+#: instead of numpy's matrix product) change the last bits of a step, and along a trajectory
+#: such a difference can grow; 1e-9 in SI units (m, m/s, rad, N, m/s^2, rad/s) over these 3,500
+#: periods leaves room for that, while any change of the model or of the random streams (one
+#: normal drawn out of turn) misses it by many orders of magnitude. The field [T] is checked at
+#: 1e-15 T (1e-9 uT), the fix's latitude and longitude at 1e-13 deg (about 1e-8 m; a few units
+#: in the last place of a longitude near 122 deg). The rewrite on floats of issue 17 flies the
+#: ground truth bit for bit; its IMU readings differ by up to 2e-14 m/s^2 and its field by
+#: 7e-21 T (the rotation into the body summed in another order).
+REFERENCE_ATOL = {'truth': 1e-9, 'imu': 1e-9, 'imu_bias': 1e-9, 'gps': 1e-9, 'gps_deg': 1e-13,
+                  'mag': 1e-15}
+
+
+def test_the_simulator_flies_its_recorded_reference_flight():
+    # recorded by _record_reference from the numpy implementation of commit 9fbc704, before
+    # issue 17's rewrite on floats
+    reference = np.load(REFERENCE)
+    for name, noise, faults, periods in REFERENCE_FLIGHTS:
+        flown = _reference_flight(noise, faults, periods)
+        assert set(flown) == {key.removeprefix(f'{name}_') for key in reference
+                              if key.startswith(f'{name}_')}
+        for key, value in flown.items():
+            expected = reference[f'{name}_{key}']
+            if key in REFERENCE_ATOL:
+                np.testing.assert_allclose(value, expected, rtol=0.0, atol=REFERENCE_ATOL[key],
+                                           err_msg=f'{name} {key}')
+            else:  # the outputs' kinds and times, the landed and clipped flags: exactly
+                np.testing.assert_array_equal(value, expected, err_msg=f'{name} {key}')

@@ -192,6 +192,34 @@ def test_imu_rejects_bad_inputs():
         model.sample(float('inf'), AT_REST, np.zeros(3))
 
 
+def test_imu_and_magnetometer_take_their_normals_in_stream_order():
+    # drawn in blocks of 100 samples, they are the normals of one standard_normal(12) (or (3))
+    # call per sample, in that order: across block boundaries, at uneven times
+    config, mag_config = ImuConfig(), MagnetometerConfig()
+    imu = ImuModel(config, np.random.default_rng(21))
+    mag = MagnetometerModel(mag_config, np.random.default_rng(22))
+    imu_rng, mag_rng = np.random.default_rng(21), np.random.default_rng(22)
+    accel_rw, gyro_rw = np.array(config.accel_bias_rw), np.array(config.gyro_bias_rw)
+    accel_sigma, gyro_sigma = np.array(config.accel_sigma), np.array(config.gyro_sigma)
+    accel_bias, gyro_bias = np.zeros(3), np.zeros(3)
+    times = np.cumsum(np.random.default_rng(23).uniform(0.001, 0.003, 250))
+    last = times[0]
+    for k, t in enumerate(times):
+        f_B, w_B = np.array([0.1 * k, -0.2, G]), np.array([0.01, 0.002 * k, -0.03])
+        q = quat_from_euler(0.01 * k, -0.2, 0.03 * k)
+        out, field = imu.sample(t, f_B, w_B), mag.sample(t, q)
+        n, root_dt = imu_rng.standard_normal(12), math.sqrt(t - last)
+        accel_bias = accel_bias + accel_rw * root_dt * n[0:3]
+        gyro_bias = gyro_bias + gyro_rw * root_dt * n[3:6]
+        np.testing.assert_array_equal(out.accel_bias, accel_bias)
+        np.testing.assert_array_equal(out.gyro_bias, gyro_bias)
+        np.testing.assert_array_equal(out.accel_B, f_B + accel_bias + accel_sigma * n[6:9])
+        np.testing.assert_array_equal(out.gyro_B, w_B + gyro_bias + gyro_sigma * n[9:12])
+        expected = mag.expected_field_B(q) + mag.noise_sigma * mag_rng.standard_normal(3)
+        np.testing.assert_allclose(field.field_B, expected, rtol=0.0, atol=1e-18)  # T
+        last = t
+
+
 # --- GPS ------------------------------------------------------------------------------------
 
 def _gps_run(model: GpsModel, n: int = N, rate_hz: float = 10.0):

@@ -104,8 +104,22 @@ def _floats(name: str, value: object, size: int) -> list[float]:
 
 
 #: Rates of (q_WB, v_W, omega_B) given the attitude/velocity/rate components, the wrench about
-#: the centre of mass (collective [N], torques [N m; FLU]) and the wind [m/s; map].
+#: the centre of mass (a 4-tuple: collective [N], torques [N m; FLU]) and the wind (a 3-tuple
+#: [m/s; map]).
 RatesFn = Callable[..., tuple[float, ...]]
+#: The wrench of four rotor thrusts [N]: (collective [N], torques [N m; FLU]).
+WrenchFn = Callable[[Sequence[float]], tuple[float, float, float, float]]
+#: One RK4 step: (state, wrench at the start, middle and end, wind, h [s]) -> the new state.
+Rk4Fn = Callable[[list[float], tuple[float, ...], tuple[float, ...], tuple[float, ...],
+                  tuple[float, float, float], float], list[float]]
+
+
+def _constants(params: VehicleParams) -> tuple[float, ...]:
+    """1/m, g, the drag coefficients, 1/I and the gyroscopic factors of the equations."""
+    ixx, iyy, izz = params.inertia_kgm2
+    # omega x (I omega) = (gx q r, gy r p, gz p q)
+    return (1.0 / params.mass_kg, params.gravity_mps2, *params.drag_linear_ns_per_m,
+            1.0 / ixx, 1.0 / iyy, 1.0 / izz, izz - iyy, ixx - izz, iyy - ixx)
 
 
 def _make_rates(params: VehicleParams) -> RatesFn:
@@ -113,16 +127,13 @@ def _make_rates(params: VehicleParams) -> RatesFn:
 
     Position is left out: its rate is the velocity, and nothing depends on it.
     """
-    m_inv = 1.0 / params.mass_kg
-    g = params.gravity_mps2
-    dx, dy, dz = params.drag_linear_ns_per_m
-    ixx, iyy, izz = params.inertia_kgm2
-    ix, iy, iz = 1.0 / ixx, 1.0 / iyy, 1.0 / izz
-    gx, gy, gz = izz - iyy, ixx - izz, iyy - ixx  # omega x (I omega) = (gx q r, gy r p, gz p q)
+    m_inv, g, dx, dy, dz, ix, iy, iz, gx, gy, gz = _constants(params)
 
     def rates(qx: float, qy: float, qz: float, qw: float, vx: float, vy: float, vz: float,
-              wx: float, wy: float, wz: float, force: float, tx: float, ty: float, tz: float,
-              ux: float, uy: float, uz: float) -> tuple[float, ...]:
+              wx: float, wy: float, wz: float, wrench: tuple[float, ...],
+              wind: tuple[float, float, float]) -> tuple[float, ...]:
+        force, tx, ty, tz = wrench
+        ux, uy, uz = wind
         return (0.5 * (qw * wx + qy * wz - qz * wy),      # dq/dt = q * (omega, 0) / 2
                 0.5 * (qw * wy - qx * wz + qz * wx),
                 0.5 * (qw * wz + qx * wy - qy * wx),
@@ -139,45 +150,96 @@ def _make_rates(params: VehicleParams) -> RatesFn:
     return rates
 
 
-def _rk4(rates: RatesFn, s: list[float], wrench0: tuple[float, ...],
-         wrench_mid: tuple[float, ...], wrench_end: tuple[float, ...],
-         wind: tuple[float, float, float], h: float) -> list[float]:
-    """One classical RK4 step of length h [s] of the 13-state s = (p_W, q_WB, v_W, omega_B).
+def _make_wrench(params: VehicleParams) -> WrenchFn:
+    """(collective [N], torques [N m; FLU]) about the centre of mass of the four rotor thrusts
+    [N], as a closure over the wrench per newton of each rotor: the mixer (about the geometric
+    centre) minus the moment arm of the collective thrust, c x (0, 0, 1) = (c_y, -c_x, 0)."""
+    per_n = mixer_matrix(params)
+    cx, cy, _ = params.com_offset_m
+    per_n[1] -= cy * per_n[0]
+    per_n[2] += cx * per_n[0]
+    (w00, w01, w02, w03), (w10, w11, w12, w13), (w20, w21, w22, w23), (w30, w31, w32, w33) = (
+        [float(v) for v in row] for row in per_n)
 
-    The wrench is given at the step's start, middle and end (the exact rotor lag); the wind is
-    held. Written out on local floats: this is the simulator's hot loop.
-    """
-    px, py, pz, qx, qy, qz, qw, vx, vy, vz, wx, wy, wz = s
-    ux, uy, uz = wind
-    hh = 0.5 * h
-    a0, a1, a2, a3, a4, a5, a6, a7, a8, a9 = rates(
-        qx, qy, qz, qw, vx, vy, vz, wx, wy, wz, *wrench0, ux, uy, uz)
-    v2x, v2y, v2z = vx + hh * a4, vy + hh * a5, vz + hh * a6
-    b0, b1, b2, b3, b4, b5, b6, b7, b8, b9 = rates(
-        qx + hh * a0, qy + hh * a1, qz + hh * a2, qw + hh * a3, v2x, v2y, v2z,
-        wx + hh * a7, wy + hh * a8, wz + hh * a9, *wrench_mid, ux, uy, uz)
-    v3x, v3y, v3z = vx + hh * b4, vy + hh * b5, vz + hh * b6
-    c0, c1, c2, c3, c4, c5, c6, c7, c8, c9 = rates(
-        qx + hh * b0, qy + hh * b1, qz + hh * b2, qw + hh * b3, v3x, v3y, v3z,
-        wx + hh * b7, wy + hh * b8, wz + hh * b9, *wrench_mid, ux, uy, uz)
-    v4x, v4y, v4z = vx + h * c4, vy + h * c5, vz + h * c6
-    d0, d1, d2, d3, d4, d5, d6, d7, d8, d9 = rates(
-        qx + h * c0, qy + h * c1, qz + h * c2, qw + h * c3, v4x, v4y, v4z,
-        wx + h * c7, wy + h * c8, wz + h * c9, *wrench_end, ux, uy, uz)
-    h6 = h / 6.0
-    return [px + h6 * (vx + 2.0 * (v2x + v3x) + v4x),
-            py + h6 * (vy + 2.0 * (v2y + v3y) + v4y),
-            pz + h6 * (vz + 2.0 * (v2z + v3z) + v4z),
-            qx + h6 * (a0 + 2.0 * (b0 + c0) + d0),
-            qy + h6 * (a1 + 2.0 * (b1 + c1) + d1),
-            qz + h6 * (a2 + 2.0 * (b2 + c2) + d2),
-            qw + h6 * (a3 + 2.0 * (b3 + c3) + d3),
-            vx + h6 * (a4 + 2.0 * (b4 + c4) + d4),
-            vy + h6 * (a5 + 2.0 * (b5 + c5) + d5),
-            vz + h6 * (a6 + 2.0 * (b6 + c6) + d6),
-            wx + h6 * (a7 + 2.0 * (b7 + c7) + d7),
-            wy + h6 * (a8 + 2.0 * (b8 + c8) + d8),
-            wz + h6 * (a9 + 2.0 * (b9 + c9) + d9)]
+    def wrench(thrust: Sequence[float]) -> tuple[float, float, float, float]:
+        a, b, c, d = thrust
+        return (w00 * a + w01 * b + w02 * c + w03 * d,
+                w10 * a + w11 * b + w12 * c + w13 * d,
+                w20 * a + w21 * b + w22 * c + w23 * d,
+                w30 * a + w31 * b + w32 * c + w33 * d)
+
+    return wrench
+
+
+def _make_rk4(params: VehicleParams) -> Rk4Fn:
+    """One classical RK4 step as a closure over the vehicle's constants (see ``rk4``)."""
+    m_inv, g, dx, dy, dz, ix, iy, iz, gx, gy, gz = _constants(params)
+
+    def rk4(s: list[float], wrench0: tuple[float, ...], wrench_mid: tuple[float, ...],
+            wrench_end: tuple[float, ...], wind: tuple[float, float, float],
+            h: float) -> list[float]:
+        """One RK4 step of length h [s] of the 13-state s = (p_W, q_WB, v_W, omega_B): the
+        wrench at the step's start, middle and end (the exact rotor lag), the wind held.
+
+        The simulator's hot loop: ``rates`` written out at each stage (a, b, c, d) and the
+        stage states (x: q_WB, v: v_W, y: omega_B) on local floats, with no calls. Bit for bit
+        the same arithmetic, but for the quaternion's rates carried doubled (``2 dq/dt``) with
+        the 1/2 moved into their step sizes, and 2 F computed once per wrench: scalings by
+        powers of two, exact in floating point."""
+        px, py, pz, qx, qy, qz, qw, vx, vy, vz, wx, wy, wz = s
+        ux, uy, uz = wind
+        hh, hq = 0.5 * h, 0.25 * h
+        f, tx, ty, tz = wrench0
+        f2 = f * 2.0
+        a0, a1 = qw * wx + qy * wz - qz * wy, qw * wy - qx * wz + qz * wx
+        a2, a3 = qw * wz + qx * wy - qy * wx, -(qx * wx + qy * wy + qz * wz)
+        a4 = (f2 * (qx * qz + qw * qy) - dx * (vx - ux)) * m_inv
+        a5 = (f2 * (qy * qz - qw * qx) - dy * (vy - uy)) * m_inv
+        a6 = (f * (1.0 - 2.0 * (qx * qx + qy * qy)) - dz * (vz - uz)) * m_inv - g
+        a7, a8, a9 = (tx - gx * wy * wz) * ix, (ty - gy * wz * wx) * iy, (tz - gz * wx * wy) * iz
+        x0, x1, x2, x3 = qx + hq * a0, qy + hq * a1, qz + hq * a2, qw + hq * a3
+        v2x, v2y, v2z = vx + hh * a4, vy + hh * a5, vz + hh * a6
+        y0, y1, y2 = wx + hh * a7, wy + hh * a8, wz + hh * a9
+        f, tx, ty, tz = wrench_mid
+        f2 = f * 2.0
+        b0, b1 = x3 * y0 + x1 * y2 - x2 * y1, x3 * y1 - x0 * y2 + x2 * y0
+        b2, b3 = x3 * y2 + x0 * y1 - x1 * y0, -(x0 * y0 + x1 * y1 + x2 * y2)
+        b4 = (f2 * (x0 * x2 + x3 * x1) - dx * (v2x - ux)) * m_inv
+        b5 = (f2 * (x1 * x2 - x3 * x0) - dy * (v2y - uy)) * m_inv
+        b6 = (f * (1.0 - 2.0 * (x0 * x0 + x1 * x1)) - dz * (v2z - uz)) * m_inv - g
+        b7, b8, b9 = (tx - gx * y1 * y2) * ix, (ty - gy * y2 * y0) * iy, (tz - gz * y0 * y1) * iz
+        x0, x1, x2, x3 = qx + hq * b0, qy + hq * b1, qz + hq * b2, qw + hq * b3
+        v3x, v3y, v3z = vx + hh * b4, vy + hh * b5, vz + hh * b6
+        y0, y1, y2 = wx + hh * b7, wy + hh * b8, wz + hh * b9
+        c0, c1 = x3 * y0 + x1 * y2 - x2 * y1, x3 * y1 - x0 * y2 + x2 * y0
+        c2, c3 = x3 * y2 + x0 * y1 - x1 * y0, -(x0 * y0 + x1 * y1 + x2 * y2)
+        c4 = (f2 * (x0 * x2 + x3 * x1) - dx * (v3x - ux)) * m_inv
+        c5 = (f2 * (x1 * x2 - x3 * x0) - dy * (v3y - uy)) * m_inv
+        c6 = (f * (1.0 - 2.0 * (x0 * x0 + x1 * x1)) - dz * (v3z - uz)) * m_inv - g
+        c7, c8, c9 = (tx - gx * y1 * y2) * ix, (ty - gy * y2 * y0) * iy, (tz - gz * y0 * y1) * iz
+        x0, x1, x2, x3 = qx + hh * c0, qy + hh * c1, qz + hh * c2, qw + hh * c3
+        v4x, v4y, v4z = vx + h * c4, vy + h * c5, vz + h * c6
+        y0, y1, y2 = wx + h * c7, wy + h * c8, wz + h * c9
+        f, tx, ty, tz = wrench_end
+        f2 = f * 2.0
+        d0, d1 = x3 * y0 + x1 * y2 - x2 * y1, x3 * y1 - x0 * y2 + x2 * y0
+        d2, d3 = x3 * y2 + x0 * y1 - x1 * y0, -(x0 * y0 + x1 * y1 + x2 * y2)
+        d4 = (f2 * (x0 * x2 + x3 * x1) - dx * (v4x - ux)) * m_inv
+        d5 = (f2 * (x1 * x2 - x3 * x0) - dy * (v4y - uy)) * m_inv
+        d6 = (f * (1.0 - 2.0 * (x0 * x0 + x1 * x1)) - dz * (v4z - uz)) * m_inv - g
+        d7, d8, d9 = (tx - gx * y1 * y2) * ix, (ty - gy * y2 * y0) * iy, (tz - gz * y0 * y1) * iz
+        h6 = h / 6.0
+        h12 = 0.5 * h6
+        return [px + h6 * (vx + 2.0 * (v2x + v3x) + v4x),
+                py + h6 * (vy + 2.0 * (v2y + v3y) + v4y),
+                pz + h6 * (vz + 2.0 * (v2z + v3z) + v4z),
+                qx + h12 * (a0 + 2.0 * (b0 + c0) + d0), qy + h12 * (a1 + 2.0 * (b1 + c1) + d1),
+                qz + h12 * (a2 + 2.0 * (b2 + c2) + d2), qw + h12 * (a3 + 2.0 * (b3 + c3) + d3),
+                vx + h6 * (a4 + 2.0 * (b4 + c4) + d4), vy + h6 * (a5 + 2.0 * (b5 + c5) + d5),
+                vz + h6 * (a6 + 2.0 * (b6 + c6) + d6), wx + h6 * (a7 + 2.0 * (b7 + c7) + d7),
+                wy + h6 * (a8 + 2.0 * (b8 + c8) + d8), wz + h6 * (a9 + 2.0 * (b9 + c9) + d9)]
+
+    return rk4
 
 
 class Quadrotor:
@@ -195,18 +257,14 @@ class Quadrotor:
         self.config = config if config is not None else QuadrotorConfig()
         prm = self.params
         self._rates = _make_rates(prm)
+        self._rk4 = _make_rk4(prm)
         self._g = prm.gravity_mps2
-        # Wrench about the centre of mass per newton of each rotor: the mixer (about the geometric
-        # centre) minus the moment arm of the collective thrust, c x (0, 0, 1) = (c_y, -c_x, 0).
-        wrench = mixer_matrix(prm)
-        cx, cy, _ = prm.com_offset_m
-        wrench[1] -= cy * wrench[0]
-        wrench[2] += cx * wrench[0]
-        self._wrench_per_n = tuple(tuple(float(v) for v in row) for row in wrench)
+        self._wrench = _make_wrench(prm)  # about the centre of mass, of rotor thrusts
         self._thrust_range = (prm.thrust_min_n, prm.thrust_max_n)
         self._rotor_max: tuple[float, ...] | None = None  # per rotor, when one is degraded
+        self._dt_s, self._substeps = -1.0, 1  # the last step's length [s] and its substeps
         self._h = -1.0  # substep the cached decay factors belong to [s]
-        self._decay: tuple[float, ...] = ()
+        self._decay = ((1.0, 1.0), (1.0, 1.0), 1.0)  # rising, falling (half, all), ground
         self._armed = False
         self._landed = False
         self._dv_v0: list[float] | None = None  # velocity at the last accelerometer reading
@@ -216,6 +274,7 @@ class Quadrotor:
         self._cmd = [0.0, 0.0, 0.0, 0.0]
         self._s: list[float] = []
         self._thrust = [0.0, 0.0, 0.0, 0.0]
+        self._wrench_now = (0.0, 0.0, 0.0, 0.0)  # of self._thrust (see _wrench)
         self._noise_rng = np.random.default_rng(seed)
         self._noise: list[list[float]] = []  # pre-drawn motor noise, one row per substep
         self.set_state(p_W=p_W, q_WB=quat_from_euler_zyx(0.0, 0.0, float(yaw_rad)),
@@ -248,6 +307,7 @@ class Quadrotor:
             if min(thrust) < 0.0:
                 raise ValueError(f'thrusts_n: rotor thrusts must be >= 0, got {thrust}')
             self._thrust = thrust
+            self._wrench_now = self._wrench(thrust)
         if s[2] < 0.0:
             raise ValueError(f'p_W: z = {s[2]!r} m is below the ground (z = 0)')
         self._s = s
@@ -285,6 +345,18 @@ class Quadrotor:
     def omega_B(self) -> np.ndarray:
         """Body rates p, q, r [rad/s; base_link FLU], shape (3,)."""
         return np.array(self._s[10:13])
+
+    @property
+    def omega_tuple_B(self) -> tuple[float, float, float]:
+        """``omega_B`` as a tuple of floats (cheaper in a 1 kHz loop)."""
+        s = self._s
+        return s[10], s[11], s[12]
+
+    def state_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(p_W, q_WB, v_W, omega_B, thrusts_n), the values of the properties, from one numpy
+        call: views of one new array (cheaper in a 1 kHz loop)."""
+        a = np.array(self._s + self._thrust)
+        return a[0:3], a[3:7], a[7:10], a[10:13], a[13:17]
 
     @property
     def thrusts_n(self) -> np.ndarray:
@@ -343,14 +415,18 @@ class Quadrotor:
         In flight, from the current thrusts and the wind of the last step; landed, the ground's
         deceleration of the horizontal velocity and 0 vertically.
         """
+        return np.array(self._acceleration_W())
+
+    def _acceleration_W(self) -> tuple[float, float, float]:
+        """``acceleration_W`` as a tuple of floats."""
         s = self._s
         if self._landed:
             tau = self.config.ground_damping_tau_s
             if tau == 0.0:
-                return np.zeros(3)
-            return np.array([-s[7] / tau, -s[8] / tau, 0.0])
-        rates = self._rates(*s[3:13], *self._wrench(self._thrust), *self._wind)
-        return np.array(rates[4:7])
+                return 0.0, 0.0, 0.0
+            return -s[7] / tau, -s[8] / tau, 0.0
+        rates = self._rates(*s[3:13], self._wrench_now, self._wind)
+        return rates[4], rates[5], rates[6]
 
     def specific_force_B(self) -> np.ndarray:
         """What an ideal accelerometer at the centre of mass reads [m/s^2; base_link FLU].
@@ -358,9 +434,8 @@ class Quadrotor:
         (Total non-gravitational force) / mass = R_WB^T (a_W - g_W): (0, 0, +g) when hovering
         level or resting level on the ground, zero in free fall.
         """
-        a_W = self.acceleration_W()
-        a_W[2] += self._g
-        return self.R_WB.T @ a_W
+        ax, ay, az = self._acceleration_W()
+        return np.array(self._to_body(ax, ay, az + self._g))
 
     def mean_specific_force_B(self) -> np.ndarray:
         """What an accelerometer that integrates between readings reads [m/s^2; base_link]:
@@ -369,40 +444,50 @@ class Quadrotor:
         touchdown stopping the vehicle within one physics step shows as the spike a real
         IMU's delta-velocity records. The first call after construction or ``set_state``, or
         one with no time passed since the last: ``specific_force_B``."""
+        return np.array(self.mean_specific_force_tuple_B())
+
+    def mean_specific_force_tuple_B(self) -> tuple[float, float, float]:
+        """``mean_specific_force_B`` as a tuple of floats (cheaper in a 1 kHz loop)."""
         v = self._s[7:10]
         v0, dt = self._dv_v0, self._dv_dt
-        self._dv_v0, self._dv_dt = list(v), 0.0
+        self._dv_v0, self._dv_dt = v, 0.0
         if v0 is None or dt <= 0.0:
-            return self.specific_force_B()
-        a_W = np.array([(v[0] - v0[0]) / dt, (v[1] - v0[1]) / dt, (v[2] - v0[2]) / dt + self._g])
-        return self.R_WB.T @ a_W
+            ax, ay, az = self._acceleration_W()
+            return self._to_body(ax, ay, az + self._g)
+        return self._to_body((v[0] - v0[0]) / dt, (v[1] - v0[1]) / dt,
+                             (v[2] - v0[2]) / dt + self._g)
+
+    def _to_body(self, x: float, y: float, z: float) -> tuple[float, float, float]:
+        """R_WB^T (x, y, z) on floats: a vector in world axes in body axes (q_WB is a unit
+        quaternion, renormalized after every step)."""
+        qx, qy, qz, qw = self._s[3:7]
+        return ((1.0 - 2.0 * (qy * qy + qz * qz)) * x + 2.0 * (qx * qy + qw * qz) * y
+                + 2.0 * (qx * qz - qw * qy) * z,
+                2.0 * (qx * qy - qw * qz) * x + (1.0 - 2.0 * (qx * qx + qz * qz)) * y
+                + 2.0 * (qy * qz + qw * qx) * z,
+                2.0 * (qx * qz + qw * qy) * x + 2.0 * (qy * qz - qw * qx) * y
+                + (1.0 - 2.0 * (qx * qx + qy * qy)) * z)
 
     # -- dynamics -------------------------------------------------------------------------------
-    def _wrench(self, thrust: list[float]) -> tuple[float, float, float, float]:
-        """(collective [N], torques [N m; FLU]) about the centre of mass of rotor thrusts [N]."""
-        a, b, c, d = thrust
-        w0, w1, w2, w3 = self._wrench_per_n
-        return (w0[0] * a + w0[1] * b + w0[2] * c + w0[3] * d,
-                w1[0] * a + w1[1] * b + w1[2] * c + w1[3] * d,
-                w2[0] * a + w2[1] * b + w2[2] * c + w2[3] * d,
-                w3[0] * a + w3[1] * b + w3[2] * c + w3[3] * d)
-
     def _rest_force_z(self, s: list[float]) -> float:
         """Net vertical force [N] on the vehicle at rest (v_z = 0) at state s, current thrusts."""
-        force = self._wrench(self._thrust)[0]
+        force = self._wrench_now[0]
         qx, qy = s[3], s[4]
         return (force * (1.0 - 2.0 * (qx * qx + qy * qy))
                 + self.params.drag_linear_ns_per_m[2] * self._wind[2] - self.params.weight_n)
 
-    def _decay_factors(self, h: float) -> tuple[float, ...]:
+    def _decay_factors(self, h: float
+                       ) -> tuple[tuple[float, float], tuple[float, float], float]:
+        """The rotor lag's decay over half and all of a substep of h [s], rising and falling,
+        and the ground's decay over it."""
         if h != self._h:
             prm = self.params
             tau_g = self.config.ground_damping_tau_s
             self._h = h
-            self._decay = (math.exp(-0.5 * h / prm.motor_tau_up_s),
-                           math.exp(-h / prm.motor_tau_up_s),
-                           math.exp(-0.5 * h / prm.motor_tau_down_s),
-                           math.exp(-h / prm.motor_tau_down_s),
+            self._decay = ((math.exp(-0.5 * h / prm.motor_tau_up_s),
+                            math.exp(-h / prm.motor_tau_up_s)),
+                           (math.exp(-0.5 * h / prm.motor_tau_down_s),
+                            math.exp(-h / prm.motor_tau_down_s)),
                            math.exp(-h / tau_g) if tau_g > 0.0 else 0.0)
         return self._decay
 
@@ -424,30 +509,43 @@ class Quadrotor:
             raise ValueError(f't_s: must be finite, got {t_s!r}')
         cmd = _floats('thrust_cmd_n', thrust_cmd_n, 4)
         wind = _floats('wind_W', wind_W, 3)
+        self.step_unchecked(t_s, dt_s, cmd, (wind[0], wind[1], wind[2]))
+
+    def step_unchecked(self, t_s: float, dt_s: float, thrust_cmd_n: list[float],
+                       wind_W: tuple[float, float, float]) -> None:
+        """``step`` without its checks, for a caller whose input is valid by construction (the
+        simulator's 1 kHz loop): floats, finite, ``dt_s > 0``, a list of four thrusts [N] and
+        the wind [m/s; map ENU] as a 3-tuple. Invalid input is not detected here."""
         if self._armed:
             lo, hi = self._thrust_range
-            cmd = [lo if v < lo else hi if v > hi else v for v in cmd]
+            a, b, c, d = thrust_cmd_n
+            cmd = [lo if a < lo else hi if a > hi else a, lo if b < lo else hi if b > hi else b,
+                   lo if c < lo else hi if c > hi else c, lo if d < lo else hi if d > hi else d]
             if self._rotor_max is not None:
                 cmd = [min(v, m) for v, m in zip(cmd, self._rotor_max, strict=True)]
         else:
             cmd = [0.0, 0.0, 0.0, 0.0]
         self._cmd = cmd
-        self._wind = (wind[0], wind[1], wind[2])
-        substeps = max(1, math.ceil(dt_s * self.config.physics_rate_hz - 1e-9))
+        self._wind = wind_W
+        if dt_s != self._dt_s:
+            self._dt_s = dt_s
+            self._substeps = max(1, math.ceil(dt_s * self.config.physics_rate_hz - 1e-9))
+        substeps = self._substeps
         h = dt_s / substeps
         noise = self.config.motor_noise_n if self._armed else 0.0
         for _ in range(substeps):
-            if noise:
-                lo, hi = self._thrust_range
-                row = self._next_noise()
-                noisy = [min(max(c + n, lo), hi) for c, n in zip(cmd, row, strict=True)]
-                if self._rotor_max is not None:
-                    noisy = [min(v, m) for v, m in zip(noisy, self._rotor_max, strict=True)]
-                self._substep(h, noisy, self._wind)
-            else:
-                self._substep(h, cmd, self._wind)
+            self._substep(h, self._noisy(cmd) if noise else cmd, wind_W)
         self._t_s = t_s + dt_s
         self._dv_dt += dt_s
+
+    def _noisy(self, cmd: list[float]) -> list[float]:
+        """The clipped commands [N] plus the next substep's motor noise, clipped again."""
+        lo, hi = self._thrust_range
+        row = self._next_noise()
+        noisy = [min(max(c + n, lo), hi) for c, n in zip(cmd, row, strict=True)]
+        if self._rotor_max is not None:
+            noisy = [min(v, m) for v, m in zip(noisy, self._rotor_max, strict=True)]
+        return noisy
 
     def _next_noise(self) -> list[float]:
         if not self._noise:  # draw in blocks: one numpy call per 1,000 substeps
@@ -456,21 +554,25 @@ class Quadrotor:
         return self._noise.pop()
 
     def _substep(self, h: float, cmd: list[float], wind: tuple[float, float, float]) -> None:
-        up_half, up_full, down_half, down_full, ground = self._decay_factors(h)
-        thrust0 = self._thrust
-        thrust_mid = []
-        thrust_end = []
-        for t0, tc in zip(thrust0, cmd, strict=True):
-            half, full = (up_half, up_full) if tc > t0 else (down_half, down_full)
-            thrust_mid.append(tc + (t0 - tc) * half)
-            thrust_end.append(tc + (t0 - tc) * full)
+        up, down, ground = self._decay_factors(h)
+        # the exact lag of each rotor toward its command, at the middle and the end
+        a0, b0, c0, d0 = self._thrust
+        a, b, c, d = cmd
+        half_a, full_a = up if a > a0 else down
+        half_b, full_b = up if b > b0 else down
+        half_c, full_c = up if c > c0 else down
+        half_d, full_d = up if d > d0 else down
+        thrust_end = [a + (a0 - a) * full_a, b + (b0 - b) * full_b, c + (c0 - c) * full_c,
+                      d + (d0 - d) * full_d]
+        wrench_mid = self._wrench((a + (a0 - a) * half_a, b + (b0 - b) * half_b,
+                                   c + (c0 - c) * half_c, d + (d0 - d) * half_d))
+        wrench_end = self._wrench(thrust_end)
         s0 = self._s
-        s = _rk4(self._rates, s0, self._wrench(thrust0), self._wrench(thrust_mid),
-                 self._wrench(thrust_end), wind, h)
+        s = self._rk4(s0, self._wrench_now, wrench_mid, wrench_end, wind, h)
         qx, qy, qz, qw = s[3], s[4], s[5], s[6]
         norm_inv = 1.0 / math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
         s[3], s[4], s[5], s[6] = qx * norm_inv, qy * norm_inv, qz * norm_inv, qw * norm_inv
-        self._thrust = thrust_end
+        self._thrust, self._wrench_now = thrust_end, wrench_end
 
         if s[2] > 0.0:
             self._landed = False

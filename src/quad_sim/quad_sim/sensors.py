@@ -33,7 +33,7 @@ import numpy as np
 import yaml
 
 from quad_common.geodesy import LocalFrame
-from quad_common.rotations import rotation_matrix
+from quad_common.rotations import rotate_inverse, rotation_matrix
 
 #: Standard gravity [m/s^2] (CGPM 1901, ISO 80000-3): the "g" of the accelerometer's range.
 STANDARD_GRAVITY_MPS2 = 9.80665
@@ -42,6 +42,8 @@ NS_PER_S = 1_000_000_000
 #: Largest accepted magnetic field or field noise [T]: Earth's field is 22-67 uT, so a larger
 #: value is almost surely given in microtesla or gauss by mistake.
 MAX_FIELD_T = 1.0e-3
+#: Samples' worth of standard normals the IMU and the magnetometer draw per numpy call.
+NORMAL_BLOCK_SAMPLES = 100
 
 
 class SensorConfigError(ValueError):
@@ -395,11 +397,48 @@ class _Clock:
         return dt
 
 
-def _vector3(owner: str, name: str, value: Iterable[float] | np.ndarray) -> np.ndarray:
-    vector = np.asarray(value, dtype=float)
-    if vector.shape != (3,) or not np.isfinite(vector).all():
+def _floats3(owner: str, name: str, value: Iterable[float] | np.ndarray
+             ) -> tuple[float, float, float]:
+    """``value`` as three finite floats, or ValueError naming the model and ``name``."""
+    items: Any = value
+    if isinstance(value, np.ndarray):
+        items = value.tolist() if value.shape == (3,) else ()
+    elif isinstance(value, str | bytes):
+        items = ()
+    try:
+        x, y, z = items
+        x, y, z = float(x), float(y), float(z)
+    except (TypeError, ValueError):
+        x = y = z = math.nan
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
         raise ValueError(f'{owner}.sample: {name} must be 3 finite numbers, got {value!r}')
-    return vector
+    return x, y, z
+
+
+def _vector3(owner: str, name: str, value: Iterable[float] | np.ndarray) -> np.ndarray:
+    return np.array(_floats3(owner, name, value))
+
+
+class _Normals:
+    """The standard normals of a generator, drawn ``block`` per numpy call: ``take(n)`` gives
+    the next n of the stream, the very values ``rng.standard_normal(n)`` would have drawn (the
+    generator draws them one after another however many a call asks for); the generator itself
+    runs up to a block ahead."""
+
+    def __init__(self, rng: np.random.Generator, block: int) -> None:
+        self._rng = rng
+        self._block = block
+        self._buffer: list[float] = []
+        self._next = 0
+
+    def take(self, n: int) -> list[float]:
+        """The next ``n`` normals (n <= block)."""
+        i = self._next
+        if i + n > len(self._buffer):
+            self._buffer = self._buffer[i:] + self._rng.standard_normal(self._block).tolist()
+            i = 0
+        self._next = i + n
+        return self._buffer[i:i + n]
 
 
 @dataclass(frozen=True, eq=False)
@@ -427,21 +466,25 @@ class ImuModel:
     convention; the equivalent noise density is ``sigma / sqrt(rate_hz)``). The biases start at
     the configured initial values and advance by an exact discrete random walk,
     ``b += rw * sqrt(dt) * N(0, 1)``, with ``dt`` the time since the previous sample.
-    Each sample draws 12 standard normals.
+    Each sample takes the next 12 standard normals of its generator (drawn for
+    ``NORMAL_BLOCK_SAMPLES`` samples at a time): the bias walks, then the white noise,
+    accelerometer before gyro. The arithmetic is on Python floats (numpy calls cost more on
+    3-vectors).
     """
 
     def __init__(self, config: ImuConfig, rng: np.random.Generator) -> None:
         if not isinstance(config, ImuConfig):
             raise TypeError(f'config must be an ImuConfig, got {type(config).__name__}')
         self._config = config
-        self._rng = rng
         self._clock = _Clock('ImuModel')
         self._accel_sigma = np.array(config.accel_sigma)
         self._gyro_sigma = np.array(config.gyro_sigma)
-        self._accel_rw = np.array(config.accel_bias_rw)
-        self._gyro_rw = np.array(config.gyro_bias_rw)
-        self._accel_bias = np.array(config.accel_bias_init)
-        self._gyro_bias = np.array(config.gyro_bias_init)
+        self._normals = _Normals(rng, 12 * NORMAL_BLOCK_SAMPLES)
+        # accelerometer then gyro, as 6-tuples of floats: biases, walks and sigmas
+        self._bias: tuple[float, ...] = (*config.accel_bias_init, *config.gyro_bias_init)
+        self._rw = (*config.accel_bias_rw, *config.gyro_bias_rw)
+        self._sigma = (*config.accel_sigma, *config.gyro_sigma)
+        self._range = (config.accel_range_mps2, config.gyro_range_radps)
 
     @property
     def config(self) -> ImuConfig:
@@ -471,31 +514,36 @@ class ImuModel:
     @property
     def accel_bias(self) -> np.ndarray:
         """The current accelerometer bias [m/s^2], (3,)."""
-        return self._accel_bias.copy()
+        return np.array(self._bias[0:3])
 
     @property
     def gyro_bias(self) -> np.ndarray:
         """The current gyro bias [rad/s], (3,)."""
-        return self._gyro_bias.copy()
+        return np.array(self._bias[3:6])
 
     def sample(self, t_s: float, specific_force_B: Iterable[float] | np.ndarray,
                omega_B: Iterable[float] | np.ndarray) -> ImuSample:
         """Read the IMU at simulated time ``t_s`` [s] (not before the previous sample)."""
-        f_B = _vector3('ImuModel', 'specific_force_B', specific_force_B)
-        w_B = _vector3('ImuModel', 'omega_B', omega_B)
-        dt = self._clock.advance(t_s)
-        normals = self._rng.standard_normal(12)
-        root_dt = math.sqrt(dt)
-        self._accel_bias = self._accel_bias + self._accel_rw * root_dt * normals[0:3]
-        self._gyro_bias = self._gyro_bias + self._gyro_rw * root_dt * normals[3:6]
-        accel = f_B + self._accel_bias + self._accel_sigma * normals[6:9]
-        gyro = w_B + self._gyro_bias + self._gyro_sigma * normals[9:12]
-        a_max, w_max = self._config.accel_range_mps2, self._config.gyro_range_radps
-        clipped = bool((np.abs(accel) > a_max).any() or (np.abs(gyro) > w_max).any())
-        return ImuSample(accel_B=np.clip(accel, -a_max, a_max),
-                         gyro_B=np.clip(gyro, -w_max, w_max),
-                         accel_bias=self._accel_bias.copy(), gyro_bias=self._gyro_bias.copy(),
-                         clipped=clipped)
+        fx, fy, fz = _floats3('ImuModel', 'specific_force_B', specific_force_B)
+        wx, wy, wz = _floats3('ImuModel', 'omega_B', omega_B)
+        root_dt = math.sqrt(self._clock.advance(t_s))
+        n0, n1, n2, n3, n4, n5, e0, e1, e2, e3, e4, e5 = self._normals.take(12)
+        b0, b1, b2, b3, b4, b5 = self._bias
+        r0, r1, r2, r3, r4, r5 = self._rw
+        b0, b1, b2 = b0 + r0 * root_dt * n0, b1 + r1 * root_dt * n1, b2 + r2 * root_dt * n2
+        b3, b4, b5 = b3 + r3 * root_dt * n3, b4 + r4 * root_dt * n4, b5 + r5 * root_dt * n5
+        self._bias = b0, b1, b2, b3, b4, b5
+        s0, s1, s2, s3, s4, s5 = self._sigma
+        ax, ay, az = fx + b0 + s0 * e0, fy + b1 + s1 * e1, fz + b2 + s2 * e2
+        gx, gy, gz = wx + b3 + s3 * e3, wy + b4 + s4 * e4, wz + b5 + s5 * e5
+        a_max, w_max = self._range
+        clipped = max(abs(ax), abs(ay), abs(az)) > a_max or max(abs(gx), abs(gy), abs(gz)) > w_max
+        if clipped:
+            ax, ay, az = (min(max(v, -a_max), a_max) for v in (ax, ay, az))
+            gx, gy, gz = (min(max(v, -w_max), w_max) for v in (gx, gy, gz))
+        out = np.array((ax, ay, az, gx, gy, gz, b0, b1, b2, b3, b4, b5))  # one call, four views
+        return ImuSample(accel_B=out[0:3], gyro_B=out[3:6], accel_bias=out[6:9],
+                         gyro_bias=out[9:12], clipped=clipped)
 
 
 @dataclass(frozen=True, eq=False)
@@ -599,17 +647,18 @@ class MagnetometerModel:
     """Three-axis magnetometer: the configured Earth field rotated into the body, plus noise.
 
     ``field_B = R_WB^T field_W + N(0, sigma^2)`` per axis; no hard- or soft-iron errors. Each
-    sample draws 3 standard normals.
+    sample takes the next 3 standard normals of its generator (drawn for
+    ``NORMAL_BLOCK_SAMPLES`` samples at a time), on Python floats as the IMU.
     """
 
     def __init__(self, config: MagnetometerConfig, rng: np.random.Generator) -> None:
         if not isinstance(config, MagnetometerConfig):
             raise TypeError(f'config must be a MagnetometerConfig, got {type(config).__name__}')
         self._config = config
-        self._rng = rng
         self._clock = _Clock('MagnetometerModel')
         self._field_W = np.array(config.field_enu_tesla)
         self._sigma = np.array(config.noise_sigma_tesla)
+        self._normals = _Normals(rng, 3 * NORMAL_BLOCK_SAMPLES)
 
     @property
     def config(self) -> MagnetometerConfig:
@@ -653,10 +702,12 @@ class MagnetometerModel:
 
     def sample(self, t_s: float, q_WB: Iterable[float]) -> MagSample:
         """Read the field at simulated time ``t_s`` [s] with attitude q_WB (x, y, z, w)."""
-        R_WB = rotation_matrix(q_WB)
+        x, y, z = rotate_inverse(q_WB, self._config.field_enu_tesla)  # R_WB^T field_W
         self._clock.advance(t_s)
-        noise = self._sigma * self._rng.standard_normal(3)
-        return MagSample(field_B=R_WB.T @ self._field_W + noise, field_covariance=self._sigma ** 2)
+        n0, n1, n2 = self._normals.take(3)
+        s0, s1, s2 = self._config.noise_sigma_tesla
+        return MagSample(field_B=np.array((x + s0 * n0, y + s1 * n1, z + s2 * n2)),
+                         field_covariance=np.array((s0 * s0, s1 * s1, s2 * s2)))
 
 
 class BarometerModel:

@@ -143,43 +143,50 @@ class Simulator:
     # -- time ---------------------------------------------------------------------------------
     def outputs_now(self) -> list[Output]:
         """The samples due at the current time (use once at start, before the first advance)."""
-        return self._sample(self.t_ns) + [Output('ground_truth', self.t_ns, self.ground_truth())]
+        return (self._sample(self.t_ns, bool(self.injector))
+                + [Output('ground_truth', self.t_ns, self.ground_truth())])
 
     def advance(self) -> list[Output]:
         """One control period on: physics at its rate, sensors when due, ground truth at the
         end. Returns the outputs in time order."""
         outputs: list[Output] = []
         dt_ns = self.config.period_ns // self.config.substeps
+        dt_s = dt_ns / NS_PER_S
+        command = self.command.tolist()  # checked by set_command
         faults = bool(self.injector)
+        quad, wind_model, injector = self.quad, self.wind_model, self.injector
         for _ in range(self.config.substeps):
             t_s = self.t_ns / NS_PER_S
-            wind = self.wind_model.velocity_tuple_W(t_s)
-            gust = self.injector.gust_W
+            wind = wind_model.velocity_tuple_W(t_s)
+            gust = injector.gust_W
             if gust != (0.0, 0.0, 0.0):
-                wind = tuple(w + g for w, g in zip(wind, gust, strict=True))
-            self.quad.step(t_s, dt_ns / NS_PER_S, self.command, wind)
+                wind = (wind[0] + gust[0], wind[1] + gust[1], wind[2] + gust[2])
+            quad.step_unchecked(t_s, dt_s, command, wind)
             self.t_ns += dt_ns
             if faults:  # those of this instant act on its samples and on the next step
                 self._apply_faults()
-            outputs += self._sample(self.t_ns)
+            if self.t_ns >= self.schedule.next_due_ns():
+                outputs += self._sample(self.t_ns, faults)
         outputs.append(Output('ground_truth', self.t_ns, self.ground_truth()))
         return outputs
 
-    def _sample(self, t_ns: int) -> list[Output]:
+    def _sample(self, t_ns: int, faults: bool) -> list[Output]:
+        """The samples of the sensors due at ``t_ns`` (``faults``: as the injector makes them)."""
         out = []
         t_s = t_ns / NS_PER_S
-        q = self.quad.q_WB
+        quad = self.quad
         for kind in self.schedule.due(t_ns):
             if kind == 'imu':
-                data = self.imu.sample(t_s, self.quad.mean_specific_force_B(), self.quad.omega_B)
+                data = self.imu.sample(t_s, quad.mean_specific_force_tuple_B(),
+                                       quad.omega_tuple_B)
             elif kind == 'gps':
-                data = self.gps.sample(t_s, self.quad.p_W, self.quad.v_W)
+                data = self.gps.sample(t_s, quad.p_W, quad.v_W)
             elif kind == 'magnetometer':
-                data = self.mag.sample(t_s, q)
+                data = self.mag.sample(t_s, quad.q_WB)
             else:
                 continue
-            if self.injector:
-                data = self._faulty(kind, data, q)
+            if faults:
+                data = self._faulty(kind, data, quad.q_WB)
                 if data is None:
                     continue
             out.append(Output(kind, t_ns, data))
@@ -208,9 +215,9 @@ class Simulator:
     def ground_truth(self) -> dict[str, np.ndarray]:
         """True state: p_W, q_WB (x, y, z, w), v_W, omega_B, rotor thrusts, twelve_state."""
         quad = self.quad
-        return {'p_W': quad.p_W.copy(), 'q_WB': quad.q_WB.copy(), 'v_W': quad.v_W.copy(),
-                'omega_B': quad.omega_B.copy(), 'thrusts_n': quad.thrusts_n.copy(),
-                'twelve': quad.twelve_state(), 'landed': quad.landed}
+        p_W, q_WB, v_W, omega_B, thrusts_n = quad.state_arrays()  # new each call
+        return {'p_W': p_W, 'q_WB': q_WB, 'v_W': v_W, 'omega_B': omega_B,
+                'thrusts_n': thrusts_n, 'twelve': quad.twelve_state(), 'landed': quad.landed}
 
     def collision(self) -> int:
         """Id of the true building the vehicle is inside, or -1."""
