@@ -65,6 +65,9 @@
       gyro_lag_s: 0.004            # how far the measured body rates lag [s] (FCND's 250 Hz
                                    # gyro filter); they are predicted that far ahead with the
                                    # modelled rotor torque: scenario 2 settles 0.02 s sooner
+      ground_contact_speed_mps: 0.2  # collective at its minimum and slower than this vertically
+                                   # [m/s]: held up by the ground (PX4 ground contact), no
+                                   # horizontal force (the tilt limit tipped landings over)
     mission:
       cruise_speed_mps: 5.0        # speed along the path between waypoints [m/s]
       max_accel_mps2: 3.0          # deceleration before corners and the final stop [m/s^2]

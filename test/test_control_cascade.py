@@ -193,11 +193,13 @@ def _random_vehicle(rng) -> VehicleParams:
 
 def _random_config(rng) -> CascadeConfig:
     kind = rng.random()
+    # the numpy implementation had no ground contact: recorded with it off
     if kind < 0.35:
-        return CascadeConfig()
+        return CascadeConfig(ground_contact_speed_mps=0.0)
     if kind < 0.5:  # FCND scenarios 1 and 2: the position loops off
         return CascadeConfig(kp_pos_xy=0.0, kp_pos_z=0.0, ki_pos_z=0.0, kp_vel_xy=0.0,
-                             kp_vel_z=0.0, ki_vel_z=rng.choice([0.0, 20.0]))
+                             kp_vel_z=0.0, ki_vel_z=rng.choice([0.0, 20.0]),
+                             ground_contact_speed_mps=0.0)
     d = CascadeConfig()
 
     def gain(default):  # off one time in five
@@ -217,7 +219,7 @@ def _random_config(rng) -> CascadeConfig:
         integrate_within_m=rng.uniform(0.0, 2.0), position_brake_ratio=rng.uniform(0.0, 1.0),
         tilt_brake_ratio=rng.uniform(0.0, 1.0), accel_filter_s=rng.choice([0.0, 0.002, 0.05]),
         motor_lag_target_s=rng.choice([0.0, 0.005, 0.05]),
-        gyro_lag_s=rng.choice([0.0, 0.004, 0.02]))
+        gyro_lag_s=rng.choice([0.0, 0.004, 0.02]), ground_contact_speed_mps=0.0)
 
 
 def _random_attitude(rng) -> np.ndarray:
@@ -346,7 +348,8 @@ def _closed_loop(name: str, steps: int = 400) -> np.ndarray:
     a moving setpoint is followed along with Setpoint.at."""
     vehicle_kwargs, config_kwargs, start, setpoint = CLOSED_LOOPS[name]
     params = VehicleParams(**vehicle_kwargs)
-    cascade = Cascade(VehicleParams(), CascadeConfig(**config_kwargs))
+    cascade = Cascade(VehicleParams(), CascadeConfig(**{'ground_contact_speed_mps': 0.0,
+                                                        **config_kwargs}))
     state = {'p_W': np.array([0.0, 0.0, 10.0]), 'v_W': np.zeros(3),
              'q_WB': np.array([0.0, 0.0, 0.0, 1.0]), 'omega_B': np.zeros(3),
              'rotors': np.full(4, params.hover_thrust_n)}
@@ -418,6 +421,29 @@ def test_the_cascade_computes_what_the_recorded_numpy_implementation_did():
     for key, values in actual.items():
         np.testing.assert_allclose(values, expected[key], rtol=REFERENCE_TOLERANCE,
                                    atol=REFERENCE_TOLERANCE, err_msg=key)
+
+
+def test_on_the_ground_the_cascade_keeps_the_thrust_axis_up():
+    # held up by the ground (collective asked at its minimum, no vertical motion): a position
+    # error gives no horizontal force, so the thrust axis stays up (a 40 degree tilt on the
+    # ground, the tilt limit, tipped the default mission over on touchdown)
+    cascade = Cascade(VehicleParams())
+    setpoint = Setpoint(np.array([0.3, 0.0, -1.0]), np.array([0.0, 0.0, -0.5]))
+    level, still = np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3)
+    thrusts = [cascade.update(DT, setpoint, np.zeros(3), np.array([0.0, 0.0, vz]), level,
+                              still) for vz in (0.0,) * 60]
+    assert np.ptp(thrusts[40]) > 0.05  # for 0.08 s it could be a vehicle about to fall
+    assert np.ptp(thrusts[-1]) < 0.005  # then no torque (the rotor lead still settling)
+    # the same error while sinking (in the air): the vehicle tilts to correct it
+    sinking = Cascade(VehicleParams())
+    thrusts = [sinking.update(DT, setpoint, np.zeros(3), np.array([0.0, 0.0, -0.5]), level,
+                              still) for _ in range(20)]
+    assert np.ptp(thrusts[-1]) > 0.05
+    # off: the old behaviour, the tilt limit's worth of torque on the ground
+    off = Cascade(VehicleParams(), CascadeConfig(ground_contact_speed_mps=0.0))
+    thrusts = [off.update(DT, setpoint, np.zeros(3), np.zeros(3), level, still)
+               for _ in range(20)]
+    assert np.ptp(thrusts[-1]) > 0.05
 
 
 def test_a_zero_force_on_rotors_that_can_stop_is_refused():

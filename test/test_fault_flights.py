@@ -138,8 +138,9 @@ def _alive(pid: int) -> bool:
 
 def test_a_sigkill_of_quad_fly_leaves_a_bag_that_reads_and_reports(city, tmp_path):
     # quad fly is the launcher: SIGKILLed mid-flight, its nodes get SIGTERM from the kernel
-    # (PR_SET_PDEATHSIG) and stop; the recorder closes its bag, or leaves it cut at its last
-    # flushed chunk: either way it reads, and quad report works on it
+    # (PR_SET_PDEATHSIG) and stop; the recorder (inside the composed process) closes its
+    # bag, or leaves it cut at its last flushed chunk: either way it reads, and quad report
+    # works on it
     bag = tmp_path / 'bag'
     fly = subprocess.Popen(
         [PYTHON, '-m', 'quad_bringup.cli', 'fly', '--world', city['file'],
@@ -158,7 +159,7 @@ def test_a_sigkill_of_quad_fly_leaves_a_bag_that_reads_and_reports(city, tmp_pat
         else:
             pytest.fail('the bag did not grow to 3 MB within 120 s')
         children = _children(fly.pid)
-        assert len(children) == 2  # the composed graph and the recorder
+        assert len(children) == 1  # the composed graph, its recorder inside it
         fly.send_signal(signal.SIGKILL)
         fly.wait(10)
         deadline = time.monotonic() + 30.0
@@ -170,7 +171,7 @@ def test_a_sigkill_of_quad_fly_leaves_a_bag_that_reads_and_reports(city, tmp_pat
             fly.kill()
     info = bag_info(bag)
     topics = {t.name: t.message_count for t in info.topics}
-    assert topics['/ground_truth/odom'] > 1000 and topics['/imu/data'] > 1000
+    assert topics['/ground_truth/odom'] > 250 and topics['/imu/data'] > 1000  # 100, 500 Hz
     done = run_quad('report', str(bag), '--json', timeout_s=300.0)
     assert done.returncode == 0, done.stderr[-3000:]
     report = json.loads(done.stdout)

@@ -12,6 +12,7 @@ from scipy.spatial.transform import Rotation
 from quad_common.rotations import (
     euler_zyx_from_quat,
     quat_from_euler_zyx,
+    quat_from_rotation_vector,
     quat_multiply,
     rotation_matrix,
     wrap_angle,
@@ -25,6 +26,7 @@ from quad_common.vehicle import (
     wrench_from_thrusts,
     yaw_signs,
 )
+from quad_estimation.evaluation import attitude_error
 from quad_sim.dynamics import Quadrotor, QuadrotorConfig
 from quad_sim.wind import WindConfig, WindModel
 
@@ -420,6 +422,44 @@ def test_falling_vehicle_stops_at_the_ground():
     assert stopped.landed and np.all(stopped.v_W == 0.0)
 
 
+def _tilt_deg(quad: Quadrotor) -> float:
+    x, y = quad.q_WB[0], quad.q_WB[1]
+    return math.degrees(math.acos(1.0 - 2.0 * (x * x + y * y)))
+
+
+@pytest.mark.parametrize('tilt_deg, legs, rest_deg', [
+    (20.0, True, 0.0),     # the legs level it
+    (50.0, True, 0.0),
+    (80.0, True, 80.0),    # beyond the tip-over angle (57 deg): lies as it fell
+    (20.0, False, 20.0),   # no legs: rests as it came down
+])
+def test_the_landing_gear_levels_a_vehicle_resting_on_it(tilt_deg, legs, rest_deg):
+    config = QuadrotorConfig(gear_tip_angle_rad=1.0 if legs else 0.0)
+    quad = Quadrotor(VehicleParams(), config=config, p_W=(0.0, 0.0, 0.3),
+                     yaw_rad=0.5)
+    quad.set_state(q_WB=quat_from_euler_zyx(math.radians(tilt_deg), 0.0, 0.5))
+    quad.arm()
+    rng = np.random.default_rng(3)
+    hover = VehicleParams().hover_thrust_n
+    q_gyro = quad.q_WB.copy()  # the attitude a gyro's readings give
+    for _ in range(1000):  # 1 s of chattering rotors below the weight on the ground
+        before = quad.omega_B.copy()
+        quad.step(0.0, 0.001, rng.uniform(0.1, hover, size=4))
+        q_gyro = quat_multiply(q_gyro, quat_from_rotation_vector(
+            0.5 * (before + quad.omega_B) * 0.001))
+    assert quad.landed
+    # the levelling is a turn the body rates (a gyro) see
+    assert np.degrees(np.linalg.norm(attitude_error(quad.q_WB, q_gyro))) < 1.0
+    # levelled to within 0.5 deg; else about as it came down (the rotors' torques still turn
+    # it a few degrees against the ground's damping)
+    assert _tilt_deg(quad) == pytest.approx(rest_deg, abs=0.5 if rest_deg == 0 else 5.0)
+    yaw = math.atan2(2 * (quad.q_WB[3] * quad.q_WB[2] + quad.q_WB[0] * quad.q_WB[1]),
+                     1 - 2 * (quad.q_WB[1] ** 2 + quad.q_WB[2] ** 2))
+    if legs and tilt_deg < 57:
+        assert np.abs(quad.omega_B[:2]).max() < 1e-3  # at rest, level
+        assert abs(yaw - 0.5) < 0.2  # the heading is kept (the yaw rate still decays)
+
+
 # -- centre of mass, drag, wind --------------------------------------------------------------
 def test_com_offset_creates_the_expected_moment():
     offset = 0.05  # FCND scenario 4: the centre of mass 5 cm forward
@@ -662,7 +702,7 @@ def _reference_flight(noise_n: float, faults: tuple[str, ...], periods: int
     vehicle = VehicleParams()
     sim = Simulator(load_world('default_city'), vehicle, SensorConfig(),
                     SimConfig(start_position_m=(-160.5, -240.5, 1.0), seed=1,
-                              motor_noise_n=noise_n),
+                              motor_noise_n=noise_n, gear_tip_angle_rad=0.0),  # as recorded
                     WindConfig(mean_W=(2.0, -1.0, 0.3), gust_std_mps=(1.0, 1.0, 0.3),
                                gust_tau_s=1.5), parse_faults(faults))
     sim.quad.arm()

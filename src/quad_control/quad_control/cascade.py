@@ -80,6 +80,10 @@ MIN_THRUST_SCALE = 0.25
 #: turns (faster than YAW_TURNING_RADPS) instead of following the wrapped error's sign, which
 #: flips at every crossing of the half turn.
 YAW_HYSTERESIS_RAD = 0.3
+#: How long the ground-contact condition must hold [s] (PX4's land detector waits a third of
+#: its 1 s trigger time; at the lowest thrust a vehicle in the air falls faster than 0.2 m/s
+#: after 20 ms, and the mission's touchdown wait is 0.5 s).
+GROUND_CONTACT_S = 0.1
 YAW_TURNING_RADPS = 0.1
 
 
@@ -124,6 +128,11 @@ class CascadeConfig:
     """Settling time constant the rotor commands are led to [s] (0: no lead)."""
     gyro_lag_s: float = 0.004
     """How far the measured body rates lag [s] (FCND's 250 Hz gyro filter)."""
+    ground_contact_speed_mps: float = 0.2
+    """With the collective asked for at its minimum and the vertical speed below this [m/s]
+    the vehicle is held up by the ground (PX4's land detector calls it ground contact): the
+    horizontal force is dropped and the thrust axis held up, since a position correction on
+    the ground only tips the vehicle over (0: off)."""
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
@@ -200,6 +209,7 @@ class Cascade:
         self._constants(vehicle, c)
         self._rotors: Thrusts | None = None  # the rotor model [N]
         self._accel_xy: tuple[float, float] | None = None  # the filtered command [m/s^2; map]
+        self._ground_s = 0.0  # how long the ground-contact condition has held [s]
 
     def _constants(self, v: VehicleParams, c: CascadeConfig) -> None:
         """The loops' constants as floats."""
@@ -226,6 +236,7 @@ class Cascade:
         self.collective_saturated = False
         self._rotors = None
         self._accel_xy = None
+        self._ground_s = 0.0
 
     @property
     def rotor_thrusts_n(self) -> np.ndarray | None:
@@ -270,6 +281,10 @@ class Cascade:
         lo, hi = self._collective_range
         wanted = force[2] / max(R[2][2], self._cos_max_tilt)
         collective = min(max(wanted, lo), hi)
+        if self._on_ground(dt_s, wanted <= lo, v[2]):
+            # held up by the ground: no horizontal force, which only tips a vehicle on its
+            # legs over
+            force = 0.0, 0.0, force[2]
         axis_W = self._thrust_axis(force)
 
         rate_p, rate_q = self._tilt_rates(R, axis_W, collective)
@@ -283,6 +298,16 @@ class Cascade:
         self.collective_saturated = wanted != collective or \
             abs(sum(thrusts) - collective) > COLLECTIVE_TOLERANCE_N
         return np.array(self._lead_rotors(dt_s, thrusts))
+
+    def _on_ground(self, dt_s: float, lowest: bool, vz: float) -> bool:
+        """Ground contact (PX4's land detector): the collective asked for at its minimum and
+        the vertical speed below ``ground_contact_speed_mps`` for ``GROUND_CONTACT_S``; in the
+        air a vehicle at its lowest thrust is falling faster than that well before."""
+        if lowest and abs(vz) < self.config.ground_contact_speed_mps:
+            self._ground_s += dt_s
+        else:
+            self._ground_s = 0.0
+        return self._ground_s >= GROUND_CONTACT_S - 1e-9
 
     # -- the loops ------------------------------------------------------------------------
     def _vertical_accel(self, dt_s: float, sp_z: float, sp_vz: float, sp_az: float, z: float,

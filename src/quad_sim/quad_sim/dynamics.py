@@ -37,7 +37,11 @@ vehicle resting there (thrust along world z, drag at zero vertical speed, weight
 is zero, the vehicle is ``landed``: z is 0 exactly, the vertical velocity 0, and the horizontal
 velocity and body rates decay from their values at the start of the substep with
 ``ground_damping_tau_s`` (0: they stop at once), the ground taking up the horizontal forces and
-the torques. The attitude turns with that decaying rate only (there are no legs to level it).
+the torques. Its legs (``gear_tip_angle_rad``) hold a vehicle resting tilted by less than the
+tip-over angle: its roll and pitch rates are zero and its tilt decays to level with the same
+time constant, whatever the rotors' torques (a tip-over by the rotors is not modelled); one
+resting tilted further lies as it fell, turning with the decaying rates only, as does every
+vehicle with ``gear_tip_angle_rad`` 0 (no legs).
 The vehicle takes off in the first substep whose vertical thrust exceeds the weight; one that
 reaches the ground with the thrust above the weight is stopped at z = 0 (no sinking, vertical
 velocity clipped to >= 0) but not landed.
@@ -72,9 +76,13 @@ class QuadrotorConfig:
     motor_noise_n: float = 0.0
     """Half-width of the uniform noise added to every rotor command each substep [N] (FCND's
     scenarios: 0.25); 0 turns it off."""
+    gear_tip_angle_rad: float = 1.0
+    """Tilt below which the legs hold a vehicle on the ground and level it [rad] (a leg
+    span of twice the height of the centre of mass tips over at 1.1 rad); 0: no legs."""
 
     def __post_init__(self) -> None:
-        for name in ('physics_rate_hz', 'ground_damping_tau_s', 'motor_noise_n'):
+        for name in ('physics_rate_hz', 'ground_damping_tau_s', 'motor_noise_n',
+                     'gear_tip_angle_rad'):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(
                     value):
@@ -87,6 +95,9 @@ class QuadrotorConfig:
                 f'ground_damping_tau_s: must be >= 0, got {self.ground_damping_tau_s!r}')
         if self.motor_noise_n < 0.0:
             raise ValueError(f'motor_noise_n: must be >= 0, got {self.motor_noise_n!r}')
+        if not 0.0 <= self.gear_tip_angle_rad <= math.pi:
+            raise ValueError(f'gear_tip_angle_rad: must be in [0, pi], got '
+                             f'{self.gear_tip_angle_rad!r}')
 
 
 def _floats(name: str, value: object, size: int) -> list[float]:
@@ -584,14 +595,18 @@ class Quadrotor:
                 s[9] = 0.0
         else:
             self._landed = True
-            self._rest_on_ground(s0, s, h, ground)
+            self._rest_on_ground(s0, s, h, ground, self.config.gear_tip_angle_rad)
         self._s = s
 
     @staticmethod
-    def _rest_on_ground(s0: list[float], s: list[float], h: float, decay: float) -> None:
-        """Overwrite the end state s of a substep from s0 with the ground holding the vehicle."""
+    def _rest_on_ground(s0: list[float], s: list[float], h: float, decay: float,
+                        tip_angle_rad: float) -> None:
+        """Overwrite the end state s of a substep from s0 with the ground (and below
+        ``tip_angle_rad`` the legs) holding the vehicle."""
         for i in (7, 8, 10, 11, 12):
             s[i] = s0[i] * decay
+        if tip_angle_rad > 0.0:
+            _levelling_rates(s0, s, h, decay, tip_angle_rad)
         s[0] = s0[0] + 0.5 * h * (s0[7] + s[7])
         s[1] = s0[1] + 0.5 * h * (s0[8] + s[8])
         s[2] = 0.0
@@ -611,3 +626,27 @@ class Quadrotor:
             s[3:7] = [v / norm for v in q]
         else:
             s[3:7] = s0[3:7]
+
+
+def _levelling_rates(s0: list[float], s: list[float], h: float, decay: float,
+                     tip_angle_rad: float) -> None:
+    """The legs of a landed vehicle: tilted (at the start of the substep, s0) less than
+    ``tip_angle_rad``, its body rates (in s) become those that turn it towards level by
+    ``1 - decay`` of its tilt over the substep, about the horizontal axis body z x up, its
+    yaw rate kept; the gyro sees the turn, as it would a real one."""
+    x, y, z, w = s0[3], s0[4], s0[5], s0[6]
+    zx, zy = 2.0 * (x * z + w * y), 2.0 * (y * z - w * x)  # the body z axis in map
+    tilt = math.acos(min(1.0, max(-1.0, 1.0 - 2.0 * (x * x + y * y))))
+    horizontal = math.hypot(zx, zy)
+    if tilt >= tip_angle_rad or horizontal == 0.0:
+        if horizontal == 0.0:
+            s[10] = s[11] = 0.0  # level: held there
+        return  # beyond the tip-over angle: lies as it fell
+    rate = tilt * (1.0 - decay) / h / horizontal  # [rad/s] per unit of the axis
+    wx, wy = zy * rate, -zx * rate  # the turn in map (no vertical part)
+    # into the body: R^T w, R's first two rows (map x, y) from q0
+    r00, r01, r02 = 1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)
+    r10, r11, r12 = 2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)
+    s[10] = r00 * wx + r10 * wy
+    s[11] = r01 * wx + r11 * wy
+    s[12] += r02 * wx + r12 * wy

@@ -47,6 +47,9 @@ class SimConfig:
     """Seed of every random process (sensor noise, gusts, motor noise)."""
     motor_noise_n: float = 0.0
     """Uniform noise on every rotor command, half-width per physics step [N] (FCND: 0.25)."""
+    gear_tip_angle_rad: float = 1.0
+    """Tilt below which the landing gear holds the vehicle on the ground level [rad] (0: no
+    legs; quad_sim.dynamics)."""
 
     def __post_init__(self) -> None:
         if not self.control_period_s > 0:
@@ -102,7 +105,8 @@ class Simulator:
             self.config.seed).generate_state(3)
         self.quad = Quadrotor(self.vehicle, QuadrotorConfig(
             physics_rate_hz=self.config.physics_rate_hz,
-            motor_noise_n=self.config.motor_noise_n),
+            motor_noise_n=self.config.motor_noise_n,
+            gear_tip_angle_rad=self.config.gear_tip_angle_rad),
             p_W=np.array(self.config.start_position_m, dtype=float),
             yaw_rad=self.config.start_yaw_rad, seed=int(motor_seed))
         models = make_sensor_models(self.sensors, LocalFrame(self.world.lat0_deg,
