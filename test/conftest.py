@@ -57,6 +57,28 @@ def processes():
         group.close()
 
 
+@pytest.fixture(autouse=True)
+def _machine_share(request, tmp_path_factory):
+    """Tests marked ``exclusive`` (a CPU hog on both cores) run with nothing else: every test
+    holds a shared lock on one file of the session (shared by the xdist workers), an exclusive
+    one takes it alone. A turnstile lock in front keeps the exclusive one from waiting forever
+    behind the shared ones that keep coming."""
+    import fcntl
+
+    root = tmp_path_factory.getbasetemp().parent  # the session's, above each worker's
+    exclusive = request.node.get_closest_marker('exclusive') is not None
+    with open(root / 'machine.lock', 'a') as lock, open(root / 'turnstile.lock', 'a') as turn:
+        fcntl.flock(turn, fcntl.LOCK_EX)
+        fcntl.flock(lock, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
+        if not exclusive:
+            fcntl.flock(turn, fcntl.LOCK_UN)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+            fcntl.flock(turn, fcntl.LOCK_UN)
+
+
 @pytest.fixture(scope='session', autouse=True)
 def _clean_shared_memory():
     """A SIGKILLed node leaves Fast DDS files in /dev/shm (ROS_NOTES pitfall 5)."""

@@ -37,11 +37,11 @@ def city(tmp_path_factory):
     return {'world': world, 'file': str(path)}
 
 
-def _fly(city, bag, fault: str, composed: bool) -> dict:
+def _fly(city, bag, fault: str, composed: bool, *extra: str) -> dict:
     done = run_quad('fly', '--world', city['file'], f'--start={START[0]:g},{START[1]:g},0',
                     f'--goal={GOAL[0]:g},{GOAL[1]:g},0', '--hide-ids', '', '--seed', '3',
                     '--record', str(bag), '--json', '--timeout', f'{FLY_TIMEOUT_S:g}',
-                    f'--fault={fault}', *(['--composed'] if composed else []),
+                    f'--fault={fault}', *(['--composed'] if composed else []), *extra,
                     timeout_s=FLY_TIMEOUT_S + 120.0)
     assert (bag / 'fly.json').is_file(), (done.returncode, done.stderr[-3000:])
     doc = json.loads(done.stdout)
@@ -112,6 +112,42 @@ def test_a_flight_with_a_fault_ends_as_the_failsafe_table_says(city, tmp_path, k
     assert 'required node mission finished' in log or 'required node composed' in log, \
         log[-2000:]
     np.testing.assert_equal(doc['exit_code'], run['code'])
+
+
+HOG = 'cpu-hog@8:1.5'
+
+
+@pytest.mark.exclusive  # the hog would starve a test on the other worker
+@pytest.mark.parametrize('realtime', [False, True], ids=['lockstep', 'realtime'])
+def test_a_cpu_hog_costs_wall_time_in_lockstep_and_is_answered_in_real_time(city, tmp_path,
+                                                                           realtime):
+    # busy processes above the graph's priority on both cores: in lockstep simulated time
+    # waits (the flight is the same, only slower); in real time the world goes on, the graph
+    # falls behind, the controller says its estimate is stale and the mission holds, and
+    # nothing crashes
+    bag = tmp_path / 'bag'
+    run = _fly(city, bag, HOG, False, *(['--realtime'] if realtime else []))
+    doc, log = run['doc'], run['log']
+    assert 'Traceback' not in log, log[log.index('Traceback') - 2000:][:5000]
+    assert not doc.get('collided') and doc['crash'] is None, (doc['reason'], doc['crash'])
+    assert (HOG, 'active', 'fault_injector') in _fault_statuses(bag)
+    assert 'cpu-hog at 8.000 s: 4 busy processes' in log or 'busy processes' in log
+    texts = [f['text'] for f in doc['failsafes']]
+    if not realtime:
+        assert doc['success'] and doc['final_error_m'] < 0.5, doc['reason']
+        assert doc['late_control_periods'] == 0 and doc['stale_commands'] == 0
+        assert doc['overload_warnings'] == [] and not texts
+        return
+    # the control loop runs above the hog (CONTROL_LOOP_PRIORITY), the estimator does not:
+    # the controller flies on an estimate hundreds of milliseconds old (turned on by the
+    # gyro), says so, the mission holds, and resumes once the hog is gone
+    assert doc['stale_commands'] > 0 and doc['worst_estimate_age_ms'] > 100.0, doc
+    warned = doc['overload_warnings']
+    assert warned and all(8.0 <= t <= 8.0 + 1.5 + 1.0 for t in warned), warned
+    assert any('graph overloaded' in t for t in texts), texts
+    assert any('graph keeps up again: resuming' in t for t in texts), texts
+    assert doc['clock_rate'] == pytest.approx(1.0, abs=0.01)  # the world did not wait
+    assert doc['success'] and doc['final_error_m'] < 0.5, doc['reason']
 
 
 def _children(pid: int) -> list[int]:

@@ -103,8 +103,8 @@ def test_recorded_launch_in_either_mode(tmp_path, processes, composed):
     launcher = processes.quad(*args, *(['--composed'] if composed else []))
     assert launcher.wait(60.0) == 0, launcher.output
     started = re.findall(r'\[launch\] started (\w+)', launcher.output)
-    assert started == (['recorder', 'composed'] if composed
-                       else ['recorder', 'traffic', 'monitor'])
+    # composed: the recorder is a node of the composed process
+    assert started == (['composed'] if composed else ['recorder', 'traffic', 'monitor'])
     info = bag_info(bag)
     assert not info.truncated
     counts = {t.name: t.message_count for t in info.topics}

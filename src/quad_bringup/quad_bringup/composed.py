@@ -101,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
             code = int(getattr(done[0], 'exit_code', 0)) if done else 0
             if done:  # the graph's last messages reach the recorder before the process ends
                 flush_publishers(nodes)
-            _drain(executor, bus)
+            _drain(executor, bus, nodes)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except GraphError as exc:
@@ -118,8 +118,10 @@ def main(argv: list[str] | None = None) -> int:
     return code
 
 
-#: At the end, keep delivering while messages still come, up to this long [s].
-DRAIN_S = 1.0
+#: At the end, keep delivering while the recorder still gets messages, up to this long [s],
+#: and until it has had none for DRAIN_QUIET_S (as a recorder in its own process drains).
+DRAIN_S = 3.0
+DRAIN_QUIET_S = 0.3
 
 
 def _recorder(output: str) -> Any:
@@ -131,16 +133,22 @@ def _recorder(output: str) -> Any:
                         use_global_arguments=False)
 
 
-def _drain(executor: Any, bus: Any) -> None:
-    """Deliver what is still queued on the bus and in DDS (the last events to the recorder)."""
+def _drain(executor: Any, bus: Any, nodes: list[Any]) -> None:
+    """Deliver what is still queued on the bus and in DDS (the mission's last state and
+    events to the recorder) while the recorder keeps getting messages."""
     import time
 
-    deadline = time.monotonic() + DRAIN_S
-    while time.monotonic() < deadline:
-        made = bus.drain(10_000)
-        executor.spin_once(timeout_sec=0.05)
-        if not made and not bus.queue:
-            break
+    recorders = [n for n in nodes if hasattr(n, 'activity')]
+    if not recorders:
+        return
+    start = time.monotonic()
+    quiet_since, before = start, None
+    while time.monotonic() - start < DRAIN_S and time.monotonic() - quiet_since < DRAIN_QUIET_S:
+        bus.drain(10_000)
+        executor.spin_once(timeout_sec=0.02)
+        activity = [n.activity for n in recorders]
+        if activity != before or bus.queue:
+            quiet_since, before = time.monotonic(), activity
 
 
 if __name__ == '__main__':

@@ -1,7 +1,11 @@
-"""Fault injector node: kills a node of the launch at a simulated time (``node-crash:NAME@T``).
+"""Fault injector node: kills a node of the launch at a simulated time (``node-crash:NAME@T``),
+or overloads the machine for a while (``cpu-hog@T:D``).
 
-It takes the ``faults`` of the flight (quad_sim.faults specs; only ``node-crash`` acts here)
-and, when ``/clock`` reaches a crash's time, sends SIGKILL to the process of node NAME: a
+It takes the ``faults`` of the flight (quad_sim.faults specs; ``node-crash`` and ``cpu-hog``
+act here). A CPU hog starts ``HOGS_PER_CORE`` busy processes per core at nice ``HOG_NICE``
+(above the graph's priority where the user may raise it, as root; else at the graph's) when
+``/clock`` reaches its start, and stops them at its end (they also die with this node). A
+crash: when ``/clock`` reaches its time, SIGKILL to the process of node NAME: a
 process started by the same launcher (the same parent process) whose command line names it
 (``__node:=NAME``; the recorder's too). The crash goes out on ``faults`` (level WARN, then OK
 at the next clock: a crash is an instant). The launcher restarts nodes marked ``restart``.
@@ -15,6 +19,8 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -29,10 +35,29 @@ from quad_common.ros.intra import StreamPublisher, stream_subscription
 from quad_common.ros.node_main import run_node
 from quad_common.ros.qos import HISTORY_QOS, SENSOR_QOS
 from quad_sim.conversions import fault_status_msgs
-from quad_sim.faults import FaultSchedule, FaultSpecError, parse_faults
+from quad_sim.faults import INJECTOR_KINDS, FaultSchedule, FaultSpecError, parse_faults
 
 #: The lockstep report after the last crash: the largest time a Clock holds [ns].
 END_OF_TIME_NS = (2 ** 31 - 1) * 1_000_000_000
+#: Busy processes a CPU hog starts per core, and their niceness (negative: before the graph).
+HOGS_PER_CORE = 2
+HOG_NICE = -10
+#: What each hog runs: a busy loop in a session of its own at HOG_NICE if it may (the
+#: scheduler shares the CPU between sessions first when autogroups are on, as on most Linux
+#: desktops and here: the session's autogroup gets the niceness too), ended by SIGKILL (or
+#: its parent's death, PR_SET_PDEATHSIG).
+HOG_CODE = f'''import ctypes, os, signal
+ctypes.CDLL(None).prctl(1, signal.SIGKILL)
+os.setsid()
+for set_nice in (lambda: open('/proc/self/autogroup', 'w').write('{HOG_NICE}'),
+                 lambda: os.nice({HOG_NICE})):
+    try:
+        set_nice()
+    except OSError:
+        pass
+while True:
+    pass
+'''
 
 
 def sibling_pids(name: str, parent: int | None = None) -> list[int]:
@@ -68,10 +93,11 @@ class FaultInjectorNode(Node):
             description='report on lockstep/fault_injector so the sim stops at each crash '
                         'time')).value
         try:
-            self.schedule = FaultSchedule(parse_faults(specs), ('node-crash',))
+            self.schedule = FaultSchedule(parse_faults(specs), INJECTOR_KINDS)
         except FaultSpecError as exc:
             raise ValueError(f'fault_injector: {exc}') from exc
         self.pending = sorted(f.start_ns for f in self.schedule.faults)
+        self.hogs: list[subprocess.Popen] = []
         self.pub_faults = self.create_publisher(DiagnosticArray, 'faults', HISTORY_QOS)
         self.pub_ack = StreamPublisher(self, Clock, 'lockstep/fault_injector', SENSOR_QOS)
         stream_subscription(self, Clock, '/clock', self._on_clock, SENSOR_QOS)
@@ -92,12 +118,37 @@ class FaultInjectorNode(Node):
             return
         changes = self.schedule.step(t_ns)
         for change in changes:
-            if change.active:
+            if change.fault.kind == 'cpu-hog':
+                self._hog(change.active, t_ns)
+            elif change.active:
                 self._crash(change.fault.target, t_ns)
         for msg in fault_status_msgs(changes, self.get_name()):
             self.pub_faults.publish(msg)
         self.pending = [t for t in self.pending if t > t_ns]
         self._report()  # also answers the sim's repeated clock while it waits
+
+    def _hog(self, start: bool, t_ns: int) -> None:
+        """Start (``start``) or stop the CPU hog's busy processes."""
+        if start and not self.hogs:
+            count = HOGS_PER_CORE * (os.cpu_count() or 1)
+            self.hogs = [subprocess.Popen([sys.executable, '-c', HOG_CODE],
+                                          stdin=subprocess.DEVNULL) for _ in range(count)]
+            self.get_logger().warn(f'cpu-hog at {t_ns / 1e9:.3f} s: {count} busy processes '
+                                   f'at nice {HOG_NICE}')
+        elif not start:
+            self._stop_hogs()
+            self.get_logger().warn(f'cpu-hog ended at {t_ns / 1e9:.3f} s')
+
+    def _stop_hogs(self) -> None:
+        for hog in self.hogs:
+            hog.kill()
+            hog.wait()
+        self.hogs = []
+
+    def destroy_node(self) -> None:
+        """Stop any hog, then destroy the node."""
+        self._stop_hogs()
+        super().destroy_node()
 
     def _crash(self, name: str, t_ns: int) -> None:
         pids = sibling_pids(name)

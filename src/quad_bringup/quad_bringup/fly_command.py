@@ -55,6 +55,12 @@ DOMAIN_CHECK_S = 3.5
 #: README's failsafe table says what each crash does to the flight).
 CRASHABLE_NODES = ('sim', 'scan', 'ekf', 'planner', 'controller', 'mission', 'recorder')
 RESTARTABLE_NODES = ('scan', 'planner', 'controller')
+#: The control loop's processes run above the others (graph ``priority``: their niceness), as
+#: PX4 runs its rate controller above everything else: a machine overloaded by the rest (an
+#: estimator, a planner, a CPU hog at nice -10) leaves the vehicle its rate and attitude loops,
+#: and the controller reports the estimate going stale. The sim is the physical world, which
+#: never waits. (Below 0 needs the right to raise priorities, as root; else they run at 0.)
+CONTROL_LOOP_NODES, CONTROL_LOOP_PRIORITY = ('sim', 'controller'), -15
 #: A landing further than this from the goal is a failed mission [m] (the mission lands where
 #: its estimate says the goal is: a wrong estimate lands elsewhere).
 LANDING_TOLERANCE_M = 1.0
@@ -239,11 +245,11 @@ def build_graph(config: FlyConfig, world: Any) -> dict[str, Any]:
                            'seed': int(config.seed), 'lockstep': lockstep,
                            'stop_on_collision': True}
     faults = list(config.faults)
-    crashes = [f for f in faults if f.startswith('node-crash:')]
+    injected = [f for f in faults if f.startswith(('node-crash:', 'cpu-hog@'))]
     if faults:
         sim['faults'] = faults
     if lockstep:  # time starts once every node listens to what it needs (and the recorder)
-        sim['lockstep_participants'] = ['scan', *(['fault_injector'] if crashes else [])]
+        sim['lockstep_participants'] = ['scan', *(['fault_injector'] if injected else [])]
         sim['clock_period_s'] = CLOCK_PERIOD_S
         sim['start_when_subscribed'] = [f'{topic}:{count}'
                                         for topic, count in START_SUBSCRIBERS.items()]
@@ -270,7 +276,7 @@ def build_graph(config: FlyConfig, world: Any) -> dict[str, Any]:
                                       'goal_bounds': [lo[0], hi[0], lo[1], hi[1]]}]},
             *([{'name': 'fault_injector', 'package': 'quad_bringup',
                 'module': 'fault_injector_node',
-                'parameters': [{'faults': crashes, 'lockstep': lockstep}]}] if crashes else []),
+                'parameters': [{'faults': injected, 'lockstep': lockstep}]}] if injected else []),
             # last: it starts the clock, once the others are up (start_when_subscribed)
             {'name': 'sim', 'package': 'quad_sim', 'module': 'sim_node',
              'parameters': [vehicle, sensors, str(base / 'faults.yaml'), sim]},
@@ -278,6 +284,8 @@ def build_graph(config: FlyConfig, world: Any) -> dict[str, Any]:
     for node in graph['nodes']:
         if node['name'] in RESTARTABLE_NODES:
             node['restart'] = True
+        if node['name'] in CONTROL_LOOP_NODES:
+            node['priority'] = CONTROL_LOOP_PRIORITY
     return graph
 
 
@@ -455,7 +463,8 @@ def register(sub: Any) -> None:
     parser.add_argument('--fault', action='append', metavar='KIND@T[:DURATION]',
                         help='inject a fault at simulated time T [s] for DURATION [s] '
                              '(repeatable): gps-loss, gps-glitch, imu-spike, mag-disturbance, '
-                             'lidar-blackout, wind-gust, node-crash:NAME, motor-degraded:I; '
+                             'lidar-blackout, wind-gust, node-crash:NAME, motor-degraded:I, '
+                             'cpu-hog; '
                              'see the README\'s failsafe table')
     parser.add_argument('--json', action='store_true', help='print one JSON document')
     parser.set_defaults(handler=cmd_fly)

@@ -14,6 +14,7 @@ A graph file is YAML::
         remappings: {demo/imu: imu/data}   # optional, from: to
         required: true              # optional (default true): the launch fails if it exits
         restart: false              # optional (default false): restarted when it crashes
+        priority: 0                 # optional (default 0): niceness of its process, -20..19
         ros_args: []                # optional extra ROS arguments
 
 Every problem is reported as a GraphError naming the file, the node and the field.
@@ -30,7 +31,7 @@ from typing import Any
 import yaml
 
 _NODE_KEYS = {'name', 'package', 'module', 'namespace', 'parameters', 'remappings', 'required',
-              'restart', 'ros_args'}
+              'restart', 'ros_args', 'priority'}
 
 
 #: A ROS node name or namespace token (rcl's rule: ASCII letters, digits and underscores, not
@@ -59,6 +60,9 @@ class NodeSpec:
     ros_args: tuple[str, ...] = ()
     restart: bool = False
     """Restart the node when it dies (a crash: killed, or a non-zero exit code)."""
+    priority: int = 0
+    """Niceness of the node's process and of its session's scheduling group (-20..19, lower
+    runs first; below 0 needs the right to raise priorities, else it stays 0)."""
 
     @property
     def module_path(self) -> str:
@@ -144,8 +148,11 @@ def _node(path: Path, index: int, raw: Any, check_installed: bool) -> NodeSpec:
     ros_args = raw.get('ros_args', []) or []
     if not isinstance(ros_args, list) or not all(isinstance(a, str) for a in ros_args):
         raise _fail(path, where, "'ros_args' must be a list of strings")
+    priority = raw.get('priority', 0)
+    if isinstance(priority, bool) or not isinstance(priority, int) or not -20 <= priority <= 19:
+        raise _fail(path, where, "'priority' must be a whole number from -20 to 19")
     spec = NodeSpec(name, package, module, namespace, tuple(files), inline,
-                    tuple(remaps.items()), required, tuple(ros_args), restart)
+                    tuple(remaps.items()), required, tuple(ros_args), restart, priority)
     if check_installed:
         if _find_module(package) is None:
             raise _fail(path, where, f"package '{package}' is not installed")

@@ -53,6 +53,22 @@ def _die_with_parent() -> None:
         pass
 
 
+def _prioritize(pid: int, priority: int) -> str:
+    """Give process ``pid`` (a session leader: it has a scheduling group of its own when the
+    kernel groups by session, as here) the niceness ``priority``; returns a note for the log.
+    Below 0 needs the right to raise priorities (root, CAP_SYS_NICE): without it, a note."""
+    if priority == 0:
+        return ''
+    try:
+        os.setpriority(os.PRIO_PROCESS, pid, priority)
+        autogroup = Path(f'/proc/{pid}/autogroup')
+        if autogroup.exists():
+            autogroup.write_text(str(priority))
+    except OSError as exc:
+        return f', priority {priority} not set: {exc.strerror}'
+    return f', priority {priority}'
+
+
 @dataclass
 class Child:
     """A running node process."""
@@ -63,6 +79,7 @@ class Child:
     process: subprocess.Popen
     reader: threading.Thread
     restart: bool = False
+    priority: int = 0
     restarts: int = 0
 
     @property
@@ -136,15 +153,15 @@ class Launcher:
         stream.close()
 
     def _spawn(self, name: str, command: list[str], required: bool,
-               restart: bool = False) -> Child:
+               restart: bool = False, priority: int = 0) -> Child:
         process = subprocess.Popen(
             command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
             text=True, bufsize=1, env=child_environment(), start_new_session=True,
             preexec_fn=_die_with_parent, errors='replace')
         reader = threading.Thread(target=self._pump, args=(name, process.stdout), daemon=True)
         reader.start()
-        child = Child(name, command, required, process, reader, restart)
-        self._log(f'started {name} (pid {process.pid})')
+        child = Child(name, command, required, process, reader, restart, priority)
+        self._log(f'started {name} (pid {process.pid})' + _prioritize(process.pid, priority))
         return child
 
     def node_command(self, spec: NodeSpec) -> list[str]:
@@ -197,7 +214,7 @@ class Launcher:
         else:
             for spec in self.graph.nodes:
                 self.children.append(self._spawn(spec.name, self.node_command(spec),
-                                                 spec.required, spec.restart))
+                                                 spec.required, spec.restart, spec.priority))
         return None
 
     def _restarted(self, child: Child, code: int) -> bool:
@@ -210,7 +227,8 @@ class Launcher:
         child.reader.join(timeout=2.0)
         command = self.recorder_command(append=True) if child is self._recorder \
             else child.command
-        new = self._spawn(child.name, command, child.required, restart=True)
+        new = self._spawn(child.name, command, child.required, restart=True,
+                          priority=child.priority)
         new.restarts = child.restarts + 1
         if child is self._recorder:
             self._recorder = new

@@ -9,7 +9,9 @@ time ``t`` of an IMU sample from the newest estimate stamped before ``t`` (stamp
 - body rates: the gyro sample of ``t`` less the gyro bias, the difference between the gyro
   sample of an estimate's stamp and that estimate's rates (an EKF's rates are the gyro less
   its bias estimate), low-passed with ``bias_filter_s`` (so an estimate whose rates are not
-  the gyro's, such as ground truth, gives the mean of the noise, not one sample of it);
+  the gyro's, such as ground truth, gives the mean of the noise, not one sample of it); an
+  estimate that arrives before its gyro sample is taken in when the sample comes, so the
+  bias does not depend on which message arrived first;
 - attitude: the estimate's, turned on by those rates over the gyro samples in (s, t];
 - position: the estimate's moved on with its velocity for t - s; velocity: the estimate's.
 
@@ -29,9 +31,9 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-#: Gyro samples kept for the attitude propagation (at 500 Hz, 0.2 s: estimates older than that
-#: are propagated from the oldest sample kept).
-GYRO_HISTORY = 100
+#: Gyro samples kept for the attitude propagation (at 500 Hz, 1 s; an estimate in use goes on
+#: turning with each new sample, however old it gets).
+GYRO_HISTORY = 500
 #: Estimates kept (the one in use and the ones that arrived ahead of their time).
 ESTIMATE_HISTORY = 4
 
@@ -82,6 +84,8 @@ class EstimatePropagator:
         self.arrived_ns = -1  # the newest stamp of an estimate that arrived, usable or not
         self.bias_B = [0.0, 0.0, 0.0]
         self._bias_ns: int | None = None
+        self._bias_queue: list[Estimate] = []  # estimates not yet taken into the bias
+        self._cache: tuple[Estimate, int, tuple[float, ...], tuple[float, ...]] | None = None
 
     def restart(self, t_ns: int, window_ns: int) -> None:
         """Time jumped to ``t_ns`` (a restarted clock, a bogus stamp): forget the gyro and
@@ -91,6 +95,8 @@ class EstimatePropagator:
         self.estimates = deque(kept, maxlen=ESTIMATE_HISTORY)
         self.arrived_ns = max((e.t_ns for e in kept), default=-1)
         self._bias_ns = None
+        self._bias_queue = []
+        self._cache = None
 
     def add_gyro(self, t_ns: int, gyro_B: tuple[float, float, float]) -> None:
         """A gyro sample [rad/s; base_link] of time ``t_ns`` (in time order; a repeat of the
@@ -109,7 +115,7 @@ class EstimatePropagator:
             self.estimates = deque(sorted(self.estimates, key=lambda e: e.t_ns),
                                    maxlen=ESTIMATE_HISTORY)
         if estimate.valid:
-            self._update_bias(estimate)
+            self._bias_queue.append(estimate)
 
     def needed_ns(self, t_ns: int) -> int:
         """The stamp of the estimate that pairs with the IMU sample of ``t_ns``: the grid's
@@ -128,6 +134,7 @@ class EstimatePropagator:
         for e in self.estimates:
             if e.t_ns < t_ns or (chosen is None and e.t_ns == t_ns):
                 chosen = e
+        self._take_bias(t_ns)
         if chosen is None or not chosen.valid:
             return None
         return self._propagate(chosen, t_ns)
@@ -140,6 +147,14 @@ class EstimatePropagator:
             if sample[0] < t_ns:
                 return None
         return None
+
+    def _take_bias(self, t_ns: int) -> None:
+        """Take the estimates stamped before ``t_ns`` into the bias, in stamp order (so the
+        bias at t does not depend on whether a later estimate arrived before the sample)."""
+        queue = self._bias_queue
+        queue.sort(key=lambda e: e.t_ns)
+        while queue and queue[0].t_ns < t_ns:
+            self._update_bias(queue.pop(0))
 
     def _update_bias(self, e: Estimate) -> None:
         sample = self._gyro_at(e.t_ns)
@@ -154,13 +169,19 @@ class EstimatePropagator:
         self.bias_B = [b + gain * (r - b) for b, r in zip(self.bias_B, raw, strict=True)]
 
     def _propagate(self, e: Estimate, t_ns: int) -> State:
+        """The attitude turned on from the estimate's (or, for the same estimate as last
+        time, from where that left it: an estimate older than the gyro history kept goes on
+        turning) over the gyro samples up to ``t_ns``."""
         bx, by, bz = self.bias_B
-        qx, qy, qz, qw = e.q_WB
-        last = e.t_ns
-        rates = (e.omega_B[0], e.omega_B[1], e.omega_B[2])
+        cache = self._cache
+        if cache is not None and cache[0] is e and cache[1] <= t_ns:
+            _, last, q, rates = cache
+        else:
+            last, q, rates = e.t_ns, e.q_WB, e.omega_B
+        qx, qy, qz, qw = q
         samples = []
-        for sample in reversed(self.gyro):  # the newest first: those after the estimate
-            if sample[0] <= e.t_ns:
+        for sample in reversed(self.gyro):  # the newest first: those after ``last``
+            if sample[0] <= last:
                 break
             if sample[0] <= t_ns:
                 samples.append(sample)
@@ -168,11 +189,12 @@ class EstimatePropagator:
             rates = (gx - bx, gy - by, gz - bz)
             qx, qy, qz, qw = _turn(qx, qy, qz, qw, rates, (t - last) / 1e9)
             last = t
+        norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+        q = (qx / norm, qy / norm, qz / norm, qw / norm) if samples else q
+        self._cache = (e, last, q, rates)
         dt = (t_ns - e.t_ns) / 1e9
         p = (e.p_W[0] + e.v_W[0] * dt, e.p_W[1] + e.v_W[1] * dt, e.p_W[2] + e.v_W[2] * dt)
-        norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
-        q = (qx / norm, qy / norm, qz / norm, qw / norm) if last != e.t_ns else e.q_WB
-        return State(t_ns, e.t_ns, p, e.v_W, q, rates)
+        return State(t_ns, e.t_ns, p, e.v_W, tuple(q), tuple(rates))
 
 
 def _turn(qx: float, qy: float, qz: float, qw: float, w: tuple[float, float, float],

@@ -19,6 +19,9 @@ kind                   effect (magnitudes: :class:`FaultConfig`, config/faults.y
 ``node-crash:NAME``    SIGKILL of node NAME (the fault injector node applies it)     instant
 ``motor-degraded:I``   rotor I (0-3, quad_common.vehicle's order) gives at most       to the end
                        ``motor_degraded_fraction`` of its maximum thrust
+``cpu-hog``            two busy processes per core at a higher priority than the      2 s
+                       graph's (the fault injector node starts and stops them): an
+                       overloaded flight computer
 =====================  ============================================================  =========
 
 ``FaultSchedule`` answers which faults are active at a time and which started or ended in an
@@ -43,15 +46,18 @@ NS_PER_S = 1_000_000_000
 #: Kinds and whether they need a target (``:NAME`` or ``:I``).
 KINDS = {'gps-loss': '', 'gps-glitch': '', 'imu-spike': '', 'mag-disturbance': '',
          'lidar-blackout': '', 'wind-gust': '', 'node-crash': 'NAME',
-         'motor-degraded': 'I'}
+         'motor-degraded': 'I', 'cpu-hog': ''}
 #: Default durations [s] (inf: to the end of the flight; 0: instantaneous, node-crash only).
 DEFAULT_DURATION_S = {'gps-loss': math.inf, 'gps-glitch': 3.0, 'imu-spike': 0.002,
                       'mag-disturbance': math.inf, 'lidar-blackout': math.inf,
-                      'wind-gust': 5.0, 'node-crash': 0.0, 'motor-degraded': math.inf}
-#: Faults the simulator applies; the scan node applies lidar-blackout, the injector node-crash.
+                      'wind-gust': 5.0, 'node-crash': 0.0, 'motor-degraded': math.inf,
+                      'cpu-hog': 2.0}
+#: Faults the simulator applies; the scan node applies lidar-blackout, the injector node-crash
+#: and cpu-hog (INJECTOR_KINDS).
 SIM_KINDS = ('gps-loss', 'gps-glitch', 'imu-spike', 'mag-disturbance', 'wind-gust',
              'motor-degraded')
 #: Of those, the kinds that change the sensors' samples, and those that change the dynamics.
+INJECTOR_KINDS = ('node-crash', 'cpu-hog')
 SENSOR_KINDS = ('gps-loss', 'gps-glitch', 'imu-spike', 'mag-disturbance')
 DYNAMICS_KINDS = ('wind-gust', 'motor-degraded')
 _NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
