@@ -109,7 +109,8 @@ def main(argv: list[str] | None = None) -> int:
             code = EXIT_BAD_INPUT
         finally:
             for node in reversed(nodes):
-                executor.remove_node(node)
+                if executor is not None and node in executor.get_nodes():
+                    executor.remove_node(node)
                 node.destroy_node()
             if executor is not None:
                 executor.shutdown()
@@ -135,12 +136,20 @@ def _recorder(output: str) -> Any:
 
 def _drain(executor: Any, bus: Any, nodes: list[Any]) -> None:
     """Deliver what is still queued on the bus and in DDS (the mission's last state and
-    events to the recorder) while the recorder keeps getting messages."""
+    events) to the recorder, and to it only (the graph must not fly on: in lockstep it
+    would), while it keeps getting messages."""
     import time
+    from collections import deque
 
     recorders = [n for n in nodes if hasattr(n, 'activity')]
     if not recorders:
         return
+    for node in nodes:
+        if node not in recorders:
+            executor.remove_node(node)
+    keep = {id(c) for r in recorders for c in r.bus_callbacks}
+    bus.queue = deque(item for item in bus.queue if id(item[0]) in keep)
+    bus.routes = {t: [c for c in cbs if id(c) in keep] for t, cbs in bus.routes.items()}
     start = time.monotonic()
     quiet_since, before = start, None
     while time.monotonic() - start < DRAIN_S and time.monotonic() - quiet_since < DRAIN_QUIET_S:

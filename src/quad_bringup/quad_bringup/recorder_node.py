@@ -102,6 +102,7 @@ class RecorderNode(Node):
         self._repeats = self.writer.redelivery_filter()
         self.repeats_dropped = 0
         self._recorded: dict[str, Any] = {}
+        self.bus_callbacks: list[Any] = []  # what it takes from a composed process's bus
         self._use_sim_time = self.get_parameter('use_sim_time').value
         self._flush_period_ns = int(flush_period_s * 1e9)
         self._next_flush_ns = time.monotonic_ns() + self._flush_period_ns
@@ -144,7 +145,9 @@ class RecorderNode(Node):
             return
         bus = current_bus()
         if bus is not None and topic in bus.published:  # composed: straight from its nodes
-            bus.subscribe(topic, lambda data, t=topic: self._on_message(t, data))
+            callback = lambda data, t=topic: self._on_message(t, data)  # noqa: E731
+            bus.subscribe(topic, callback)
+            self.bus_callbacks.append(callback)
             self._recorded[topic] = bus
             self.get_logger().info(f'Recording {topic} ({type_name}) from the process\'s bus')
             return
