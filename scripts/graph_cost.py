@@ -1,7 +1,7 @@
 """What the running graph costs: one ``quad fly`` of the default mission, measured from outside.
 Prints one JSON document.
 
-    .venv/bin/python scripts/graph_cost.py [--composed] [--realtime] [-- QUAD FLY ARGS...]
+    .venv/bin/python scripts/graph_cost.py [--keep DIR] [--probe-after S] [-- QUAD FLY ARGS...]
 
 Figures (issue 17's): the flight's wall time and real-time factor (from ``quad fly --json``),
 the CPU time of every process of the graph per simulated second (user + system, read from
@@ -105,6 +105,9 @@ def main(argv: list[str] | None = None) -> int:
     """Fly once, print the JSON."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--keep', metavar='DIR', help='record the flight here (must not exist)')
+    parser.add_argument('--probe-after', type=float, default=PROBE_AFTER_S, metavar='S',
+                        help=f'wall time before the subscribers are counted [s] (default '
+                             f'{PROBE_AFTER_S:g}: the default mission is flying by then)')
     parser.add_argument('fly_args', nargs=argparse.REMAINDER,
                         help='arguments for quad fly (after --)')
     args = parser.parse_args(argv)
@@ -120,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         sampler.start()
         subscribers: dict[str, int] = {}
         probe = threading.Thread(target=lambda: subscribers.update(
-            _subscribers(PROBE_AFTER_S)), daemon=True)
+            _subscribers(args.probe_after)), daemon=True)
         probe.start()
         out, _ = proc.communicate()
         stop.set()

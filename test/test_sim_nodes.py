@@ -5,6 +5,7 @@ import subprocess
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
@@ -229,12 +230,19 @@ def test_nodes_answer_help(module):
 
 
 def test_real_time_mode_runs_without_commands(ros):
-    got = listen(ros, {'/clock': Clock})
-    sim_node(ros, lockstep=False, realtime_factor=4.0)
-    ros.spin_until(lambda: got['/clock'] and time_ns(got['/clock'][-1].clock) >= 400_000_000,
-                   20.0, '0.4 s of simulated time')
-    clocks = [time_ns(m.clock) for m in got['/clock']]
-    assert clocks == sorted(clocks) and len(set(clocks)) > 100
+    # the simulated clock follows the wall clock times realtime_factor, commands or not: every
+    # period is stepped (late: no command came), and sim/diagnostics says so
+    got = listen(ros, {'sim/diagnostics': DiagnosticArray})
+    node = sim_node(ros, lockstep=False, realtime_factor=4.0)
+    ros.spin_until(lambda: node.sim.t_ns >= 4_000_000_000, 20.0, '4 s of simulated time')
+    timing = node.timing
+    assert timing.periods == node.sim.t_ns // 2_000_000
+    assert timing.late_periods == timing.periods and timing.late_commands == 0
+    ros.spin_until(lambda: got['sim/diagnostics'], 10.0, 'the timing report')
+    values = {v.key: v.value for v in got['sim/diagnostics'][-1].status[0].values}
+    assert values['lockstep'] == 'False'
+    assert float(values['clock_rate']) == pytest.approx(4.0, rel=0.05)
+    assert int(values['missed_commands']) == int(values['periods']) > 400
 
 
 def test_the_arm_service_switches_the_rotors(ros):

@@ -248,11 +248,14 @@ def build_graph(config: FlyConfig, world: Any) -> dict[str, Any]:
     injected = [f for f in faults if f.startswith(('node-crash:', 'cpu-hog@'))]
     if faults:
         sim['faults'] = faults
-    if lockstep:  # time starts once every node listens to what it needs (and the recorder)
+    # time starts once every node listens to what it needs (and the recorder), in real time
+    # too: a flight whose controller is not up yet misses its first periods
+    sim['clock_period_s'] = CLOCK_PERIOD_S
+    sim['start_when_subscribed'] = [f'{topic}:{count}'
+                                    for topic, count in START_SUBSCRIBERS.items()
+                                    if lockstep or not topic.startswith('lockstep/')]
+    if lockstep:
         sim['lockstep_participants'] = ['scan', *(['fault_injector'] if injected else [])]
-        sim['clock_period_s'] = CLOCK_PERIOD_S
-        sim['start_when_subscribed'] = [f'{topic}:{count}'
-                                        for topic, count in START_SUBSCRIBERS.items()]
     graph = {
         'description': f'quad fly: {config.planner} in {config.mode} on {config.world}, '
                        f'{len(config.hidden_ids)} buildings hidden',

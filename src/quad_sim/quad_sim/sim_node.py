@@ -298,7 +298,10 @@ class SimNode(Node):
             self._step()
 
     def _realtime(self) -> None:
-        """Step every period the wall clock has made due since time started."""
+        """Step every period the wall clock has made due since time started (once every
+        listed topic is subscribed, as in lockstep)."""
+        if not self._check_start():
+            return
         now = time.monotonic()
         if self.timing.wall0 is None:
             self.timing.start(now, self.sim.t_ns)
