@@ -3,11 +3,13 @@ from __future__ import annotations
 
 import re
 import signal
+import subprocess
 import textwrap
+import time
 
 import pytest
 
-from harness import process_alive, wait_until
+from harness import PYTHON, process_alive, wait_until
 from quad_bringup.bag import bag_info
 
 GRAPH = """
@@ -113,3 +115,20 @@ def test_recorded_launch_in_either_mode(tmp_path, processes, composed):
         assert counts[topic] == 150, topic
     # the monitor may have been the first subscriber of the remapped topic
     assert 0 < counts['/launch_test/imu'] <= 150
+
+
+def test_a_process_that_cannot_stop_exits_at_its_deadline():
+    # a node orphaned by a SIGKILLed launcher gets SIGTERM and nobody kills it if it hangs
+    # in its shutdown: after STOP_DEADLINE_S it exits by itself, with EXIT_STUCK
+    code = ('import threading, time\n'
+            'import quad_common.ros.node_main as m\n'
+            'm.STOP_DEADLINE_S = 0.3\n'
+            'stop = threading.Event()\n'
+            'm.stop_with_deadline(stop)\n'
+            'm.stop_with_deadline(stop)  # a second signal: one deadline\n'
+            'assert stop.is_set()\n'
+            'time.sleep(30)  # a hung shutdown\n')
+    start = time.monotonic()
+    done = subprocess.run([PYTHON, '-c', code], capture_output=True, text=True, timeout=20)
+    assert done.returncode == 124, done.stderr[-2000:]
+    assert time.monotonic() - start < 10.0

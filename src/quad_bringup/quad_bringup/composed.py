@@ -52,13 +52,14 @@ def main(argv: list[str] | None = None) -> int:
         flush_publishers,
         make_executor,
         profiled,
+        stop_with_deadline,
     )
 
     # signals end the spin between callbacks (see quad_common.ros.node_main)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+        signal.signal(sig, lambda *_: stop_with_deadline(stop))
     executor = None
     bus = install_bus()
     nodes = []

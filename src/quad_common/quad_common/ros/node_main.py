@@ -90,7 +90,7 @@ def _spin_node(node: Any, drain_s: float) -> int:
 
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+        signal.signal(sig, lambda *_: stop_with_deadline(stop))
     executor = make_executor(node.context, getattr(node, 'executor_kind', None))
     executor.add_node(node)
     finished = getattr(node, 'finished', None)
@@ -120,6 +120,29 @@ def _spin_node(node: Any, drain_s: float) -> int:
 
 #: A node that finished its job keeps spinning this long before it exits [s].
 LINGER_S = 0.5
+#: After SIGINT or SIGTERM a process that has not ended within this [s] exits at once with
+#: EXIT_STUCK: one orphaned by a SIGKILLed launcher (PR_SET_PDEATHSIG sends SIGTERM) has nobody
+#: to kill it, and a graph left running on the ROS domain spoils every later run there (seen
+#: once: a composed process hung in its shutdown for an hour). Its bag stays readable to the
+#: last flushed chunk.
+STOP_DEADLINE_S = 20.0
+EXIT_STUCK = 124
+
+
+def stop_with_deadline(stop: Any) -> None:
+    """Signal handler's work: set ``stop`` and, the first time, start the deadline."""
+    import os
+    import threading
+
+    if stop.is_set():
+        return
+    stop.set()
+
+    def _deadline() -> None:
+        time.sleep(STOP_DEADLINE_S)
+        os._exit(EXIT_STUCK)
+
+    threading.Thread(target=_deadline, name='stop_deadline', daemon=True).start()
 #: Longest wait at exit for reliable subscribers to acknowledge what was published [s].
 FLUSH_TIMEOUT_S = 3.0
 
