@@ -78,8 +78,8 @@ def _sample(root: int, cpu: dict[int, tuple[str, float]], stop: threading.Event)
     while not stop.is_set():
         for pid, name in _descendants(root).items():
             seconds = _cpu_s(pid)
-            if seconds is not None:
-                cpu[pid] = (name, seconds)
+            if seconds is not None:  # an exiting process reads as '?': keep its name
+                cpu[pid] = (cpu[pid][0] if pid in cpu and name == '?' else name, seconds)
         stop.wait(SAMPLE_S)
 
 

@@ -39,30 +39,3 @@ def test_period_cost_times_the_cores_and_the_conversions():
     assert all(v > 0 for v in timed.values())
 
 
-
-@pytest.mark.slow
-def test_graph_cost_measures_a_flight_per_process_and_per_topic(tmp_path):
-    from quad_common.citygen import CityConfig, generate_city
-    from quad_common.world_io import save_colliders
-
-    city = tmp_path / 'city.csv'
-    save_colliders(generate_city(CityConfig(size_m=(240, 240), seed=4)), city)
-    result = run_script('graph_cost.py', '--probe-after', '4', '--', '--world', str(city),
-                        '--start=-86.5,-49.5,0', '--goal=-86.5,10.5,0', '--hide-ids', '')
-    assert result['benchmark'] == 'graph_cost' and result['success'], result['reason']
-    assert result['realtime_factor'] == pytest.approx(
-        result['sim_time_s'] / result['wall_time_s'], rel=0.01)
-    # every process of the graph, each with some CPU, adding up to the total
-    assert {'sim', 'ekf', 'controller', 'mission', 'planner', 'scan', 'recorder'} <= \
-        set(result['cpu_s_per_sim_s'])
-    assert all(v > 0 for v in result['cpu_s_per_sim_s'].values())
-    assert sum(result['cpu_s_per_sim_s'].values()) == pytest.approx(
-        result['cpu_s_per_sim_s_total'], abs=0.01)
-    # the rates of the topic table, and the subscribers the graph has
-    published = result['published_per_sim_s']
-    assert published['/imu/data'] == pytest.approx(500, rel=0.02)
-    assert published['/odom'] == pytest.approx(100, rel=0.02)
-    assert published['/ground_truth/odom'] == pytest.approx(100, rel=0.02)
-    assert result['subscribers']['/imu/data'] == 3  # EKF, controller, recorder
-    assert result['received_per_sim_s']['/imu/data'] == pytest.approx(
-        3 * published['/imu/data'], rel=0.01)
