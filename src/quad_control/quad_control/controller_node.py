@@ -230,9 +230,8 @@ class ControllerNode(Node):
             self._watch_age(t_ns, state)
             setpoint = self.setpoint.at((t_ns - self.setpoint_ns) / NS_PER_S)
             try:
-                thrusts = self.cascade.update(dt, setpoint, np.array(state.p_W),
-                                              np.array(state.v_W), np.array(state.q_WB),
-                                              np.array(state.omega_B))
+                thrusts = self.cascade.update(dt, setpoint, state.p_W, state.v_W,
+                                              state.q_WB, state.omega_B)  # tuples: floats
             except ValueError as exc:
                 self._warn(f'cascade failed, holding the last command: {exc}')
                 thrusts = self.last_command
