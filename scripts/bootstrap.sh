@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Create .venv with the pinned dependencies and install the six packages into it.
+# Create .venv with the pinned dependencies and install the eight packages into it.
 # Idempotent: skips everything when requirements and sources are unchanged since the last run.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -36,7 +36,8 @@ echo "bootstrap: installing packages from src/"
 # Not editable: pip's editable installs drop data_files (ament markers, share/, config/).
 "${pip[@]}" install --no-deps --no-build-isolation --force-reinstall \
   "$root"/src/quad_common "$root"/src/quad_sim "$root"/src/quad_estimation \
-  "$root"/src/quad_control "$root"/src/quad_planning "$root"/src/quad_bringup
+  "$root"/src/quad_control "$root"/src/quad_planning "$root"/src/quad_bag \
+  "$root"/src/quad_evaluation "$root"/src/quad_bringup
 rm -rf "$root"/src/*/build "$root"/src/*/*.egg-info
 echo "$want" > "$stamp"
 echo "bootstrap: done"

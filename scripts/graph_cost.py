@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
         sampler.join()
         probe.join(timeout=30)
         flight = json.loads(out)
-        from quad_bringup.bag import bag_info
+        from quad_bag import bag_info
 
         counts = {t.name: t.message_count for t in bag_info(str(record)).topics}
     sim_s = flight.get('sim_time_s') or float('nan')

@@ -5,8 +5,8 @@ from pathlib import Path
 
 from rclpy.serialization import serialize_message
 
-from quad_bringup.bag.metadata import qos_profile_dict
-from quad_bringup.bag.writer import BagWriter
+from quad_bag.metadata import qos_profile_dict
+from quad_bag.writer import BagWriter
 from quad_bringup.traffic_node import circle_state, cloud_message, imu_message, path_message
 
 T0_NS = 1_700_000_000_000_000_000

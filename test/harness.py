@@ -153,7 +153,7 @@ class ProcessGroup:
 
     def quad(self, *args: str, **kwargs: Any) -> Proc:
         """Start the ``quad`` command."""
-        return self.python('-m', 'quad_bringup.cli', *args, **kwargs)
+        return self.python('-m', 'quad_bringup', *args, **kwargs)
 
     def close(self) -> None:
         """Stop every process still running."""
@@ -164,7 +164,7 @@ class ProcessGroup:
 def run_quad(*args: str, timeout_s: float = 60.0, cwd: str | os.PathLike[str] | None = None,
              ) -> subprocess.CompletedProcess:
     """Run ``quad ARGS`` to completion and return its result (text stdout and stderr)."""
-    return subprocess.run([PYTHON, '-m', 'quad_bringup.cli', *args], capture_output=True,
+    return subprocess.run([PYTHON, '-m', 'quad_bringup', *args], capture_output=True,
                           text=True, timeout=timeout_s, cwd=cwd, stdin=subprocess.DEVNULL)
 
 

@@ -3,7 +3,7 @@
 <package format="3">
   <name>quad_bringup</name>
   <version>0.1.0</version>
-  <description>Graph files, launcher, rosbag2-compatible bag tools, reports and the quad command.</description>
+  <description>The launcher, graph files and composition, config/, the flight runner and the quad command.</description>
   <maintainer email="quad-stack@example.com">quad stack team</maintainer>
   <license>Apache-2.0</license>
 
@@ -20,11 +20,10 @@
   <exec_depend>quad_estimation</exec_depend>
   <exec_depend>quad_control</exec_depend>
   <exec_depend>quad_planning</exec_depend>
+  <exec_depend>quad_bag</exec_depend>
+  <exec_depend>quad_evaluation</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
-  <!-- mcap is on PyPI (pip install mcap); rosdep key python3-mcap where available -->
-  <exec_depend>python3-mcap</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

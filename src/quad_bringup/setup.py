@@ -1,4 +1,4 @@
-"""ament_python package quad_bringup: graphs, launcher, bag tools, reports, the quad command."""
+"""ament_python package quad_bringup: launcher, graphs, config, flight runner, quad command."""
 import os
 from glob import glob
 
@@ -30,17 +30,14 @@ setup(
     zip_safe=True,
     maintainer='quad stack team',
     maintainer_email='quad-stack@example.com',
-    description='Graph files, launcher, rosbag2-compatible bag tools, reports, the quad command',
+    description='Launcher, graph files, composition, config, the flight runner, the quad command',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'quad = quad_bringup.cli:main',
-            'quad_recorder = quad_bringup.recorder_node:main',
-            'quad_player = quad_bringup.player_node:main',
+            'quad = quad_bringup.commands.main:main',
             'quad_traffic = quad_bringup.traffic_node:main',
             'quad_topic_monitor = quad_bringup.monitor_node:main',
             'quad_composed = quad_bringup.composed:main',
-            'quad_fault_injector = quad_bringup.fault_injector_node:main',
         ],
     },
 )

@@ -21,6 +21,7 @@ setup(
         'console_scripts': [
             'quad_sim_node = quad_sim.sim_node:main',
             'quad_scan_node = quad_sim.scan_node:main',
+            'quad_fault_injector = quad_sim.fault_injector_node:main',
         ],
     },
 )

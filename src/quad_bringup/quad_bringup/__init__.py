@@ -1,1 +1,1 @@
-"""Graph files, launcher, rosbag2-compatible bag tools, reports and the ``quad`` command."""
+"""The launcher, graph files and composition, the flight runner and the ``quad`` command."""

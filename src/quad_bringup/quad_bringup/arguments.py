@@ -1,35 +1,32 @@
-"""Parsing and checking what users type on the ``quad`` command line (ROS-free).
+"""What users give the ``quad`` command and the flight runner, checked (ROS-free).
 
-Every function raises ``quad_bringup.cli.UsageError`` (exit code 2) with a message that names
-the option and what was wrong.
+The exit codes of every ``quad`` subcommand, and :class:`UsageError`: bad input, found before
+anything runs. Every function here raises it with a message that names the option and what was
+wrong.
 """
 from __future__ import annotations
 
-import json
-import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from quad_bringup.errors import UsageError
+from quad_common.world import hide_buildings
+from quad_common.world_io import WorldFormatError, load_colliders, world_path
+
+EXIT_OK = 0
+EXIT_ERROR = 1
+EXIT_BAD_INPUT = 2
+EXIT_FAILED = 3
+
+
+class UsageError(Exception):
+    """Bad input from the user: printed as ``quad: error: ...`` with exit code 2."""
 
 
 def usage_error(message: str) -> Exception:
     """A UsageError (exit code 2) with this message."""
     return UsageError(message)
-
-
-def dumps_json(document: Any, indent: int | None = None) -> str:
-    """JSON text of a report; numpy scalars and arrays become plain numbers and lists."""
-    def plain(value: Any) -> Any:
-        if isinstance(value, np.generic):
-            return value.item()
-        if isinstance(value, np.ndarray):
-            return value.tolist()
-        raise TypeError(f'cannot write {type(value).__name__} as JSON')
-    return json.dumps(document, indent=indent, default=plain)
 
 
 def parse_numbers(option: str, text: str | None, count: int,
@@ -68,8 +65,6 @@ def parse_ids(option: str, text: str | None) -> list[int]:
 
 def load_map(name: str | None) -> tuple[Path, Any]:
     """(path, World) of a map given as a path or a name in ``config/worlds/``."""
-    from quad_common.world_io import WorldFormatError, load_colliders, world_path
-
     path = world_path(name)
     try:
         return path, load_colliders(path)
@@ -80,8 +75,6 @@ def load_map(name: str | None) -> tuple[Path, Any]:
 def split_world(world: Any, hide_ids: list[int], hide_fraction: float | None,
                 seed: int) -> tuple[Any, np.ndarray]:
     """(planner's map, hidden ids) for ``--hide-ids`` or ``--hide-fraction``."""
-    from quad_common.world import hide_buildings
-
     if hide_ids and hide_fraction is not None:
         raise usage_error('give --hide-ids or --hide-fraction, not both')
     try:
@@ -92,17 +85,3 @@ def split_world(world: Any, hide_ids: list[int], hide_fraction: float | None,
     except ValueError as exc:
         raise usage_error(str(exc)) from exc
     return world, np.zeros(0, dtype=np.int64)
-
-
-class Progress:
-    """Progress lines on stderr when it is a terminal and --json was not asked for."""
-
-    def __init__(self, quiet: bool) -> None:
-        self.enabled = not quiet and sys.stderr.isatty()
-        self.t0 = time.perf_counter()
-
-    def __call__(self, text: str) -> None:
-        """Print one progress line."""
-        if self.enabled:
-            print(f'[{time.perf_counter() - self.t0:7.1f} s] {text}', file=sys.stderr,
-                  flush=True)

@@ -128,7 +128,7 @@ DRAIN_QUIET_S = 0.3
 
 def _recorder(output: str) -> Any:
     """The recorder node of the process: every topic into ``output``."""
-    from quad_bringup.recorder_node import RecorderNode
+    from quad_bag.recorder_node import RecorderNode
 
     return RecorderNode(cli_args=['--ros-args', '-r', '__node:=recorder', '-p',
                                   f'output:={output}', '-p', 'all_topics:=true'],

@@ -32,7 +32,7 @@ from typing import IO, TextIO
 
 import yaml
 
-from quad_bringup.bag.metadata import METADATA_FILE
+from quad_bag.metadata import METADATA_FILE
 from quad_bringup.graph import Graph, NodeSpec, ros_arguments
 from quad_common.dds_shm import remove_stale
 
@@ -175,7 +175,7 @@ class Launcher:
         params.write_text(yaml.safe_dump({'/recorder': {'ros__parameters': {
             'output': str(self.record_dir), 'all_topics': True, 'append': append}}}),
             encoding='utf-8')
-        return [sys.executable, '-m', 'quad_bringup.recorder_node', '--ros-args',
+        return [sys.executable, '-m', 'quad_bag.recorder_node', '--ros-args',
                 '-r', '__node:=recorder', '--params-file', str(params)]
 
     def composed_command(self) -> list[str]:

@@ -15,7 +15,7 @@ through the executor into the same process. With a bus installed (``install_bus`
   in publish order, so a callback that publishes never calls another callback from inside
   itself.
 
-A composed process records from the bus too: its recorder (``quad_bringup.recorder_node``,
+A composed process records from the bus too: its recorder (``quad_bag.recorder_node``,
 created with the nodes) takes the topics published on the bus (``IntraProcessBus.published``)
 as bytes from it, so with nobody else listening the streams need no DDS write at all: a
 ``StreamPublisher`` on a bus skips DDS while its topic has no DDS subscriber (the count is

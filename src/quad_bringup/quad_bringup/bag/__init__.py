@@ -1,8 +1,0 @@
-"""rosbag2-compatible MCAP bags: schemas, writer, reader.
-
-A bag is a directory ``<bag>/`` holding ``<bag>_0.mcap`` and ``metadata.yaml`` (version 9), as
-ROS 2 Jazzy's rosbag2 with the MCAP storage plugin writes it.
-"""
-from quad_bringup.bag.reader import BagError, BagInfo, TopicInfo, bag_info, read_messages
-
-__all__ = ['BagError', 'BagInfo', 'TopicInfo', 'bag_info', 'read_messages']

@@ -1,0 +1,1 @@
+"""Evaluation of flights: summaries, reports, plots, scenario harnesses, the comparison."""

@@ -1,0 +1,549 @@
+"""Input fuzzing of every message conversion (issue 9, point 3): NaN, infinities, huge
+numbers, empty and wrongly shaped arrays, wrong frames, stamps out of range, random bytes and
+valid bytes with one mutation into every decoder.
+
+Builders either return a message that reads back as what went in, or raise ValueError; decoders
+return fields (values unchecked: NaN passes, the consumers check finiteness) or raise
+ValueError naming the message; the readers of message objects give arrays or ValueError; none
+raises anything else (struct.error, AssertionError from a rosidl setter, IndexError, numpy's
+reshape errors are ValueErrors). Budget and seed: ``fuzzing.FUZZ``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Duration
+from geometry_msgs.msg import Transform, Twist
+from hypothesis import assume, event, given
+from hypothesis import strategies as st
+from nav_msgs.msg import Odometry, Path
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import Imu, JointState, PointCloud2, PointField
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+from fuzzing import FRAMES, FUZZ, HOSTILE_FLOATS, NASTY_FLOATS, mutated_bytes
+from quad_common.ros import cdr
+from quad_common.ros.conversions import (
+    ROTOR_NAMES,
+    all_finite,
+    cloud_msg,
+    cloud_points,
+    decode_odometry,
+    duration_msg,
+    has_estimate,
+    imu_bytes,
+    imu_msg,
+    motor_command_arrays,
+    motor_command_bytes,
+    motor_command_msg,
+    no_estimate_bytes,
+    odometry_arrays,
+    odometry_bytes,
+    path_msg,
+    path_points,
+    pose_point,
+    pose_stamped_msg,
+    time_msg,
+    time_ns,
+)
+from quad_control.cascade import Setpoint
+from quad_control.conversions import setpoint_from_msg, setpoint_hold_ns, setpoint_msg
+
+NS = 10**9
+#: builtin_interfaces/Time's range: int32 seconds, nanoseconds below a second.
+STAMP_MIN, STAMP_MAX = -(2**31) * NS, 2**31 * NS - 1
+GOOD_STAMPS = st.integers(0, STAMP_MAX)
+#: Stamps in range, at and past its ends, and numbers that are no stamp at all.
+HOSTILE_STAMPS = st.one_of(
+    GOOD_STAMPS, st.integers(STAMP_MIN, -1),
+    st.sampled_from([STAMP_MAX + 1, STAMP_MIN - 1, 2**63, -(2**63), 2**64, 10**30]),
+    st.integers(), st.sampled_from(NASTY_FLOATS))
+
+
+def vector(n: int) -> st.SearchStrategy:
+    """An array of ``n`` hostile doubles, or of a wrong length (empty included)."""
+    return st.one_of(st.lists(HOSTILE_FLOATS, min_size=n, max_size=n),
+                     st.lists(HOSTILE_FLOATS, max_size=n + 2))
+
+
+def exactly(n: int) -> st.SearchStrategy:
+    """An array of ``n`` hostile doubles."""
+    return st.lists(HOSTILE_FLOATS, min_size=n, max_size=n)
+
+
+def wrong_length(n: int) -> st.SearchStrategy:
+    """Arrays that are not ``n`` numbers: too short or long, empty, ragged, not numbers."""
+    return st.one_of(st.lists(HOSTILE_FLOATS, max_size=n + 2).filter(lambda v: len(v) != n),
+                     st.sampled_from([[], [[1.0, 2.0], [3.0]], ['a'] * n, [10**400] * n]))
+
+
+def break_one(data, args: dict, lengths: dict[str, int]) -> str | None:
+    """Give one of ``args`` (or none) a wrong shape; returns its name."""
+    which = None
+    if data.draw(st.booleans(), label='a wrong shape'):
+        which = data.draw(st.sampled_from(sorted(lengths)), label='which')
+        args[which] = data.draw(wrong_length(lengths[which]), label=which)
+    return which
+
+
+def same(a, b) -> bool:
+    """Equal doubles, NaN equal to NaN."""
+    a, b = np.asarray(a, dtype=float).ravel(), np.asarray(b, dtype=float).ravel()
+    return a.shape == b.shape and bool(np.all((a == b) | (np.isnan(a) & np.isnan(b))))
+
+
+def valid_stamp(t_ns) -> bool:
+    """Whether a builder takes this as a stamp: an integer in builtin_interfaces/Time's range
+    (a finite float is taken as its integer part)."""
+    return (isinstance(t_ns, int) or math.isfinite(t_ns)) and STAMP_MIN <= int(t_ns) <= STAMP_MAX
+
+
+def expect(what: str, call, *args, **kwargs):
+    """``call(*args)``, or None when it raised ValueError (the documented refusal); any
+    other exception fails the property."""
+    try:
+        result = call(*args, **kwargs)
+    except ValueError as exc:
+        assert str(exc), f'{what}: a ValueError without a message'
+        event(f'{what}: refused')
+        return None
+    event(f'{what}: built')
+    return result
+
+
+# -- stamps ---------------------------------------------------------------------------------
+@FUZZ
+@given(HOSTILE_STAMPS)
+def test_stamps_round_trip_or_are_refused(t_ns):
+    for build in (time_msg, duration_msg):
+        msg = expect(build.__name__, build, t_ns)
+        if msg is None:
+            assert not valid_stamp(t_ns), f'{t_ns!r} is a valid stamp'
+            continue
+        assert valid_stamp(t_ns) and time_ns(msg) == int(t_ns)
+    data = expect('clock_cdr', cdr.clock_cdr, t_ns)
+    if data is not None:
+        assert valid_stamp(t_ns) and cdr.decode_stamp(data) == int(t_ns)
+    else:
+        assert not valid_stamp(t_ns)
+
+
+# -- Odometry -------------------------------------------------------------------------------
+COVARIANCES = st.one_of(st.none(), exactly(36),
+                        st.lists(st.lists(HOSTILE_FLOATS, min_size=6, max_size=6),
+                                 min_size=6, max_size=6))
+
+
+#: Orientations: mostly ones a rotation takes (a vector is rotated by it), some hostile.
+QUATERNIONS = st.one_of(
+    st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).map(lambda q: [*q[:3], q[3] + 2]),
+    st.lists(st.floats(-1e6, 1e6), min_size=3, max_size=3).map(lambda q: [*q, 1e3]),
+    exactly(4))
+ODOMETRY_LENGTHS = {'p_W': 3, 'q_WB': 4, 'v_W': 3, 'omega_B': 3, 'pose_cov': 36,
+                    'twist_cov': 36}
+
+
+@FUZZ
+@given(HOSTILE_STAMPS, exactly(3), QUATERNIONS, exactly(3), exactly(3), COVARIANCES,
+       COVARIANCES, FRAMES, FRAMES, st.data())
+def test_odometry_bytes_read_back_or_are_refused(t_ns, p, q, v, w, pose_cov, twist_cov,
+                                                 frame, child, data):
+    args = dict(p_W=p, q_WB=q, v_W=v, omega_B=w, pose_cov=pose_cov, twist_cov=twist_cov)
+    broken = break_one(data, args, ODOMETRY_LENGTHS)
+    try:
+        raw = odometry_bytes(t_ns, **args, frame_id=frame, child_frame_id=child)
+    except ValueError as exc:
+        event('refused')
+        with np.errstate(over='ignore'):
+            rotatable = all_finite(q) and 1e-12 < np.linalg.norm(q) < 1e154  # rotation_rows
+        assert (broken or not valid_stamp(t_ns) or '\x00' in frame + child
+                or not rotatable), str(exc)
+        if broken:
+            assert broken in str(exc) or 'q_WB' in str(exc), str(exc)
+        return
+    event('built')
+    assert broken is None and valid_stamp(t_ns) and '\x00' not in frame + child
+    p, q, v, w, pose_cov, twist_cov = args.values()
+    data = raw
+    back = cdr.decode_odometry(data)
+    assert (back.stamp_ns, back.frame_id, back.child_frame_id) == (int(t_ns), frame, child)
+    assert same(back.position, p) and same(back.orientation, q) and same(back.angular, w)
+    assert same(back.pose_covariance, np.zeros(36) if pose_cov is None else pose_cov)
+    msg = deserialize_message(data, Odometry)  # what any other ROS node reads
+    assert (msg.header.frame_id, msg.child_frame_id) == (frame, child)
+    assert same(msg.twist.covariance, back.twist_covariance)
+    arrays = odometry_arrays(data)
+    assert arrays['pose_cov'].shape == (6, 6) and arrays['v_W'].shape == (3,)
+    assert has_estimate(data) == (back.pose_covariance[0] != -1.0)
+
+
+@FUZZ
+@given(HOSTILE_STAMPS, FRAMES, FRAMES)
+def test_no_estimate_reads_as_no_estimate_or_is_refused(t_ns, frame, child):
+    data = expect('no_estimate_bytes', no_estimate_bytes, t_ns, frame, child)
+    if data is not None:
+        assert not has_estimate(data) and cdr.decode_odometry(data).stamp_ns == int(t_ns)
+
+
+def valid_messages() -> dict[str, bytes]:
+    return {
+        'Odometry': odometry_bytes(5 * NS + 3, [1, 2, 3], [0, 0, 0, 1], [4, 5, 6], [7, 8, 9],
+                                   np.eye(6), np.eye(6)),
+        'Imu': imu_bytes(7, [0, 0, 9.8], [0.1, 0.2, 0.3], [1, 1, 1], [2, 2, 2]),
+        'JointState': motor_command_bytes(9, [1, 2, 3, 4]),
+        'JointStateOther': cdr.joint_state_cdr(11, ['a', 'bb'], [1.0], [], [2.0, 3.0], 'f'),
+        'Clock': cdr.clock_cdr(13),
+    }
+
+
+DECODERS = {'Odometry': (cdr.decode_odometry, Odometry), 'Imu': (cdr.decode_imu, Imu),
+            'JointState': (cdr.decode_joint_state, JointState),
+            'JointStateOther': (cdr.decode_joint_state, JointState),
+            'Clock': (cdr.decode_stamp, None)}
+
+
+@FUZZ
+@given(st.sampled_from(sorted(DECODERS)), st.data())
+def test_mutated_bytes_decode_as_rclpy_reads_them_or_raise_value_error(kind, data):
+    raw = data.draw(mutated_bytes(valid_messages()[kind]))
+    decode, cls = DECODERS[kind]
+    fields = expect(f'decode {kind}', decode, raw)
+    if fields is None or cls is None:
+        return
+    try:
+        msg = deserialize_message(raw, cls)
+    except RuntimeError:  # rclpy refuses what this decoder reads (trailing bytes, say)
+        event(f'decode {kind}: rclpy refused')
+        return
+    assert fields.stamp_ns == time_ns(msg.header.stamp)
+    assert fields.frame_id == msg.header.frame_id or '\x00' in fields.frame_id
+    if kind == 'Odometry':
+        assert same(fields.pose_covariance, msg.pose.covariance)
+        assert same(fields.twist_covariance, msg.twist.covariance)
+        odometry_arrays(raw)  # never raises: a bad orientation gives a NaN v_W
+        has_estimate(raw)
+    elif kind == 'Imu':
+        assert same(fields.linear_acceleration_covariance, msg.linear_acceleration_covariance)
+    else:
+        assert same(fields.effort, msg.effort) and same(fields.position, msg.position)
+        assert len(fields.name) == len(msg.name)
+        expect('motor_command_arrays', motor_command_arrays, raw)
+
+
+@FUZZ
+@given(st.binary(max_size=200))
+def test_random_bytes_into_every_reader_are_fields_or_a_value_error(raw):
+    for what, decode in (('decode_odometry', decode_odometry), ('has_estimate', has_estimate),
+                         ('odometry_arrays', odometry_arrays), ('decode_imu', cdr.decode_imu),
+                         ('motor_command_arrays', motor_command_arrays),
+                         ('decode_stamp', cdr.decode_stamp)):
+        expect(what, decode, raw)
+
+
+@FUZZ
+@given(st.builds(cdr.OdometryData, HOSTILE_STAMPS, FRAMES, FRAMES, *[
+    st.lists(HOSTILE_FLOATS, max_size=n + 1).map(tuple) for n in (3, 4, 36, 3, 3, 36)]))
+def test_decoded_odometry_of_any_shape_gives_arrays_or_a_value_error(data):
+    arrays = expect('odometry_arrays', odometry_arrays, data)
+    if arrays is not None:
+        assert arrays['pose_cov'].shape == arrays['twist_cov'].shape == (6, 6)
+        assert arrays['v_W'].shape == (3,)
+
+
+def odometry_object(p, q, v, w, cov) -> Odometry:
+    msg = Odometry()
+    pose, twist = msg.pose.pose, msg.twist.twist
+    pose.position.x, pose.position.y, pose.position.z = p
+    o = pose.orientation
+    o.x, o.y, o.z, o.w = q
+    twist.linear.x, twist.linear.y, twist.linear.z = v
+    twist.angular.x, twist.angular.y, twist.angular.z = w
+    msg.pose.covariance = cov
+    return msg
+
+
+@FUZZ
+@given(st.builds(odometry_object, *(st.lists(HOSTILE_FLOATS, min_size=n, max_size=n)
+                                    for n in (3, 4, 3, 3, 36))))
+def test_odometry_objects_with_hostile_values_give_arrays(msg):
+    arrays = odometry_arrays(msg)
+    assert has_estimate(msg) == (msg.pose.covariance[0] != -1.0)
+    assert same(arrays['p_W'], [msg.pose.pose.position.x, msg.pose.pose.position.y,
+                                msg.pose.pose.position.z])
+    if not all_finite(arrays['q_WB']):
+        assert not all_finite(arrays['v_W'])
+
+
+# -- Imu ------------------------------------------------------------------------------------
+IMU_LENGTHS = {'accel_B': 3, 'gyro_B': 3, 'accel_var': 3, 'gyro_var': 3, 'q_WB': 4}
+
+
+@FUZZ
+@given(HOSTILE_STAMPS, exactly(3), exactly(3), st.one_of(st.none(), exactly(3)),
+       st.one_of(st.none(), exactly(3)), st.one_of(st.none(), exactly(4)), FRAMES, st.data())
+def test_imu_bytes_read_back_or_are_refused(t_ns, accel, gyro, accel_var, gyro_var, q, frame,
+                                            draw):
+    args = dict(accel_B=accel, gyro_B=gyro, accel_var=accel_var, gyro_var=gyro_var, q_WB=q)
+    broken = break_one(draw, args, IMU_LENGTHS)
+    try:
+        data = imu_bytes(t_ns, **args, frame_id=frame)
+    except ValueError as exc:
+        event('refused')
+        assert broken or not valid_stamp(t_ns) or '\x00' in frame, str(exc)
+        if broken:
+            assert broken in str(exc), str(exc)
+        return
+    event('built')
+    assert broken is None
+    back = cdr.decode_imu(data)
+    assert (back.stamp_ns, back.frame_id) == (int(t_ns), frame)
+    assert same(back.linear_acceleration, accel) and same(back.angular_velocity, gyro)
+    if accel_var is not None:
+        assert same(np.diag(np.reshape(back.linear_acceleration_covariance, (3, 3))),
+                    accel_var)
+    assert back.orientation_covariance[0] == (-1.0 if q is None else 0.0)
+    msg = imu_msg(t_ns, accel, gyro, accel_var, gyro_var, q, frame)
+    assert same(msg.angular_velocity_covariance, back.angular_velocity_covariance)
+
+
+# -- motor commands -------------------------------------------------------------------------
+@FUZZ
+@given(HOSTILE_STAMPS, st.one_of(exactly(4), wrong_length(4)))
+def test_motor_commands_read_back_or_are_refused(t_ns, thrusts):
+    data = expect('motor_command_bytes', motor_command_bytes, t_ns, thrusts)
+    if data is None:
+        assert not valid_stamp(t_ns) or len(thrusts) != 4 or not all(
+            isinstance(v, float) for v in thrusts)
+        return
+    assert same(motor_command_arrays(data), thrusts)
+    assert same(motor_command_arrays(motor_command_msg(t_ns, thrusts)), thrusts)
+
+
+ROTOR_LIKE = st.one_of(st.sampled_from(list(ROTOR_NAMES)), FRAMES)
+
+
+@FUZZ
+@given(st.lists(ROTOR_LIKE, max_size=6), st.lists(HOSTILE_FLOATS, max_size=6),
+       st.booleans())
+def test_any_joint_state_gives_four_thrusts_in_rotor_order_or_a_value_error(names, effort,
+                                                                            as_bytes):
+    msg = JointState(name=names, effort=effort)
+    source = serialize_message(msg) if as_bytes else msg
+    thrusts = expect('motor_command_arrays', motor_command_arrays, source)
+    if thrusts is None:
+        return
+    assert thrusts.shape == (4,)
+    if names:
+        index = {n: i for i, n in enumerate(names)}
+        assert same(thrusts, [effort[index[n]] for n in ROTOR_NAMES])
+    else:
+        assert same(thrusts, effort)
+
+
+@FUZZ
+@given(HOSTILE_STAMPS, st.lists(FRAMES, max_size=4), vector(2), vector(2), vector(4), FRAMES)
+def test_joint_state_cdr_reads_back_or_is_refused(t_ns, names, position, velocity, effort,
+                                                  frame):
+    data = expect('joint_state_cdr', cdr.joint_state_cdr, t_ns, names, position, velocity,
+                  effort, frame)
+    if data is None:
+        return
+    back = cdr.decode_joint_state(data)
+    assert back.name == tuple(names) and back.frame_id == frame
+    assert same(back.position, position) and same(back.effort, effort)
+    msg = deserialize_message(data, JointState)
+    assert list(msg.name) == names and same(msg.velocity, velocity)
+
+
+# -- point clouds ---------------------------------------------------------------------------
+POINTS = st.one_of(
+    st.lists(st.lists(HOSTILE_FLOATS, min_size=3, max_size=3), max_size=5),
+    st.lists(HOSTILE_FLOATS, max_size=8),  # flat: a multiple of three or not
+    st.lists(st.lists(HOSTILE_FLOATS, max_size=4), max_size=3))
+
+
+@FUZZ
+@given(HOSTILE_STAMPS, POINTS, FRAMES)
+def test_clouds_read_back_as_float32_or_are_refused(t_ns, points, frame):
+    try:
+        shaped = np.asarray(points, dtype=float)
+    except ValueError:  # ragged: numpy itself refuses
+        shaped = None
+    msg = expect('cloud_msg', cloud_msg, t_ns, points, frame)
+    if msg is None:
+        return
+    assert shaped is not None and shaped.size % 3 == 0
+    with np.errstate(over='ignore'):
+        as_float32 = shaped.reshape(-1, 3).astype(np.float32)
+    back = cloud_points(msg)
+    assert same(back, as_float32.astype(np.float64))
+    assert msg.is_dense == bool(np.isfinite(as_float32).all())
+    assert msg.header.frame_id == frame and time_ns(msg.header.stamp) == int(t_ns)
+
+
+FIELDS = st.lists(st.builds(PointField, name=st.sampled_from(['x', 'y', 'z', 'w', '']),
+                            offset=st.one_of(st.integers(0, 24), st.just(2**32 - 1)),
+                            datatype=st.sampled_from([PointField.FLOAT32, PointField.FLOAT64,
+                                                      PointField.UINT8, 0, 9]),
+                            count=st.integers(0, 2)), max_size=5)
+UINT32 = st.one_of(st.integers(0, 24), st.sampled_from([2**31, 2**32 - 1]))
+
+
+@FUZZ
+@given(FIELDS, UINT32, UINT32, UINT32, st.booleans(), st.binary(max_size=120), st.data())
+def test_any_point_cloud_gives_points_or_a_value_error(fields, width, height, point_step,
+                                                       bigendian, data, draw):
+    if draw.draw(st.booleans(), label='xyz at 0, 4, 8'):
+        fields = [*fields, *(PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32,
+                                        count=1) for i, n in enumerate('xyz'))]
+    msg = PointCloud2(fields=fields, width=width, height=height, point_step=point_step,
+                      row_step=width * point_step % 2**32, is_bigendian=bigendian, data=data)
+    points = expect('cloud_points', cloud_points, msg)
+    if points is not None:
+        assert points.shape == (width * height, 3) and points.dtype == np.float64
+
+
+# -- poses and paths ------------------------------------------------------------------------
+@FUZZ
+@given(HOSTILE_STAMPS, vector(3), HOSTILE_FLOATS, FRAMES)
+def test_poses_read_back_or_are_refused(t_ns, p, yaw, frame):
+    msg = expect('pose_stamped_msg', pose_stamped_msg, t_ns, p, yaw, frame)
+    if msg is None:
+        return
+    assert same(pose_point(msg), p) and msg.header.frame_id == frame
+    o = msg.pose.orientation
+    assert math.isfinite(yaw) and all_finite([o.x, o.y, o.z, o.w])
+
+
+@FUZZ
+@given(HOSTILE_STAMPS, POINTS, FRAMES)
+def test_paths_read_back_or_are_refused(t_ns, points, frame):
+    msg = expect('path_msg', path_msg, t_ns, points, frame)
+    if msg is None:
+        return
+    assert same(path_points(msg), np.asarray(points, dtype=float).reshape(-1, 3))
+    assert path_points(Path()).shape == (0, 3)
+
+
+# -- setpoints ------------------------------------------------------------------------------
+FINITE = st.floats(-1e6, 1e6)
+
+
+@FUZZ
+@given(GOOD_STAMPS, st.lists(FINITE, min_size=9, max_size=9), st.floats(-10.0, 10.0),
+       st.one_of(st.just(0), st.integers(1, 10**9)))
+def test_finite_setpoints_round_trip(t_ns, values, yaw, hold_ns):
+    setpoint = Setpoint(np.array(values[0:3]), np.array(values[3:6]), np.array(values[6:9]),
+                        yaw)
+    msg = setpoint_msg(t_ns, setpoint, hold_ns=hold_ns)
+    stamp, back = setpoint_from_msg(msg)
+    assert stamp == t_ns and setpoint_hold_ns(msg) == hold_ns
+    np.testing.assert_allclose(back.p_W, setpoint.p_W)
+    np.testing.assert_allclose(back.v_W, setpoint.v_W)
+    np.testing.assert_allclose(back.a_W, setpoint.a_W)
+    assert abs(math.remainder(back.yaw_rad - yaw, 2 * math.pi)) < 1e-9
+
+
+@pytest.mark.filterwarnings('ignore::RuntimeWarning')  # Setpoint.at of 1e308s overflows
+@FUZZ
+@given(HOSTILE_STAMPS, vector(3), vector(3), vector(3), HOSTILE_FLOATS, FRAMES,
+       HOSTILE_STAMPS)
+def test_hostile_setpoints_build_or_are_refused(t_ns, p, v, a, yaw, frame, hold_ns):
+    setpoint = Setpoint(np.array(p), np.array(v), np.array(a), yaw)
+    msg = expect('setpoint_msg', setpoint_msg, t_ns, setpoint, frame, hold_ns)
+    if msg is not None:
+        assert time_ns(msg.header.stamp) == int(t_ns)
+
+
+def transform(values) -> Transform:
+    out = Transform()
+    t, r = out.translation, out.rotation
+    t.x, t.y, t.z, r.x, r.y, r.z, r.w = values
+    return out
+
+
+def twist(values) -> Twist:
+    out = Twist()
+    out.linear.x, out.linear.y, out.linear.z = values
+    return out
+
+
+POINT = st.builds(
+    MultiDOFJointTrajectoryPoint,
+    transforms=st.lists(st.lists(HOSTILE_FLOATS, min_size=7, max_size=7).map(transform),
+                        max_size=2),
+    velocities=st.lists(st.lists(HOSTILE_FLOATS, min_size=3, max_size=3).map(twist),
+                        max_size=2),
+    accelerations=st.lists(st.lists(HOSTILE_FLOATS, min_size=3, max_size=3).map(twist),
+                           max_size=2),
+    time_from_start=st.builds(Duration, sec=st.integers(-(2**31), 2**31 - 1),
+                              nanosec=st.integers(0, 2**32 - 1)))
+
+
+@FUZZ
+@given(st.one_of(st.sampled_from(['map', '']), FRAMES), st.lists(POINT, max_size=3))
+def test_any_setpoint_message_is_a_finite_setpoint_idle_or_a_value_error(frame, points):
+    msg = MultiDOFJointTrajectory(points=points)
+    msg.header.frame_id = frame
+    result = expect('setpoint_from_msg', setpoint_from_msg, msg)
+    hold = expect('setpoint_hold_ns', setpoint_hold_ns, msg)
+    if hold is not None:
+        assert hold >= 0
+    if result is None:
+        return
+    assert frame in ('', 'map')
+    _, setpoint = result
+    if setpoint is None:
+        assert not points or not points[0].transforms
+        return
+    assert all_finite(setpoint.p_W, setpoint.v_W, setpoint.a_W, setpoint.yaw_rad)
+    assert -math.pi < setpoint.yaw_rad <= math.pi
+
+
+@FUZZ
+@given(st.lists(st.sampled_from([1e308, -1e308, 1e-300, 1e200, 0.0, 1.0, -1.0, 5e-324]),
+                min_size=4, max_size=4))
+def test_a_setpoint_heading_of_any_finite_quaternion_is_its_yaw_or_a_value_error(q):
+    point = MultiDOFJointTrajectoryPoint(transforms=[transform([0.0, 0.0, 0.0, *q])])
+    result = expect('setpoint_from_msg', setpoint_from_msg,
+                    MultiDOFJointTrajectory(points=[point]))
+    if result is None:
+        assert max(abs(v) for v in q) < 1e-9
+        return
+    unit = np.array(q) / max(abs(v) for v in q)
+    unit /= np.linalg.norm(unit)
+    x, y, z, w = unit
+    assume(abs(1.0 - 2.0 * (y * y + z * z)) + abs(2.0 * (x * y + w * z)) > 1e-9)  # defined
+    expected = math.atan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
+    assert abs(math.remainder(result[1].yaw_rad - expected, 2 * math.pi)) < 1e-9
+
+
+# -- the finite-value check -----------------------------------------------------------------
+@FUZZ
+@given(st.lists(st.one_of(HOSTILE_FLOATS, st.lists(HOSTILE_FLOATS, max_size=4)), max_size=4))
+def test_all_finite_says_whether_every_number_is_finite(values):
+    expected = all(np.isfinite(np.asarray(v, dtype=float)).all() for v in values)
+    assert all_finite(*values) == expected
+
+
+# -- the simulator's sensor messages (quad_sim.conversions) -----------------------------------
+@FUZZ
+@given(GOOD_STAMPS, HOSTILE_FLOATS, HOSTILE_FLOATS, HOSTILE_FLOATS, vector(3), vector(3),
+       FRAMES)
+def test_sensor_messages_carry_hostile_values_or_are_refused(t_ns, lat, lon, alt, v, var,
+                                                             frame):
+    from quad_sim.conversions import gps_velocity_msg, magnetic_field_msg, navsatfix_msg
+
+    fix = expect('navsatfix_msg', navsatfix_msg, t_ns, lat, lon, alt, var, frame)
+    if fix is not None:
+        assert same([fix.latitude, fix.longitude, fix.altitude], [lat, lon, alt])
+        assert same(np.diag(np.reshape(fix.position_covariance, (3, 3))), var)
+    velocity = expect('gps_velocity_msg', gps_velocity_msg, t_ns, v, var, frame)
+    if velocity is not None:
+        lin = velocity.twist.twist.linear
+        assert same([lin.x, lin.y, lin.z], v)
+    field = expect('magnetic_field_msg', magnetic_field_msg, t_ns, v, var, frame)
+    if field is not None:
+        assert len(v) == 3 and len(var) == 3
