@@ -2,8 +2,8 @@
 # (quad_control.mission.MissionConfig). A ROS 2 parameter file: the controller node reads the
 # cascade.* keys, the mission node the mission.* keys (ros_args --params-file); the scenario
 # runner and the tests read the same file through quad_control.config.load_control_config.
-# Gains are FCND's parallel form (a = kp_pos e_p + kp_vel e_v + a_ff), starting from the set
-# REFERENCE_BARS reports to pass all five FCND scenarios; where a value differs from FCND's its
+# Gains are FCND's parallel form (a = kp_pos e_p + kp_vel e_v + a_ff), starting from a set that
+# passes all five FCND scenarios (docs/references.md); where a value differs from FCND's its
 # comment says why (our scenarios add sensor noise, drag and heavier vehicles). Frames: map
 # ENU, base_link FLU. Write every number with a decimal point (ROS types 0 as an integer).
 /**:

@@ -1,7 +1,7 @@
 # Sensor models of the simulator node (quad_sim.sensors; load_sensor_config reads this file).
 # Defaults are FCND's (udacity/FCND-Estimation-CPP config/SimulatedSensors.txt, see
-# ../shared/REFERENCE_BARS.md "Estimation"); the IMU bias walks are the ADIS16448 values (twice
-# the datasheet's) of rotors_simulator's and PX4 SITL's Gazebo IMU plugin.
+# docs/references.md "FCND vehicle and sensors"); the IMU bias walks are the ADIS16448 values
+# (twice the datasheet's) of rotors_simulator's and PX4 SITL's Gazebo IMU plugin.
 # Vectors are [x, y, z]: body axes (FLU) for the IMU and the magnetometer noise, map axes
 # (east, north, up) for the GPS and the Earth field. "sigma" is a standard deviation per sample
 # at the sensor's rate_hz. Write every number with a decimal point (ROS reads 0 as an integer).
