@@ -98,7 +98,7 @@
       plan_timeout_s: 10.0         # longest wait for a valid plan [s]: on the ground disarm,
                                    # in flight hover, then land
       corner_speed_fraction_at_90deg: 0.5  # speed through a 90-degree corner / cruise [1]
-      # failsafes (README's failsafe table); eph/epv: the odometry's horizontal/vertical
+      # failsafes (docs/mission.md, "Failsafes"); eph/epv: the odometry's horizontal/vertical
       # position sigma
       eph_degraded_m: 0.3          # estimator degraded above this [m]: slow down
       degraded_speed_mps: 2.0      # ... to this path speed [m/s]

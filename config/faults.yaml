@@ -1,5 +1,5 @@
 # How strong each injected fault is (quad_sim.faults.FaultConfig; `quad fly --fault`): the sim
-# node's fault_config.* parameters. README's "Faults and failsafes" lists the kinds.
+# node's fault_config.* parameters. docs/faults.md lists the kinds.
 /**:
   ros__parameters:
     fault_config:

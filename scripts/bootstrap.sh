@@ -27,7 +27,7 @@ if [ ! -x "$venv/bin/python" ]; then
   echo "bootstrap: creating $venv"
   "$python" -m venv "$venv"
 fi
-# Never inherit another venv's ROS bootstrap state (ROS_NOTES pitfall 3).
+# Never inherit another venv's ROS bootstrap state (docs/references.md, "ROS 2").
 unset _ROS_WHEELS_BOOTSTRAP_COMPLETE PYTHONPATH
 pip=("$venv/bin/python" -m pip --disable-pip-version-check --quiet)
 echo "bootstrap: installing pinned dependencies"

@@ -24,7 +24,7 @@ def _domain_id() -> int:
     index = int(worker[2:]) if worker.startswith('gw') and worker[2:].isdigit() else 0
     run = os.environ.get('PYTEST_XDIST_TESTRUNUID') or str(os.getpid())
     base = int(hashlib.sha256(run.encode()).hexdigest()[:8], 16)
-    return 1 + (base + index) % 101  # 1-101: see ROS_NOTES pitfall 2
+    return 1 + (base + index) % 101  # 1-101: docs/references.md, "ROS 2"
 
 
 os.environ['ROS_DOMAIN_ID'] = str(_domain_id())
@@ -81,7 +81,7 @@ def _machine_share(request, tmp_path_factory):
 
 @pytest.fixture(scope='session', autouse=True)
 def _clean_shared_memory():
-    """A SIGKILLed node leaves Fast DDS files in /dev/shm (ROS_NOTES pitfall 5)."""
+    """A SIGKILLed node leaves Fast DDS files in /dev/shm (docs/references.md, "ROS 2")."""
     yield
     fastdds = Path(sys.executable).parent / 'fastdds'
     if fastdds.exists():

@@ -11,7 +11,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-#: The project's own interpreter (never another venv's: ROS_NOTES pitfall 3).
+#: The project's own interpreter (never another venv's: docs/references.md, "ROS 2").
 PYTHON = sys.executable
 
 
@@ -68,7 +68,8 @@ class RosHarness:
             self.executor.spin_once(timeout_sec=0.01)
 
     def close(self) -> None:
-        """Destroy every node, then the executor and the context (ROS_NOTES pitfall 7)."""
+        """Destroy every node, then the executor and the context, in that order (a node left
+        past its context's shutdown can hang the process)."""
         import rclpy
 
         for node in reversed(self.nodes):

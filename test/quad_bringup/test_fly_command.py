@@ -1,6 +1,6 @@
 """``quad fly`` before anything is launched: bad input gets a clear message and exit code 2,
 and no bag is started; the default mission file is valid and its route crosses hidden
-buildings; the graph it builds wires the nodes as ARCHITECTURE.md draws them."""
+buildings; the graph it builds wires the nodes as docs/topics.md draws them."""
 from __future__ import annotations
 
 import argparse

@@ -3,10 +3,10 @@ AttitudeControlTest, ControlMath, ControlAllocationSequentialDesaturationTest): 
 signs, the tilt and speed limits, attitude authority while the collective saturates, rejection
 of non-finite input, the hover thrust, and attitude convergence including 180-degree yaw flips.
 
-Frames: ``map`` ENU, ``base_link`` FLU, SI units, quaternions (x, y, z, w). The closed-loop
-tests fly the simulator's dynamics (no noise) at 500 Hz as ``test_control_cascade`` does; the
-limits are read from the cascade's own config (REFERENCE_BARS: tilt 0.7 rad, 5 m/s horizontally
-and up, 2 m/s down).
+Frames: ``map`` ENU, ``base_link`` FLU, SI units, quaternions (x, y, z, w). The closed-loop tests
+fly the simulator's dynamics (no noise) at 500 Hz as ``test_control_cascade`` does; the limits are
+read from the cascade's own config (FCND QuadControlParams.txt, docs/references.md: tilt 0.7 rad,
+5 m/s horizontally and up, 2 m/s down).
 """
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ from quad_common.vehicle import VehicleParams, thrusts_from_wrench, wrench_from_
 from quad_control.cascade import Cascade, CascadeConfig, Setpoint
 from quad_sim.dynamics import Quadrotor
 
-DT = 0.002  # 500 Hz control, 1 kHz physics (FCND, REFERENCE_BARS)
+DT = 0.002  # 500 Hz control, 1 kHz physics (FCND, docs/references.md)
 LEVEL = np.array([0.0, 0.0, 0.0, 1.0])
 ZERO = np.zeros(3)
 

@@ -1,6 +1,6 @@
 """Fault injection (quad_sim.faults, the simulator's faults) and the mission's failsafes,
 ROS-free: each fault changes what it should, when it should; each failsafe answers its
-condition as README's failsafe table says."""
+condition as docs/faults.md's table says."""
 from __future__ import annotations
 
 import math

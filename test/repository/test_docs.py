@@ -19,9 +19,6 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 #: GitHub shows a README in full; a newcomer reads this one in five minutes.
 README_MAX_BYTES = 10 * 1024
-#: Documents written in parallel on another branch: a link to one of them is checked once the
-#: file exists (its anchors too); until then such a link alone skips instead of failing.
-PARALLEL_DOCS = ('docs/mission.md',)
 #: What no document may contain: the outside folder the project's first notes lived in.
 OUTSIDE = ('../shared', 'shared/thesis', 'REFERENCE_BARS', 'ROS_NOTES')
 
@@ -109,12 +106,6 @@ def broken_links(doc: Path, root: Path = ROOT) -> list[str]:
     return problems
 
 
-def _pending(problem: str) -> bool:
-    """A broken link into a document that is written in parallel and is not here yet."""
-    return any(f': {name[len("docs/"):]}' in problem or f': {name}' in problem
-               for name in PARALLEL_DOCS if not (ROOT / name).exists())
-
-
 def test_the_readme_is_at_most_10_kb():
     size = (ROOT / 'README.md').stat().st_size
     assert size <= README_MAX_BYTES, f'README.md is {size} bytes, at most {README_MAX_BYTES}'
@@ -123,10 +114,7 @@ def test_the_readme_is_at_most_10_kb():
 @pytest.mark.parametrize('doc', documents(), ids=lambda p: str(p.relative_to(ROOT)))
 def test_every_relative_link_resolves(doc):
     problems = broken_links(doc)
-    real = [p for p in problems if not _pending(p)]
-    assert not real, '\n'.join(real)
-    if problems:
-        pytest.skip('links to documents not written yet: ' + '; '.join(problems))
+    assert not problems, '\n'.join(problems)
 
 
 @pytest.mark.parametrize('doc', [*documents(), *sorted((ROOT / 'config').rglob('*.yaml'))],
@@ -141,7 +129,7 @@ def test_no_document_points_outside_the_repository(doc):
 def test_the_readme_links_into_every_document():
     readme = {target.partition('#')[0] for _, target in links(
         (ROOT / 'README.md').read_text(encoding='utf-8'))}
-    names = {f'docs/{doc.name}' for doc in documents()[1:]} | set(PARALLEL_DOCS)
+    names = {f'docs/{doc.name}' for doc in documents()[1:]} | {'docs/mission.md'}
     assert not names - readme, sorted(names - readme)
 
 

@@ -1,4 +1,4 @@
-"""Issue 9: one flight per fault kind, each with its expected outcome (README's failsafe table).
+"""Issue 9: one flight per fault kind, each with its expected outcome (docs/faults.md's table).
 
 Every flight is ``quad fly`` on a small city (240 m, a 60 m route: about 20 s of flight) with
 one fault; ``--composed`` unless the fault kills a node (that needs one process per node).

@@ -4,8 +4,8 @@ next to the route are missing from the planner's map, and everything is judged f
 
 (a) the bag alone: the mission ended (DISARMING, then MANUAL) with the vehicle on the ground
     at the goal, it never touched a true building, the planner repaired its path and published
-    a plan for each of its reports, the EKF's /odom and every topic of README's table are in
-    it, and the ``--json`` document says what the bag says;
+    a plan for each of its reports, the EKF's /odom and every topic of docs/topics.md's table are
+    in it, and the ``--json`` document says what the bag says;
 (b) the bag's /odom and detections replayed into a fresh planner with each algorithm: D* Lite
     makes the flight's plans again, every plan keeps the margin from what the planner knew,
     A* and D* Lite agree on the first plan's cost;
@@ -74,7 +74,7 @@ GOAL_EN = (-47.5, 56.5)
 #: Wall time a flight may take before ``quad fly`` gives up [s] (it takes 1 minute on an
 #: idle 2-core machine, 2 when it is busy); the summary of the bag follows.
 FLY_TIMEOUT_S = 300.0
-#: The nodes of ``quad fly``'s graph: README's topics they publish must all be in the bag.
+#: The nodes of ``quad fly``'s graph: docs/topics.md's topics they publish must all be in the bag.
 FLIGHT_NODES = ('sim', 'scan', 'ekf', 'controller', 'mission', 'planner')
 README_TOPICS = ('/clock', '/imu/data', '/gps/fix', '/gps/vel', '/magnetic_field',
                  '/ground_truth/odom', '/world/markers', '/odom', '/scan/points',
@@ -153,8 +153,9 @@ def data(flight):
 
 
 def _readme_topics() -> set[str]:
-    """The topics of README's table that the flight's nodes publish, with a leading /."""
-    text = (FilePath(__file__).resolve().parents[2] / 'README.md').read_text(encoding='utf-8')
+    """The topics of docs/topics.md's table that the flight's nodes publish, with a leading /."""
+    text = (FilePath(__file__).resolve().parents[2] / 'docs' / 'topics.md').read_text(
+        encoding='utf-8')
     section = text.split('\n## Topics', 1)[1].split('\n#', 1)[0]
     topics = set()
     for row in section.splitlines():

@@ -27,8 +27,8 @@ from scipy.special import ndtr, ndtri
 from quad_common.world import DEFAULT_LAT0_DEG, DEFAULT_LON0_DEG, World
 
 #: FCND's colliders.csv spans east -444..476 m and north -315..605 m, a 921 x 921 m grid
-#: (REFERENCE_BARS.md): the default city covers east -444..477 and north -315..606, and other
-#: sizes keep the origin at the same fractions of the extent.
+#: (docs/references.md, "FCND map and grid"): the default city covers east -444..477 and north
+#: -315..606, and other sizes keep the origin at the same fractions of the extent.
 FCND_SW_CORNER_M = (-444, -315)
 FCND_SIZE_M = (921, 921)
 

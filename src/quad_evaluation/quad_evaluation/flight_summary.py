@@ -42,7 +42,7 @@ Definitions (positions [m; map ENU], the ground at z = 0):
   ground truth was above ``AIRBORNE_ALTITUDE_M`` (each sample's altitude held until the next
   sample; no ground truth, not airborne). With the planner in lockstep the clock stops while
   it searches and the hover time is about zero; without, it is the planning latency felt in
-  flight (ARCHITECTURE.md, "Time: lockstep"). A plan the recorder received late (transient
+  flight (docs/topics.md, "Simulated time"). A plan the recorder received late (transient
   local history delivered when it subscribed) counts from when it was recorded. A bag with
   ``/lockstep/planner`` reports was flown with the planner in lockstep: the clock could not
   pass a detection's time before the planner had answered it, so a repair's answer is taken

@@ -7,7 +7,7 @@ also require it to stay there until the end of the run (``held``), and report tw
 far under the threshold the signal ends (the largest ``|signal|`` over the last window) and how
 much sooner than needed it settled for good.
 
-FCND scenarios (``udacity/FCND-Controls-CPP config/1..5_*.txt``, REFERENCE_BARS), converted
+FCND scenarios (``udacity/FCND-Controls-CPP config/1..5_*.txt``, docs/references.md), converted
 once from FCND's NED to ``map`` ENU (E = y_ned, N = x_ned, U = -z_ned; FCND's yaw 0 faces
 north, so yaw_enu = pi/2 - yaw_ned):
 

@@ -1,11 +1,11 @@
 """Grid search: A* and D* Lite behind one interface, with exact integer costs (ROS-free).
 
-Both search the padded flat storage of an :class:`OccupancyGrid` (no bounds checks: the border
-is occupied). Move costs are integers, ``ceil(COST_SCALE * length_m)``, and heuristics are
-integers consistent with them, so priority keys never tie by floating-point accident (the cause
-of several public D* Lite implementations stopping early; REFERENCE_BARS). A move between two
-free cells is allowed only if every cell its segment touches is free: a diagonal move never
-cuts the corner of an occupied cell.
+Both search the padded flat storage of an :class:`OccupancyGrid` (no bounds checks: the border is
+occupied). Move costs are integers, ``ceil(COST_SCALE * length_m)``, and heuristics are integers
+consistent with them, so priority keys never tie by floating-point accident (the cause of several
+public D* Lite implementations stopping early; docs/references.md, "D* Lite"). A move between two
+free cells is allowed only if every cell its segment touches is free: a diagonal move never cuts
+the corner of an occupied cell.
 
 D* Lite is Koenig and Likhachev's optimized version (AAAI 2002, Fig. 4): a backward search from
 the goal with keys ``[min(g, rhs) + h(start, s) + km; min(g, rhs)]``, ``km`` growing as the start
