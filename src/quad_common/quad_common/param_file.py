@@ -14,6 +14,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from quad_common.config_field import ConfigError
+
 
 class ParameterFileError(ValueError):
     """A parameter file that cannot be read as asked; the message names the file and key."""
@@ -86,6 +88,9 @@ def dataclass_from_mapping(cls: type, values: Mapping[str, Any], where: str) -> 
         kwargs[key] = coerce_like(getattr(defaults, key), value, f'{where}.{key}')
     try:
         return cls(**kwargs)
+    except ConfigError as exc:  # names its field: where.field: Class.field must be ...
+        where_key = f'{where}.{exc.key}' if exc.key in known else where
+        raise ConfigError(f'{where_key}: {exc}', exc.key) from None
     except (TypeError, ValueError, ArithmeticError) as exc:  # a check's own arithmetic too
         # a message that starts with the field's name reads as where.field: ...
         text = str(exc)

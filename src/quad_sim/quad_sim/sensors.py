@@ -25,13 +25,20 @@ import math
 import numbers
 import os
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from fractions import Fraction
 from typing import Any
 
 import numpy as np
 import yaml
 
+from quad_common.config_field import (
+    ConfigError,
+    config_field,
+    description,
+    require,
+    validate,
+)
 from quad_common.geodesy import LocalFrame
 from quad_common.rotations import rotate_inverse, rotation_matrix
 
@@ -46,12 +53,9 @@ MAX_FIELD_T = 1.0e-3
 NORMAL_BLOCK_SAMPLES = 100
 
 
-class SensorConfigError(ValueError):
-    """A bad sensor configuration value; ``key`` names the offending field or parameter."""
-
-    def __init__(self, message: str, key: str = '') -> None:
-        super().__init__(message)
-        self.key = key
+#: A bad sensor configuration value (``key`` names the field or parameter): the common
+#: :class:`quad_common.config_field.ConfigError`, which every sensor config raises.
+SensorConfigError = ConfigError
 
 
 class SensorConfigFileNotFoundError(SensorConfigError, FileNotFoundError):
@@ -60,58 +64,12 @@ class SensorConfigFileNotFoundError(SensorConfigError, FileNotFoundError):
 
 # --- config fields --------------------------------------------------------------------------
 
-_SCALAR = 'scalar'
-_VECTOR = 'vector'
-
-
 def _param(default: float | tuple[float, ...], unit: str, doc: str, *, lower: float | None = 0.0,
            strict: bool = False, upper: float | None = None) -> Any:
-    """A config field: its default, unit and meaning (used for ROS parameter descriptions).
-
-    ``lower``/``upper`` bound every element (``strict``: the lower bound is excluded).
-    """
-    kind = _VECTOR if isinstance(default, tuple) else _SCALAR
-    return field(default=default, metadata={
-        'kind': kind, 'unit': unit, 'doc': doc, 'lower': lower, 'strict': strict, 'upper': upper})
-
-
-def _as_number(owner: str, name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise SensorConfigError(f'{owner}.{name} must be a number, got {value!r}', name)
-    number = float(value)
-    if not math.isfinite(number):
-        raise SensorConfigError(f'{owner}.{name} must be finite, got {value!r}', name)
-    return number
-
-
-def _validate_fields(config: object) -> None:
-    """Check and normalise every field of a config dataclass from its metadata (in place)."""
-    owner = type(config).__name__
-    for spec in dataclasses.fields(config):
-        meta = spec.metadata
-        value = getattr(config, spec.name)
-        if meta['kind'] == _VECTOR:
-            if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Iterable):
-                raise SensorConfigError(f'{owner}.{spec.name} must be a list of 3 numbers, got '
-                                        f'{value!r}', spec.name)
-            items = list(value)
-            if len(items) != 3:
-                raise SensorConfigError(f'{owner}.{spec.name} must have 3 elements (x, y, z), '
-                                        f'got {len(items)}: {value!r}', spec.name)
-            numbers_ = tuple(_as_number(owner, spec.name, item) for item in items)
-        else:
-            numbers_ = (_as_number(owner, spec.name, value),)
-        lower, upper, strict = meta['lower'], meta['upper'], meta['strict']
-        for number in numbers_:
-            if lower is not None and (number <= lower if strict else number < lower):
-                relation = '>' if strict else '>='
-                raise SensorConfigError(f'{owner}.{spec.name} must be {relation} {lower:g} '
-                                        f'[{meta["unit"]}], got {value!r}', spec.name)
-            if upper is not None and number > upper:
-                raise SensorConfigError(f'{owner}.{spec.name} must be <= {upper:g} '
-                                        f'[{meta["unit"]}], got {value!r}', spec.name)
-        object.__setattr__(config, spec.name,
-                           numbers_ if meta['kind'] == _VECTOR else numbers_[0])
+    """A sensor config field: every element at least ``lower`` (``strict``: above it; None: no
+    lower bound) and at most ``upper``."""
+    return config_field(default, unit, doc, ge=None if strict else lower,
+                        gt=lower if strict else None, le=upper)
 
 
 def _rate_field(default: float, doc: str) -> Any:
@@ -147,7 +105,7 @@ class ImuConfig:
         strict=True)
 
     def __post_init__(self) -> None:
-        _validate_fields(self)
+        validate(self)
 
 
 @dataclass(frozen=True)
@@ -167,7 +125,7 @@ class GpsConfig:
         60.0, 's', 'correlation time of that Gauss-Markov error', strict=True)
 
     def __post_init__(self) -> None:
-        _validate_fields(self)
+        validate(self)
 
 
 #: Earth's field at FCND's map origin (37.792480 N, 122.397450 W, 0 m), WMM2025 at 2025.0
@@ -196,11 +154,10 @@ class MagnetometerConfig:
         upper=MAX_FIELD_T)
 
     def __post_init__(self) -> None:
-        _validate_fields(self)
-        if math.hypot(self.field_enu_tesla[0], self.field_enu_tesla[1]) <= 0.0:
-            raise SensorConfigError('MagnetometerConfig.field_enu_tesla must have a horizontal '
-                                    'component (yaw is undefined without one), got '
-                                    f'{self.field_enu_tesla!r}', 'field_enu_tesla')
+        validate(self)
+        require(self, 'field_enu_tesla',
+                math.hypot(self.field_enu_tesla[0], self.field_enu_tesla[1]) > 0.0,
+                'a field with a horizontal component (yaw is undefined without one)')
 
 
 @dataclass(frozen=True)
@@ -217,7 +174,7 @@ class BarometerConfig:
     drift_init_m: float = _param(0.0, 'm', 'altitude offset at the first sample', lower=None)
 
     def __post_init__(self) -> None:
-        _validate_fields(self)
+        validate(self)
 
 
 #: The sections of the sensor parameters, by name (the keys under ``ros__parameters``).
@@ -233,16 +190,17 @@ SECTIONS: dict[str, type] = {
 class SensorConfig:
     """The four sensor configs together, as read from ``config/sensors.yaml``."""
 
-    imu: ImuConfig = field(default_factory=ImuConfig)
-    gps: GpsConfig = field(default_factory=GpsConfig)
-    magnetometer: MagnetometerConfig = field(default_factory=MagnetometerConfig)
-    barometer: BarometerConfig = field(default_factory=BarometerConfig)
+    imu: ImuConfig = config_field(doc='the IMU', config=ImuConfig, default_factory=ImuConfig)
+    gps: GpsConfig = config_field(doc='the GPS receiver', config=GpsConfig,
+                                  default_factory=GpsConfig)
+    magnetometer: MagnetometerConfig = config_field(doc='the magnetometer',
+                                                    config=MagnetometerConfig,
+                                                    default_factory=MagnetometerConfig)
+    barometer: BarometerConfig = config_field(doc='the barometer', config=BarometerConfig,
+                                              default_factory=BarometerConfig)
 
     def __post_init__(self) -> None:
-        for name, cls in SECTIONS.items():
-            if not isinstance(getattr(self, name), cls):
-                raise SensorConfigError(f'SensorConfig.{name} must be a {cls.__name__}, got '
-                                        f'{getattr(self, name)!r}', name)
+        validate(self)
 
     @classmethod
     def from_mapping(cls, params: Mapping[str, Any], source: str = 'parameters'
@@ -296,7 +254,7 @@ class SensorConfig:
         for section in SECTIONS:
             config = getattr(self, section)
             out[section] = {
-                spec.name: (list(getattr(config, spec.name)) if spec.metadata['kind'] == _VECTOR
+                spec.name: (list(getattr(config, spec.name)) if spec.metadata['kind'] == 'vector'
                             else getattr(config, spec.name))
                 for spec in dataclasses.fields(config)}
         return out
@@ -308,7 +266,7 @@ class SensorConfig:
 
 def parameter_descriptions() -> dict[str, str]:
     """``{'imu.rate_hz': 'sample rate ... [Hz]', ...}``: a description per dotted parameter."""
-    return {f'{section}.{spec.name}': f'{spec.metadata["doc"]} [{spec.metadata["unit"]}]'
+    return {f'{section}.{spec.name}': description(spec)
             for section, cls in SECTIONS.items() for spec in dataclasses.fields(cls)}
 
 
