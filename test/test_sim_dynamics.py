@@ -75,7 +75,7 @@ def test_vehicle_file_errors_name_the_key_and_the_file(tmp_path):
     with pytest.raises(ValueError, match=r'heavy\.yaml.*vehicle\.mass_kg.*> 0'):
         load_vehicle(path)
     path.write_text(good.replace('[0.0, 0.0, 0.0]', '[0.0, 0.0]'))
-    with pytest.raises(ValueError, match=r'heavy\.yaml.*com_offset_m.*3 numbers'):
+    with pytest.raises(ValueError, match=r'heavy\.yaml.*com_offset_m.*3 finite numbers'):
         load_vehicle(path)
     path.write_text(good.replace('thrust_max_n: 4.5', 'thrust_max_n: lots'))
     with pytest.raises(ValueError, match=r'heavy\.yaml.*thrust_max_n.*number'):
@@ -100,7 +100,7 @@ def test_vehicle_file_errors_name_the_key_and_the_file(tmp_path):
     ('com_offset_m', (0.2, 0.0, 0.0), 'rotors'),
 ])
 def test_bad_vehicle_values_name_the_field(field, value, message):
-    with pytest.raises(ValueError, match=rf'^{field}.*{message}'):
+    with pytest.raises(ValueError, match=rf'^VehicleParams\.{field} .*{message}'):
         VehicleParams(**{field: value})
 
 
@@ -572,7 +572,7 @@ def test_gust_statistics_match_the_configuration():
     ('mean_W', (1.0, float('inf'), 0.0)),
 ])
 def test_bad_wind_values_name_the_field(field, value):
-    with pytest.raises(ValueError, match=f'^{field}'):
+    with pytest.raises(ValueError, match=rf'^WindConfig\.{field} must be '):
         WindConfig(**{field: value})
 
 

@@ -41,6 +41,8 @@ from typing import Any
 
 import numpy as np
 
+from quad_common.config_field import config_field, require, validate
+
 #: Standard gravity [m/s^2] (CGPM 1901; REP 103 uses SI).
 STANDARD_GRAVITY_MPS2 = 9.80665
 
@@ -51,91 +53,63 @@ ROTOR_SIGNS_XY = ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0))
 #: Reaction yaw torque sign per rotor: yaw torque = sum(YAW_SIGN[i] * kappa * thrust[i]).
 YAW_SIGN = (-1.0, 1.0, 1.0, -1.0)
 
-_VECTOR_FIELDS = ('inertia_kgm2', 'drag_linear_ns_per_m', 'com_offset_m')
 #: Relative slack of the inertia triangle inequality (FCND's flat 0.0023 + 0.0023 = 0.0046).
 _INERTIA_SLACK = 1e-9
-
-
-def _number(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise ValueError(f'{name}: expected a number, got {value!r}')
-    out = float(value)
-    if not math.isfinite(out):
-        raise ValueError(f'{name}: must be finite, got {value!r}')
-    return out
-
-
-def _vector(name: str, value: Any) -> tuple[float, float, float]:
-    if isinstance(value, str | bytes) or not hasattr(value, '__len__') or len(value) != 3:
-        raise ValueError(f'{name}: expected a list of 3 numbers, got {value!r}')
-    x, y, z = (_number(f'{name}[{i}]', v) for i, v in enumerate(value))
-    return x, y, z
 
 
 @dataclass(frozen=True)
 class VehicleParams:
     """Physical parameters of one quadcopter; defaults are FCND's (udacity/FCND-Controls-CPP)."""
 
-    mass_kg: float = 0.5
-    """Total mass [kg]."""
-    arm_length_m: float = 0.17
-    """Distance of each rotor from the geometric centre [m]; moment arm L/sqrt(2) per axis."""
-    inertia_kgm2: tuple[float, float, float] = (0.0023, 0.0023, 0.0046)
-    """Principal moments of inertia about the centre of mass, FLU axes (Ixx, Iyy, Izz) [kg m^2]."""
-    kappa_m: float = 0.016
-    """Yaw torque per unit thrust [N m / N = m]: reaction torque = kappa * thrust per rotor."""
-    thrust_min_n: float = 0.1
-    """Smallest thrust of an armed rotor [N] (the motors idle); disarmed rotors give 0."""
-    thrust_max_n: float = 4.5
-    """Largest thrust of one rotor [N]."""
-    motor_tau_up_s: float = 0.01
-    """First-order time constant of a rotor's thrust when it increases [s]."""
-    motor_tau_down_s: float = 0.02
-    """First-order time constant of a rotor's thrust when it decreases [s]."""
+    mass_kg: float = config_field(0.5, 'kg', 'total mass', gt=0.0)
+    arm_length_m: float = config_field(
+        0.17, 'm', 'distance of each rotor from the geometric centre; moment arm L/sqrt(2) per '
+        'axis', gt=0.0)
+    inertia_kgm2: tuple[float, float, float] = config_field(
+        (0.0023, 0.0023, 0.0046), 'kg m^2',
+        'principal moments of inertia about the centre of mass, FLU axes (Ixx, Iyy, Izz); each '
+        'at most the sum of the other two (a rigid body)', gt=0.0)
+    kappa_m: float = config_field(
+        0.016, 'm', 'yaw torque per unit thrust (N m / N): reaction torque = kappa * thrust per '
+        'rotor', gt=0.0)
+    thrust_min_n: float = config_field(
+        0.1, 'N', 'smallest thrust of an armed rotor (the motors idle); disarmed rotors give 0',
+        ge=0.0)
+    thrust_max_n: float = config_field(
+        4.5, 'N', 'largest thrust of one rotor (above thrust_min_n)')
+    motor_tau_up_s: float = config_field(
+        0.01, 's', "first-order time constant of a rotor's thrust when it increases", gt=0.0)
+    motor_tau_down_s: float = config_field(
+        0.02, 's', "first-order time constant of a rotor's thrust when it decreases", gt=0.0)
     # FCND's physics has no drag; these are ours. At the 5 m/s horizontal speed limit,
     # 0.1 N s/m gives 0.5 N (1 m/s^2 on 0.5 kg), about an eighth of the horizontal force at the
     # 0.7 rad tilt limit (m g tan 0.7 = 4.1 N): a visible but small effect, the order of the
     # rotor (induced) drag of a 0.5 kg, 0.34 m quadcopter near hover. Vertically the rotor discs
     # meet the flow broadside, so more: 0.15 N s/m costs 0.3 N (6 % of the weight) at the 2 m/s
     # descent limit.
-    drag_linear_ns_per_m: tuple[float, float, float] = (0.1, 0.1, 0.15)
-    """Linear drag per world axis (E, N, U) [N s/m]: force = -drag * (v_W - wind_W)."""
-    com_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """Centre of mass relative to the geometric centre [m; FLU]; the rotors are placed about the
-    geometric centre, so an offset makes the collective thrust a moment about the centre of mass.
-    """
-    gravity_mps2: float = STANDARD_GRAVITY_MPS2
-    """Magnitude of gravity [m/s^2]; it acts along -z of ``map`` (ENU)."""
+    drag_linear_ns_per_m: tuple[float, float, float] = config_field(
+        (0.1, 0.1, 0.15), 'N s/m',
+        'linear drag per world axis (E, N, U): force = -drag * (v_W - wind_W)', ge=0.0)
+    com_offset_m: tuple[float, float, float] = config_field(
+        (0.0, 0.0, 0.0), 'm; FLU',
+        'centre of mass relative to the geometric centre, closer to it than the rotors; the '
+        'rotors are placed about the geometric centre, so an offset makes the collective thrust '
+        'a moment about the centre of mass')
+    gravity_mps2: float = config_field(
+        STANDARD_GRAVITY_MPS2, 'm/s^2', 'magnitude of gravity; it acts along -z of map (ENU)',
+        gt=0.0)
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            clean = (_vector(f.name, value) if f.name in _VECTOR_FIELDS
-                     else _number(f.name, value))
-            object.__setattr__(self, f.name, clean)
-        for name in ('mass_kg', 'arm_length_m', 'kappa_m', 'motor_tau_up_s', 'motor_tau_down_s',
-                     'gravity_mps2'):
-            if getattr(self, name) <= 0.0:
-                raise ValueError(f'{name}: must be > 0, got {getattr(self, name)!r}')
+        validate(self)
+        require(self, 'thrust_max_n', self.thrust_max_n > self.thrust_min_n,
+                f'> thrust_min_n ({self.thrust_min_n!r}) [N]')
         inertia = self.inertia_kgm2
-        if min(inertia) <= 0.0:
-            raise ValueError(f'inertia_kgm2: every moment must be > 0, got {list(inertia)}')
         for i in range(3):
             others = sum(inertia) - inertia[i]
-            if inertia[i] > others * (1.0 + _INERTIA_SLACK):
-                raise ValueError(f'inertia_kgm2: {list(inertia)} is not a rigid body (each '
-                                 'principal moment must be <= the sum of the other two)')
-        if self.thrust_min_n < 0.0:
-            raise ValueError(f'thrust_min_n: must be >= 0, got {self.thrust_min_n!r}')
-        if self.thrust_max_n <= self.thrust_min_n:
-            raise ValueError(f'thrust_max_n: must be > thrust_min_n ({self.thrust_min_n!r}), '
-                             f'got {self.thrust_max_n!r}')
-        if min(self.drag_linear_ns_per_m) < 0.0:
-            raise ValueError('drag_linear_ns_per_m: must be >= 0, got '
-                             f'{list(self.drag_linear_ns_per_m)}')
-        if math.hypot(*self.com_offset_m) >= self.arm_length_m:
-            raise ValueError(f'com_offset_m: {list(self.com_offset_m)} must lie closer to the '
-                             f'centre than the rotors (arm_length_m {self.arm_length_m!r})')
+            require(self, 'inertia_kgm2', inertia[i] <= others * (1.0 + _INERTIA_SLACK),
+                    'a rigid body (each principal moment <= the sum of the other two) [kg m^2]')
+        require(self, 'com_offset_m', math.hypot(*self.com_offset_m) < self.arm_length_m,
+                f'closer to the centre than the rotors (arm_length_m {self.arm_length_m!r}) [m]')
 
     @property
     def moment_arm_m(self) -> float:

@@ -54,6 +54,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quad_common.config_field import config_field, validate
 from quad_common.rotations import (
     euler_zyx_from_quat_scalars,
     quat_from_euler_zyx,
@@ -69,35 +70,22 @@ NOISE_BLOCK = 1000
 class QuadrotorConfig:
     """Integration and contact settings of the dynamics."""
 
-    physics_rate_hz: float = 1000.0
-    """RK4 substep rate [Hz] (FCND: 1 kHz); a ``step`` is split into substeps of at most 1/rate."""
-    ground_damping_tau_s: float = 0.05
-    """Decay time of horizontal velocity and body rates while landed [s]; 0 stops them at once."""
-    motor_noise_n: float = 0.0
-    """Half-width of the uniform noise added to every rotor command each substep [N] (FCND's
-    scenarios: 0.25); 0 turns it off."""
-    gear_tip_angle_rad: float = 1.0
-    """Tilt below which the legs hold a vehicle on the ground and level it [rad] (a leg
-    span of twice the height of the centre of mass tips over at 1.1 rad); 0: no legs."""
+    physics_rate_hz: float = config_field(
+        1000.0, 'Hz', 'RK4 substep rate (FCND: 1 kHz); a step is split into substeps of at most '
+        '1/rate', gt=0.0)
+    ground_damping_tau_s: float = config_field(
+        0.05, 's', 'decay time of horizontal velocity and body rates while landed; 0 stops them '
+        'at once', ge=0.0)
+    motor_noise_n: float = config_field(
+        0.0, 'N', "half-width of the uniform noise added to every rotor command each substep "
+        "(FCND's scenarios: 0.25); 0 turns it off", ge=0.0)
+    gear_tip_angle_rad: float = config_field(
+        1.0, 'rad', 'tilt below which the legs hold a vehicle on the ground and level it (a leg '
+        'span of twice the height of the centre of mass tips over at 1.1 rad); 0: no legs',
+        ge=0.0, le=math.pi)
 
     def __post_init__(self) -> None:
-        for name in ('physics_rate_hz', 'ground_damping_tau_s', 'motor_noise_n',
-                     'gear_tip_angle_rad'):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(
-                    value):
-                raise ValueError(f'{name}: must be a finite number, got {value!r}')
-            object.__setattr__(self, name, float(value))
-        if self.physics_rate_hz <= 0.0:
-            raise ValueError(f'physics_rate_hz: must be > 0, got {self.physics_rate_hz!r}')
-        if self.ground_damping_tau_s < 0.0:
-            raise ValueError(
-                f'ground_damping_tau_s: must be >= 0, got {self.ground_damping_tau_s!r}')
-        if self.motor_noise_n < 0.0:
-            raise ValueError(f'motor_noise_n: must be >= 0, got {self.motor_noise_n!r}')
-        if not 0.0 <= self.gear_tip_angle_rad <= math.pi:
-            raise ValueError(f'gear_tip_angle_rad: must be in [0, pi], got '
-                             f'{self.gear_tip_angle_rad!r}')
+        validate(self)
 
 
 def _floats(name: str, value: object, size: int) -> list[float]:

@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from quad_common.config_field import config_field, validate
 from quad_common.rotations import rotate_inverse
 from quad_sim.sensors import GpsSample, ImuSample, MagSample
 
@@ -162,33 +163,24 @@ def parse_faults(specs: Iterable[str]) -> list[Fault]:
 class FaultConfig:
     """How strong each fault is (config/faults.yaml)."""
 
-    gps_glitch_offset_m: tuple[float, float, float] = (10.0, 0.0, 0.0)
-    """gps-glitch: the jump of every fix [m; map E, N, U] (the EKF scenario's 10 m east)."""
-    imu_spike_accel_mps2: tuple[float, float, float] = (40.0, -40.0, 40.0)
-    """imu-spike: added to the specific force [m/s^2; base_link] (then clipped at the range)."""
-    imu_spike_gyro_radps: tuple[float, float, float] = (8.0, -8.0, 4.0)
-    """imu-spike: added to the body rates [rad/s; base_link]."""
-    mag_disturbance_rad: float = 0.8
-    """mag-disturbance: the turn of the field read about up [rad] (46 degrees)."""
-    wind_gust_mps: tuple[float, float, float] = (6.0, 4.0, 0.0)
-    """wind-gust: added to the wind [m/s; map E, N, U] (7.2 m/s across)."""
-    motor_degraded_fraction: float = 0.5
-    """motor-degraded: the rotor's maximum thrust as a fraction of the vehicle's [1]."""
+    gps_glitch_offset_m: tuple[float, float, float] = config_field(
+        (10.0, 0.0, 0.0), 'm; map E, N, U',
+        "gps-glitch: the jump of every fix (the EKF scenario's 10 m east)")
+    imu_spike_accel_mps2: tuple[float, float, float] = config_field(
+        (40.0, -40.0, 40.0), 'm/s^2; base_link',
+        'imu-spike: added to the specific force (then clipped at the range)')
+    imu_spike_gyro_radps: tuple[float, float, float] = config_field(
+        (8.0, -8.0, 4.0), 'rad/s; base_link', 'imu-spike: added to the body rates')
+    mag_disturbance_rad: float = config_field(
+        0.8, 'rad', 'mag-disturbance: the turn of the field read about up (46 degrees)')
+    wind_gust_mps: tuple[float, float, float] = config_field(
+        (6.0, 4.0, 0.0), 'm/s; map E, N, U', 'wind-gust: added to the wind (7.2 m/s across)')
+    motor_degraded_fraction: float = config_field(
+        0.5, '1', "motor-degraded: the rotor's maximum thrust as a fraction of the vehicle's",
+        gt=0.0, le=1.0)
 
     def __post_init__(self) -> None:
-        for name in ('gps_glitch_offset_m', 'imu_spike_accel_mps2', 'imu_spike_gyro_radps',
-                     'wind_gust_mps'):
-            value = tuple(float(v) for v in getattr(self, name))
-            if len(value) != 3 or not all(map(math.isfinite, value)):
-                raise ValueError(f'faults: {name} must be 3 finite numbers, got '
-                                 f'{getattr(self, name)!r}')
-            object.__setattr__(self, name, value)
-        if not math.isfinite(self.mag_disturbance_rad):
-            raise ValueError(f'faults: mag_disturbance_rad must be finite, got '
-                             f'{self.mag_disturbance_rad!r}')
-        if not 0.0 < self.motor_degraded_fraction <= 1.0:
-            raise ValueError(f'faults: motor_degraded_fraction must be in (0, 1], got '
-                             f'{self.motor_degraded_fraction!r}')
+        validate(self)
 
 
 @dataclass

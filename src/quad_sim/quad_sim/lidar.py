@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quad_common.config_field import config_field, require, validate
 from quad_common.rotations import rotation_matrix
 from quad_common.world import World
 
@@ -49,65 +50,37 @@ def _is_number(value: object) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
-def _positive(name: str, value: float) -> None:
-    if not (_is_number(value) and math.isfinite(value) and value > 0):
-        raise ValueError(f'LidarConfig.{name} must be a finite number > 0, got {value!r}')
-
-
 @dataclass(frozen=True)
 class LidarConfig:
     """Beams, range and mounting of the lidar; validated on construction."""
 
-    horizontal_beams: int = 360
-    """Beams per elevation ring (azimuths)."""
-    horizontal_fov_deg: float = 360.0
-    """Horizontal field of view [deg], centred on forward: 360 spaces the beams evenly around
-    (from -180 deg, no duplicate at +180); less spans [-fov/2, +fov/2] with both ends."""
-    elevations_deg: tuple[float, ...] = (-15.0, 0.0, 15.0)
-    """Elevation of each ring above the body xy plane [deg], each in [-90, 90]."""
-    max_range_m: float = 30.0
-    """Farthest return [m]; surfaces beyond it are not seen (inclusive)."""
-    min_range_m: float = 0.1
-    """Returns nearer than this are dropped [m] (the ray is still blocked); range 0 (sensor
-    inside a box) is always reported."""
-    rate_hz: float = 10.0
-    """Scan rate [Hz]; only carried for the scan node."""
-    ground: bool = True
-    """Whether the ground plane z = 0 stops rays (its returns are flagged as ground)."""
-    stabilized: bool = False
-    """False: the sensor is strapped to the body and follows the full attitude ``q_WB``.
-    True: a gimballed sensor that follows only the vehicle's yaw (roll and pitch removed)."""
+    horizontal_beams: int = config_field(360, '1', 'beams per elevation ring (azimuths)',
+                                         integer=True, ge=1)
+    horizontal_fov_deg: float = config_field(
+        360.0, 'deg', 'horizontal field of view, centred on forward: 360 spaces the beams evenly '
+        'around (from -180 deg, no duplicate at +180); less spans [-fov/2, +fov/2] with both '
+        'ends', gt=0.0, le=360.0)
+    elevations_deg: tuple[float, ...] = config_field(
+        (-15.0, 0.0, 15.0), 'deg', 'elevation of each ring above the body xy plane',
+        length=None, ge=-90.0, le=90.0)
+    max_range_m: float = config_field(
+        30.0, 'm', 'farthest return; surfaces beyond it are not seen (inclusive)', gt=0.0)
+    min_range_m: float = config_field(
+        0.1, 'm', 'returns nearer than this are dropped (the ray is still blocked); range 0 '
+        '(sensor inside a box) is always reported; below max_range_m', ge=0.0)
+    rate_hz: float = config_field(10.0, 'Hz', 'scan rate; only carried for the scan node',
+                                  gt=0.0)
+    ground: bool = config_field(
+        True, doc='whether the ground plane z = 0 stops rays (its returns are flagged as ground)')
+    stabilized: bool = config_field(
+        False, doc='false: the sensor is strapped to the body and follows the full attitude '
+        "q_WB; true: a gimballed sensor that follows only the vehicle's yaw (roll and pitch "
+        'removed)')
 
     def __post_init__(self) -> None:
-        beams = self.horizontal_beams
-        if isinstance(beams, bool) or not isinstance(beams, (int, np.integer)) or beams < 1:
-            raise ValueError(f'LidarConfig.horizontal_beams must be an integer >= 1, got '
-                             f'{beams!r}')
-        object.__setattr__(self, 'horizontal_beams', int(beams))
-        _positive('horizontal_fov_deg', self.horizontal_fov_deg)
-        if self.horizontal_fov_deg > 360.0:
-            raise ValueError(f'LidarConfig.horizontal_fov_deg must be <= 360, got '
-                             f'{self.horizontal_fov_deg!r}')
-        try:
-            elevations = tuple(float(e) for e in self.elevations_deg)
-        except (TypeError, ValueError):
-            raise ValueError(f'LidarConfig.elevations_deg must be a sequence of numbers, got '
-                             f'{self.elevations_deg!r}') from None
-        if not elevations or not all(math.isfinite(e) and -90.0 <= e <= 90.0
-                                     for e in elevations):
-            raise ValueError(f'LidarConfig.elevations_deg must be one or more angles in '
-                             f'[-90, 90], got {self.elevations_deg!r}')
-        object.__setattr__(self, 'elevations_deg', elevations)
-        _positive('max_range_m', self.max_range_m)
-        _positive('rate_hz', self.rate_hz)
-        if not (_is_number(self.min_range_m) and math.isfinite(self.min_range_m)
-                and 0.0 <= self.min_range_m < self.max_range_m):
-            raise ValueError(f'LidarConfig.min_range_m must be in [0, max_range_m = '
-                             f'{self.max_range_m}), got {self.min_range_m!r}')
-        for name in ('ground', 'stabilized'):
-            if not isinstance(getattr(self, name), (bool, np.bool_)):
-                raise ValueError(f'LidarConfig.{name} must be a bool, got '
-                                 f'{getattr(self, name)!r}')
+        validate(self)
+        require(self, 'min_range_m', self.min_range_m < self.max_range_m,
+                f'below max_range_m ({self.max_range_m}) [m]')
 
     @property
     def rays(self) -> int:

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from quad_common.config_field import config_field, require, validate
 from quad_common.geodesy import LocalFrame
 from quad_common.vehicle import VehicleParams
 from quad_common.world import World
@@ -35,36 +36,33 @@ NS_PER_S = 1_000_000_000
 class SimConfig:
     """Timing, start and seed of a simulation."""
 
-    control_period_s: float = 0.002
-    """Simulated time per command: the controller's period [s] (500 Hz)."""
-    physics_rate_hz: float = 1000.0
-    """Rigid-body integration rate [Hz]; a whole number of steps per control period."""
-    start_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """Where the vehicle starts [m; map ENU]."""
-    start_yaw_rad: float = 0.0
-    """Initial heading [rad, ENU: 0 faces east]."""
-    seed: int = 0
-    """Seed of every random process (sensor noise, gusts, motor noise)."""
-    motor_noise_n: float = 0.0
-    """Uniform noise on every rotor command, half-width per physics step [N] (FCND: 0.25)."""
-    gear_tip_angle_rad: float = 1.0
-    """Tilt below which the landing gear holds the vehicle on the ground level [rad] (0: no
-    legs; quad_sim.dynamics)."""
+    control_period_s: float = config_field(
+        0.002, 's', "simulated time per command: the controller's period (500 Hz)", gt=0.0)
+    physics_rate_hz: float = config_field(
+        1000.0, 'Hz', 'rigid-body integration rate; a whole number of steps per control period, '
+        'each of whole nanoseconds', gt=0.0)
+    start_position_m: tuple[float, float, float] = config_field(
+        (0.0, 0.0, 0.0), 'm; map ENU', 'where the vehicle starts')
+    start_yaw_rad: float = config_field(0.0, 'rad', 'initial heading (ENU: 0 faces east)')
+    seed: int = config_field(
+        0, '1', 'seed of every random process (sensor noise, gusts, motor noise)', integer=True,
+        ge=0)
+    motor_noise_n: float = config_field(
+        0.0, 'N', 'uniform noise on every rotor command, half-width per physics step (FCND: '
+        '0.25)', ge=0.0)
+    gear_tip_angle_rad: float = config_field(
+        1.0, 'rad', 'tilt below which the landing gear holds the vehicle on the ground level (0: '
+        'no legs; quad_sim.dynamics)', ge=0.0, le=math.pi)
 
     def __post_init__(self) -> None:
-        if not self.control_period_s > 0:
-            raise ValueError(f'sim: control_period_s must be > 0, got {self.control_period_s}')
+        validate(self)
         steps = self.control_period_s * self.physics_rate_hz
-        if not self.physics_rate_hz > 0 or abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
-            raise ValueError(f'sim: physics_rate_hz ({self.physics_rate_hz}) must give a whole '
-                             f'number of steps per control period ({self.control_period_s} s)')
-        if round(self.control_period_s * NS_PER_S) % round(steps) != 0:
-            raise ValueError(f'sim: the control period ({self.control_period_s} s) must split '
-                             f'into {round(steps)} physics steps of whole nanoseconds')
-        if len(self.start_position_m) != 3 or not all(map(math.isfinite,
-                                                           self.start_position_m)):
-            raise ValueError(f'sim: start_position_m must be 3 finite numbers, got '
-                             f'{self.start_position_m}')
+        require(self, 'physics_rate_hz', abs(steps - round(steps)) <= 1e-9 and round(steps) >= 1,
+                f'a whole number of steps per control period ({self.control_period_s} s) [Hz]')
+        require(self, 'physics_rate_hz',
+                round(self.control_period_s * NS_PER_S) % round(steps) == 0,
+                f'a rate that splits the control period ({self.control_period_s} s) into '
+                f'{round(steps)} physics steps of whole nanoseconds [Hz]')
 
     @property
     def period_ns(self) -> int:

@@ -19,48 +19,28 @@ from typing import Any
 
 import numpy as np
 
+from quad_common.config_field import config_field, validate
+
 #: Normal deviates drawn from the generator at a time (amortizes the generator's call cost).
 _BLOCK = 1024
-
-
-def _vector(name: str, value: Any) -> tuple[float, float, float]:
-    try:
-        out = tuple(float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ValueError(f'{name}: expected a list of 3 numbers, got {value!r}') from None
-    if len(out) != 3 or isinstance(value, str | bytes):
-        raise ValueError(f'{name}: expected a list of 3 numbers, got {value!r}')
-    if not all(math.isfinite(v) for v in out):
-        raise ValueError(f'{name}: must be finite, got {value!r}')
-    return out[0], out[1], out[2]
 
 
 @dataclass(frozen=True)
 class WindConfig:
     """Wind of one vehicle: constant part, gust statistics and seed."""
 
-    mean_W: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """Constant wind velocity [m/s; map ENU] (the direction the air moves to)."""
-    gust_std_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """Stationary standard deviation of the gusts per axis E, N, U [m/s]; 0 turns an axis off."""
-    gust_tau_s: float = 2.0
-    """Correlation time of the gusts [s]."""
-    seed: int = 0
-    """Seed of the gust generator (numpy default_rng)."""
+    mean_W: tuple[float, float, float] = config_field(
+        (0.0, 0.0, 0.0), 'm/s; map ENU', 'constant wind velocity (the direction the air moves to)')
+    gust_std_mps: tuple[float, float, float] = config_field(
+        (0.0, 0.0, 0.0), 'm/s',
+        'stationary standard deviation of the gusts per axis E, N, U; 0 turns an axis off',
+        ge=0.0)
+    gust_tau_s: float = config_field(2.0, 's', 'correlation time of the gusts', gt=0.0)
+    seed: int = config_field(0, '1', 'seed of the gust generator (numpy default_rng)',
+                             integer=True, ge=0)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, 'mean_W', _vector('mean_W', self.mean_W))
-        std = _vector('gust_std_mps', self.gust_std_mps)
-        if min(std) < 0.0:
-            raise ValueError(f'gust_std_mps: must be >= 0, got {list(std)}')
-        object.__setattr__(self, 'gust_std_mps', std)
-        tau = self.gust_tau_s
-        if isinstance(tau, bool) or not isinstance(tau, int | float) or not (
-                math.isfinite(tau) and tau > 0.0):
-            raise ValueError(f'gust_tau_s: must be a number > 0, got {tau!r}')
-        object.__setattr__(self, 'gust_tau_s', float(tau))
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f'seed: must be an integer >= 0, got {self.seed!r}')
+        validate(self)
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> WindConfig:
