@@ -91,10 +91,13 @@ def test_generate_to_stdout_with_options(capsys):
 @pytest.mark.parametrize('argv, fragment', [
     (['--size-m', '400'], '--size-m must be 2 numbers "E,N"'),
     (['--size-m', '400,x'], '--size-m must be 2 numbers "E,N"'),
-    (['--size-m', '400.5,300'], 'CityConfig.size_m must be whole metres'),
-    (['--sw-corner-m=10,10'], 'leaves the origin outside the city'),
-    (['--street-width-m', '0'], 'CityConfig.street_width_m must be > 0'),
-    (['--open-block-fraction', '1.5'], 'CityConfig.open_block_fraction must be in [0, 1]'),
+    (['--size-m', '400.5,300'], 'CityConfig.size_m must be 2 whole numbers, each > 0 [m], got '
+                                '(400.5, 300.0)'),
+    (['--sw-corner-m=10,10'], 'CityConfig.sw_corner_m must be a corner that keeps the origin '
+                              'inside the city of size_m (921, 921) [m], got (10, 10)'),
+    (['--street-width-m', '0'], 'CityConfig.street_width_m must be a whole number > 0 [m], got 0'),
+    (['--open-block-fraction', '1.5'], 'CityConfig.open_block_fraction must be a finite number '
+                                       'in [0, 1] [1], got 1.5'),
     (['-o', '/nonexistent-folder/x.csv'], 'does not exist'),
 ])
 def test_generate_bad_input_is_a_usage_error(argv, fragment):

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import ndtr, ndtri
 
+from quad_common.config_field import config_field, require, validate
 from quad_common.world import DEFAULT_LAT0_DEG, DEFAULT_LON0_DEG, World
 
 #: FCND's colliders.csv spans east -444..476 m and north -315..605 m, a 921 x 921 m grid
@@ -32,182 +33,108 @@ from quad_common.world import DEFAULT_LAT0_DEG, DEFAULT_LON0_DEG, World
 FCND_SW_CORNER_M = (-444, -315)
 FCND_SIZE_M = (921, 921)
 
-_PAIRS = ('size_m', 'lot_size_m', 'alley_width_m', 'box_half_size_m', 'low_height_m',
-          'tower_height_m', 'downtown_center_m')
-_WHOLE_METRES = ('size_m', 'block_m', 'street_width_m', 'lot_size_m', 'alley_width_m',
-                 'setback_max_m', 'low_height_m', 'tower_height_m')
-_FRACTIONS = ('alley_probability', 'low_fraction', 'tower_fraction', 'open_block_fraction',
-              'empty_lot_fraction')
-_NUMBERS = ('block_m', 'street_width_m', 'setback_max_m', 'height_median_m', 'height_sigma',
-            'downtown_radius_m', 'origin_free_m', 'lat0_deg', 'lon0_deg') + _FRACTIONS
-
-
-def _number(name: str, value: object) -> float:
-    """``value`` as a finite float, or ValueError naming the CityConfig field."""
-    try:
-        number = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        number = math.nan
-    if isinstance(value, (bool, str)) or not math.isfinite(number):
-        raise ValueError(f'CityConfig.{name} must be a finite number, got {value!r}')
-    return number
-
-
-def _pair_of_numbers(name: str, value: object) -> tuple[float, float]:
-    """``value`` as two finite floats, or ValueError naming the CityConfig field."""
-    try:
-        items = list(value)  # type: ignore[call-overload]
-    except TypeError:
-        items = []
-    if isinstance(value, str) or len(items) != 2:
-        raise ValueError(f'CityConfig.{name} must be a pair of numbers, got {value!r}')
-    return _number(name, items[0]), _number(name, items[1])
-
-
 @dataclass(frozen=True)
 class CityConfig:
     """Parameters of :func:`generate_city`; lengths [m] in the ``map`` frame (ENU)."""
 
-    seed: int = 0
-    """Seed of ``np.random.default_rng``."""
-    size_m: tuple[int, int] = FCND_SIZE_M
-    """Extent of the city along east and north [m, whole]."""
-    sw_corner_m: tuple[int, int] | None = None
-    """South-west corner (east, north) [m, whole]; None: where FCND's map has it, scaled to
-    ``size_m`` (east -444, north -315 for the default size). The origin must lie inside."""
-    block_m: int = 60
-    """Side of a full block between two streets [m, whole]."""
-    street_width_m: int = 20
-    """Width of every street [m, whole]; > 2 * 5 m margin + 1 m leaves a flyable corridor."""
-    lot_size_m: tuple[int, int] = (12, 36)
-    """Smallest and largest side of a lot [m, whole]; blocks are cut until lots fit."""
-    alley_probability: float = 0.3
-    """Chance that a cut through a block leaves an alley."""
-    alley_width_m: tuple[int, int] = (2, 4)
-    """Smallest and largest alley width [m, whole]."""
-    setback_max_m: int = 4
-    """Largest setback of a building from its lot's edges [m, whole] (drawn 0..max per lot)."""
-    box_half_size_m: tuple[float, float] = (1.0, 5.0)
-    """Smallest and largest half size of a box along east and north [m]."""
-    height_median_m: float = 18.0
-    """Median of the lognormal of the ordinary buildings' heights [m]."""
-    height_sigma: float = 0.55
-    """Standard deviation of the log of those heights."""
-    low_fraction: float = 0.15
-    """Share of buildings that are low (``low_height_m``)."""
-    low_height_m: tuple[int, int] = (3, 8)
-    """Height range of low buildings [m, whole]; ordinary ones are taller."""
-    tower_fraction: float = 0.02
-    """Share of buildings that are towers (``tower_height_m``), on average over the city."""
-    tower_height_m: tuple[int, int] = (100, 200)
-    """Height range of towers [m, whole]; ordinary buildings are lower."""
-    downtown_center_m: tuple[float, float] = (100.0, 150.0)
-    """Where towers cluster (east, north) [m; map]."""
-    downtown_radius_m: float = 250.0
-    """Scale of the tower cluster [m]: a tower's odds fall as exp(-(d / radius)^2)."""
-    open_block_fraction: float = 0.08
-    """Share of blocks left open (squares, parks)."""
-    empty_lot_fraction: float = 0.12
-    """Share of lots left without a building (yards, parking)."""
-    origin_free_m: float = 30.0
-    """Side of the square centred on the origin that no building touches [m]."""
-    lat0_deg: float = DEFAULT_LAT0_DEG
-    """Geodetic latitude of the map origin [deg]."""
-    lon0_deg: float = DEFAULT_LON0_DEG
-    """Geodetic longitude of the map origin [deg]."""
+    seed: int = config_field(0, '1', 'seed of np.random.default_rng', integer=True, ge=0)
+    size_m: tuple[int, int] = config_field(
+        FCND_SIZE_M, 'm', 'extent of the city along east and north', integer=True, gt=0)
+    sw_corner_m: tuple[int, int] | None = config_field(
+        None, 'm', "south-west corner (east, north); None: where FCND's map has it, "
+        'scaled to size_m (east -444, north -315 for the default size). The origin must lie '
+        'inside', length=2, integer=True, optional=True)
+    block_m: int = config_field(
+        60, 'm', 'side of a full block between two streets (at least the smallest lot)',
+        integer=True)
+    street_width_m: int = config_field(
+        20, 'm', 'width of every street; > 2 * 5 m margin + 1 m leaves a flyable corridor',
+        integer=True, gt=0)
+    lot_size_m: tuple[int, int] = config_field(
+        (12, 36), 'm', 'smallest and largest side of a lot; blocks are cut until lots fit',
+        integer=True)
+    alley_probability: float = config_field(
+        0.3, '1', 'chance that a cut through a block leaves an alley', ge=0.0, le=1.0)
+    alley_width_m: tuple[int, int] = config_field(
+        (2, 4), 'm', 'smallest and largest alley width', integer=True, gt=0)
+    setback_max_m: int = config_field(
+        4, 'm', "largest setback of a building from its lot's edges (drawn 0..max per "
+        'lot)', integer=True, ge=0)
+    box_half_size_m: tuple[float, float] = config_field(
+        (1.0, 5.0), 'm', 'smallest and largest half size of a box along east and north', gt=0.0)
+    height_median_m: float = config_field(
+        18.0, 'm', "median of the lognormal of the ordinary buildings' heights", gt=0.0)
+    height_sigma: float = config_field(
+        0.55, '1', 'standard deviation of the log of those heights', gt=0.0)
+    low_fraction: float = config_field(
+        0.15, '1', 'share of buildings that are low (low_height_m)', ge=0.0, le=1.0)
+    low_height_m: tuple[int, int] = config_field(
+        (3, 8), 'm', 'height range of low buildings; ordinary ones are taller',
+        integer=True, gt=0)
+    tower_fraction: float = config_field(
+        0.02, '1', 'share of buildings that are towers (tower_height_m), on average over the '
+        'city', ge=0.0, le=1.0)
+    tower_height_m: tuple[int, int] = config_field(
+        (100, 200), 'm', 'height range of towers; ordinary buildings are lower',
+        integer=True)
+    downtown_center_m: tuple[float, float] = config_field(
+        (100.0, 150.0), 'm; map', 'where towers cluster (east, north)')
+    downtown_radius_m: float = config_field(
+        250.0, 'm', "scale of the tower cluster: a tower's odds fall as exp(-(d / radius)^2)",
+        gt=0.0)
+    open_block_fraction: float = config_field(
+        0.08, '1', 'share of blocks left open (squares, parks)', ge=0.0, le=1.0)
+    empty_lot_fraction: float = config_field(
+        0.12, '1', 'share of lots left without a building (yards, parking)', ge=0.0, le=1.0)
+    origin_free_m: float = config_field(
+        30.0, 'm', 'side of the square centred on the origin that no building touches (below '
+        'the smaller side of the city)', ge=0.0)
+    lat0_deg: float = config_field(DEFAULT_LAT0_DEG, 'deg',
+                                   'geodetic latitude of the map origin', ge=-90.0, le=90.0)
+    lon0_deg: float = config_field(DEFAULT_LON0_DEG, 'deg',
+                                   'geodetic longitude of the map origin', ge=-180.0, le=180.0)
 
     def __post_init__(self) -> None:
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
-            raise ValueError(f'CityConfig.seed must be an integer, got {self.seed!r}')
-        if self.seed < 0:
-            raise ValueError(f'CityConfig.seed must be >= 0, got {self.seed}')
-        object.__setattr__(self, 'seed', int(self.seed))
-        pairs = _PAIRS + (('sw_corner_m',) if self.sw_corner_m is not None else ())
-        for name in pairs:
-            object.__setattr__(self, name, _pair_of_numbers(name, getattr(self, name)))
-        for name in _NUMBERS:
-            object.__setattr__(self, name, _number(name, getattr(self, name)))
-        for name in _WHOLE_METRES + pairs[len(_PAIRS):]:
-            value = getattr(self, name)
-            values = value if isinstance(value, tuple) else (value,)
-            if not all(float(v).is_integer() for v in values):
-                raise ValueError(f'CityConfig.{name} must be whole metres, got {value!r}')
-            whole = tuple(int(v) for v in values)
-            object.__setattr__(self, name, whole if isinstance(value, tuple) else whole[0])
-        for name in _FRACTIONS:
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f'CityConfig.{name} must be in [0, 1], got '
-                                 f'{getattr(self, name)!r}')
+        validate(self)
         self._check_geometry()
         self._check_heights()
 
     def _check_geometry(self) -> None:
-        if min(self.size_m) <= 0:
-            raise ValueError(f'CityConfig.size_m must be > 0, got {self.size_m}')
         corner = self.sw_corner()
-        if not all(c <= 0 <= c + s for c, s in zip(corner, self.size_m, strict=True)):
-            raise ValueError(f'CityConfig.sw_corner_m {corner} with size_m {self.size_m} leaves '
-                             'the origin outside the city')
-        if self.street_width_m <= 0:
-            raise ValueError(f'CityConfig.street_width_m must be > 0, got '
-                             f'{self.street_width_m}')
+        require(self, 'sw_corner_m',
+                all(c <= 0 <= c + s for c, s in zip(corner, self.size_m, strict=True)),
+                f'a corner that keeps the origin inside the city of size_m {self.size_m} [m]')
         lo_half, hi_half = self.box_half_size_m
-        if not 0 < lo_half <= hi_half:
-            raise ValueError(f'CityConfig.box_half_size_m must be 0 < min <= max, got '
-                             f'{self.box_half_size_m}')
+        require(self, 'box_half_size_m', lo_half <= hi_half, 'min <= max [m]')
         tile_min, tile_max = self.tile_range_m()
-        if tile_max < 2 * tile_min:
-            raise ValueError(f'CityConfig.box_half_size_m {self.box_half_size_m}: whole-metre '
-                             f'tiles of {tile_min}-{tile_max} m cannot cover every length; the '
-                             'largest half size must be at least twice the smallest')
+        require(self, 'box_half_size_m', tile_max >= 2 * tile_min,
+                f'a largest half size at least twice the smallest: whole-metre tiles of '
+                f'{tile_min}-{tile_max} m cannot cover every length [m]')
         lot_min, lot_max = self.lot_size_m
-        if not tile_min <= lot_min <= lot_max:
-            raise ValueError(f'CityConfig.lot_size_m must be {tile_min} (2 x the smallest box '
-                             f'half size) <= min <= max, got {self.lot_size_m}')
+        require(self, 'lot_size_m', tile_min <= lot_min <= lot_max,
+                f'{tile_min} (2 x the smallest box half size) <= min <= max [m]')
         alley_min, alley_max = self.alley_width_m
-        if not 0 < alley_min <= alley_max:
-            raise ValueError(f'CityConfig.alley_width_m must be 0 < min <= max, got '
-                             f'{self.alley_width_m}')
-        if lot_max < 2 * lot_min + alley_max:
-            raise ValueError(f'CityConfig.lot_size_m {self.lot_size_m}: the largest lot must be '
-                             'at least two of the smallest plus the widest alley, so that a '
-                             'long lot can be cut')
-        if self.block_m < lot_min:
-            raise ValueError(f'CityConfig.block_m must be >= the smallest lot {lot_min}, got '
-                             f'{self.block_m}')
-        if self.setback_max_m < 0 or lot_min - 2 * self.setback_max_m < tile_min:
-            raise ValueError(f'CityConfig.setback_max_m must be in '
-                             f'[0, {(lot_min - tile_min) // 2}] so that the smallest lot keeps '
-                             f'a building, got {self.setback_max_m}')
-        if self.downtown_radius_m <= 0:
-            raise ValueError(f'CityConfig.downtown_radius_m must be > 0, got '
-                             f'{self.downtown_radius_m}')
-        if not 0 <= self.origin_free_m < min(self.size_m):
-            raise ValueError(f'CityConfig.origin_free_m must be in [0, {min(self.size_m)}), got '
-                             f'{self.origin_free_m}')
-        if not (-90.0 <= self.lat0_deg <= 90.0):
-            raise ValueError(f'CityConfig.lat0_deg must be in [-90, 90], got {self.lat0_deg}')
-        if not (-180.0 <= self.lon0_deg <= 180.0):
-            raise ValueError(f'CityConfig.lon0_deg must be in [-180, 180], got {self.lon0_deg}')
+        require(self, 'alley_width_m', alley_min <= alley_max, 'min <= max [m]')
+        require(self, 'lot_size_m', lot_max >= 2 * lot_min + alley_max,
+                'a largest lot at least two of the smallest plus the widest alley, so that a '
+                'long lot can be cut [m]')
+        require(self, 'block_m', self.block_m >= lot_min, f'>= the smallest lot {lot_min} [m]')
+        require(self, 'setback_max_m', lot_min - 2 * self.setback_max_m >= tile_min,
+                f'in [0, {(lot_min - tile_min) // 2}] so that the smallest lot keeps a '
+                'building [m]')
+        require(self, 'origin_free_m', self.origin_free_m < min(self.size_m),
+                f'in [0, {min(self.size_m)}) [m]')
 
     def _check_heights(self) -> None:
-        low_min, low_max = self.low_height_m
+        low_max = self.low_height_m[1]
         tower_min, tower_max = self.tower_height_m
-        if not 0 < low_min <= low_max:
-            raise ValueError(f'CityConfig.low_height_m must be 0 < min <= max, got '
-                             f'{self.low_height_m}')
-        if not low_max + 1 < tower_min <= tower_max:
-            raise ValueError(f'CityConfig.tower_height_m must be min <= max with min > '
-                             f'{low_max + 1} (room for ordinary heights above the low ones), '
-                             f'got {self.tower_height_m}')
-        if not (math.isfinite(self.height_median_m) and self.height_median_m > 0):
-            raise ValueError(f'CityConfig.height_median_m must be > 0, got '
-                             f'{self.height_median_m}')
-        if not (math.isfinite(self.height_sigma) and self.height_sigma > 0):
-            raise ValueError(f'CityConfig.height_sigma must be > 0, got {self.height_sigma}')
-        if self.low_fraction + self.tower_fraction > 1.0:
-            raise ValueError('CityConfig.tower_fraction: low_fraction + tower_fraction must be '
-                             f'<= 1, got {self.low_fraction} + {self.tower_fraction}')
+        require(self, 'low_height_m', self.low_height_m[0] <= low_max, 'min <= max [m]')
+        require(self, 'tower_height_m', low_max + 1 < tower_min <= tower_max,
+                f'min <= max with min > {low_max + 1} (room for ordinary heights above the low '
+                'ones) [m]')
+        require(self, 'tower_fraction', self.low_fraction + self.tower_fraction <= 1.0,
+                f'at most 1 - low_fraction ({self.low_fraction}): the two shares add up to at '
+                'most 1 [1]')
 
     def sw_corner(self) -> tuple[int, int]:
         """The south-west corner (east, north) actually used [m; map]."""

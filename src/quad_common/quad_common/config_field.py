@@ -174,11 +174,11 @@ def _requirement(meta: Mapping[str, Any]) -> str:
         return 'one of ' + ', '.join(shown(c) for c in meta['choices'])
     if kind == 'config':
         return f'an instance of {meta["config"].__name__}'
-    item = ('an integer' if meta['integer'] or kind == 'integer' else
+    item = ('a whole number' if meta['integer'] or kind == 'integer' else
             'a finite number' if meta['finite'] else 'a number (not NaN)')
     if kind == 'vector':
         count = meta['length']
-        items = ('integers' if meta['integer'] else
+        items = ('whole numbers' if meta['integer'] else
                  'finite numbers' if meta['finite'] else 'numbers (not NaN)')
         what = f'{count} {items}' if count is not None else f'one or more {items}'
         return f'{what}{", each " + bounds if bounds else ""}{unit}'
