@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quad_common.config_field import config_field, require, validate
 from quad_common.world import World, grid_origin
 
 
@@ -25,35 +26,24 @@ from quad_common.world import World, grid_origin
 class GridConfig:
     """How a world becomes a grid."""
 
-    resolution_m: float = 1.0
-    """Horizontal cell size [m]."""
-    margin_m: float = 5.0
-    """Safety distance added around every box on every side [m]."""
-    altitude_m: float = 5.0
-    """Flight altitude of the 2D grid [m above ground]."""
-    vertical_resolution_m: float | None = None
-    """Vertical voxel size of the 3D grid [m]; None: the horizontal resolution."""
-    ceiling_m: float = 40.0
-    """Top of the 3D grid [m above ground]: the vehicle never plans above it."""
-    floor_m: float = 1.0
-    """Voxels whose centre is at or below this height are occupied in 3D (the ground)
-    [m above ground]."""
+    resolution_m: float = config_field(1.0, 'm', 'horizontal cell size', gt=0.0)
+    margin_m: float = config_field(
+        5.0, 'm', 'safety distance added around every box on every side', ge=0.0)
+    altitude_m: float = config_field(5.0, 'm above ground', 'flight altitude of the 2D grid',
+                                     ge=0.0)
+    vertical_resolution_m: float | None = config_field(
+        None, 'm', 'vertical voxel size of the 3D grid; None: the horizontal resolution', gt=0.0,
+        optional=True)
+    ceiling_m: float = config_field(
+        40.0, 'm above ground', 'top of the 3D grid: the vehicle never plans above it', gt=0.0)
+    floor_m: float = config_field(
+        1.0, 'm above ground', 'voxels whose centre is at or below this height are occupied in '
+        '3D (the ground); below ceiling_m', ge=0.0)
 
     def __post_init__(self) -> None:
-        for name in ('resolution_m', 'ceiling_m'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f'grid: {name} must be > 0, got {value}')
-        if self.vertical_resolution_m is not None and not self.vertical_resolution_m > 0:
-            raise ValueError(f'grid: vertical_resolution_m must be > 0, got '
-                             f'{self.vertical_resolution_m}')
-        for name in ('margin_m', 'altitude_m', 'floor_m'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f'grid: {name} must be >= 0, got {value}')
-        if self.floor_m >= self.ceiling_m:
-            raise ValueError(f'grid: floor_m ({self.floor_m}) must be below ceiling_m '
-                             f'({self.ceiling_m})')
+        validate(self)
+        require(self, 'floor_m', self.floor_m < self.ceiling_m,
+                f'below ceiling_m ({self.ceiling_m}) [m]')
 
     @property
     def vertical_m(self) -> float:

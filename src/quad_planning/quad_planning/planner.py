@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from quad_common.config_field import config_field, validate
 from quad_common.world import World
 from quad_planning.grid import GridConfig, OccupancyGrid
 from quad_planning.pruning import path_length, prune_path, segment_free
@@ -32,25 +33,21 @@ class PlanningError(ValueError):
 class PlannerConfig:
     """Algorithm, mode and the geometry of the planner's model of the city."""
 
-    algorithm: str = 'dstar_lite'
-    """'dstar_lite' or 'astar' (grid modes)."""
-    mode: str = 'grid2d'
-    """'grid2d', 'grid3d', 'prm' or 'medial'."""
-    grid: GridConfig = field(default_factory=GridConfig)
-    connectivity: int | None = None
-    """4 or 8 in 2D, 6 or 26 in 3D; None: the largest."""
-    prm_samples: int | None = None
-    """Roadmap samples (prm); None: the roadmap's default."""
-    seed: int = 0
-    """Seed of the roadmap's sampling."""
+    algorithm: str = config_field('dstar_lite', doc='search of the grid modes',
+                                  choices=ALGORITHMS)
+    mode: str = config_field('grid2d', doc="the planner's model of the city", choices=MODES)
+    grid: GridConfig = config_field(doc='how the world becomes a grid (grid modes)',
+                                    config=GridConfig, default_factory=GridConfig)
+    connectivity: int | None = config_field(
+        None, doc='neighbours of a cell: 4 or 8 in 2D, 6 or 26 in 3D; None: the largest',
+        choices=(4, 8, 6, 26), optional=True)
+    prm_samples: int | None = config_field(
+        None, '1', "roadmap samples (prm); None: the roadmap's default", integer=True, ge=1,
+        optional=True)
+    seed: int = config_field(0, '1', "seed of the roadmap's sampling", integer=True, ge=0)
 
     def __post_init__(self) -> None:
-        if self.algorithm not in ALGORITHMS:
-            raise ValueError(f'planner: unknown algorithm {self.algorithm!r}; choose one of '
-                             f'{", ".join(ALGORITHMS)}')
-        if self.mode not in MODES:
-            raise ValueError(f'planner: unknown mode {self.mode!r}; choose one of '
-                             f'{", ".join(MODES)}')
+        validate(self)
 
 
 @dataclass

@@ -26,6 +26,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import QhullError, Voronoi, cKDTree
 
+from quad_common.config_field import config_field, require, validate
 from quad_common.world import World
 
 #: Floor on graph edge weights [m]: a zero-length edge (coincident points) would vanish from
@@ -34,24 +35,6 @@ _MIN_EDGE_M = 1e-9
 
 
 # -- configuration ------------------------------------------------------------------------------
-def _check_finite(owner: str, name: str, value: float, low: float, strict: bool) -> None:
-    ok = math.isfinite(value) and (value > low if strict else value >= low)
-    if not ok:
-        raise ValueError(f'{owner}: {name} must be {">" if strict else ">="} {low:g}, '
-                         f'got {value}')
-
-
-def _check_int(owner: str, name: str, value: int, low: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-        raise ValueError(f'{owner}: {name} must be an integer >= {low}, got {value!r}')
-
-
-def _check_common(owner: str, altitude_m: float, margin_m: float, padding_m: float) -> None:
-    _check_finite(owner, 'altitude_m', altitude_m, 0.0, strict=False)
-    _check_finite(owner, 'margin_m', margin_m, 0.0, strict=False)
-    _check_finite(owner, 'bounds_padding_m', padding_m, 0.0, strict=False)
-
-
 @dataclass(frozen=True)
 class PrmConfig:
     """Probabilistic roadmap settings.
@@ -60,71 +43,62 @@ class PrmConfig:
     a 921 x 921 m city of ~3,800 boxes (FCND's size), 5 m margin, 5 m altitude.
     """
 
-    altitude_m: float = 5.0
-    """Flight altitude [m above ground]."""
-    margin_m: float = 5.0
-    """Safety distance added around every box on every side [m]."""
-    bounds_padding_m: float = 0.0
-    """The map bounds are the world's horizontal bounds grown by this [m] (0: FCND's grid)."""
-    seed: int = 0
-    """Seed of ``np.random.default_rng`` for the samples."""
-    samples: int = 20000
-    """Points drawn uniformly in the map bounds (those in obstacles are dropped)."""
-    k_neighbors: int = 16
-    """Each node is joined to at most this many nearest nodes..."""
-    connection_radius_m: float = 50.0
-    """... that lie within this distance [m]."""
-    shortcut: bool = True
-    """Shorten the roadmap path by greedy line-of-sight shortcutting."""
+    altitude_m: float = config_field(5.0, 'm above ground', 'flight altitude', ge=0.0)
+    margin_m: float = config_field(
+        5.0, 'm', 'safety distance added around every box on every side', ge=0.0)
+    bounds_padding_m: float = config_field(
+        0.0, 'm', "the map bounds are the world's horizontal bounds grown by this (0: FCND's "
+        'grid)', ge=0.0)
+    seed: int = config_field(0, '1', 'seed of np.random.default_rng for the samples',
+                             integer=True, ge=0)
+    samples: int = config_field(
+        20000, '1', 'points drawn uniformly in the map bounds (those in obstacles are dropped)',
+        integer=True, ge=1)
+    k_neighbors: int = config_field(
+        16, '1', 'each node is joined to at most this many nearest nodes ...', integer=True,
+        ge=1)
+    connection_radius_m: float = config_field(
+        50.0, 'm', '... that lie within this distance', gt=0.0)
+    shortcut: bool = config_field(
+        True, doc='shorten the roadmap path by greedy line-of-sight shortcutting')
 
     def __post_init__(self) -> None:
-        _check_common('prm', self.altitude_m, self.margin_m, self.bounds_padding_m)
-        _check_int('prm', 'seed', self.seed, 0)
-        _check_int('prm', 'samples', self.samples, 1)
-        _check_int('prm', 'k_neighbors', self.k_neighbors, 1)
-        _check_finite('prm', 'connection_radius_m', self.connection_radius_m, 0.0, strict=True)
-        if not isinstance(self.shortcut, bool):
-            raise ValueError(f'prm: shortcut must be a bool, got {self.shortcut!r}')
+        validate(self)
 
 
 @dataclass(frozen=True)
 class MedialConfig:
     """Medial-axis (Voronoi graph) planner settings."""
 
-    altitude_m: float = 5.0
-    """Flight altitude [m above ground]."""
-    margin_m: float = 5.0
-    """Safety distance added around every box on every side [m]."""
-    bounds_padding_m: float = 0.0
-    """The map bounds are the world's horizontal bounds grown by this [m] (0: FCND's grid)."""
-    boundary_step_m: float = 2.0
-    """Spacing of the Voronoi sites along the grown footprints and the map border [m]."""
-    terminal_neighbors: int = 4
-    """Start and goal are each joined to this many nearest visible graph vertices..."""
-    terminal_candidates: int = 64
-    """... chosen among this many nearest graph vertices."""
-    bottleneck_tolerance_m: float | None = None
-    """None: the shortest path along the skeleton (the thesis). A number [m]: widest first,
-    then shortest: skeleton edges closer to the grown obstacles than the widest achievable
-    narrowest passage minus this are left out before the shortest-path search (longer paths
-    that avoid narrow gaps)."""
-    simplify_m: float = 1.0
-    """The skeleton path (hundreds of Voronoi vertices) is simplified (Douglas-Peucker) to
-    waypoints within this distance of it [m], kept only if every segment is still free; 0: the
-    raw path."""
+    altitude_m: float = config_field(5.0, 'm above ground', 'flight altitude', ge=0.0)
+    margin_m: float = config_field(
+        5.0, 'm', 'safety distance added around every box on every side', ge=0.0)
+    bounds_padding_m: float = config_field(
+        0.0, 'm', "the map bounds are the world's horizontal bounds grown by this (0: FCND's "
+        'grid)', ge=0.0)
+    boundary_step_m: float = config_field(
+        2.0, 'm', 'spacing of the Voronoi sites along the grown footprints and the map border',
+        gt=0.0)
+    terminal_neighbors: int = config_field(
+        4, '1', 'start and goal are each joined to this many nearest visible graph vertices ...',
+        integer=True, ge=1)
+    terminal_candidates: int = config_field(
+        64, '1', '... chosen among this many nearest graph vertices (at least '
+        'terminal_neighbors)', integer=True, ge=1)
+    bottleneck_tolerance_m: float | None = config_field(
+        None, 'm', 'None: the shortest path along the skeleton (the thesis). A number: widest '
+        'first, then shortest: skeleton edges closer to the grown obstacles than the widest '
+        'achievable narrowest passage minus this are left out before the shortest-path search '
+        '(longer paths that avoid narrow gaps)', ge=0.0, optional=True)
+    simplify_m: float = config_field(
+        1.0, 'm', 'the skeleton path (hundreds of Voronoi vertices) is simplified '
+        '(Douglas-Peucker) to waypoints within this distance of it, kept only if every segment '
+        'is still free; 0: the raw path', ge=0.0)
 
     def __post_init__(self) -> None:
-        _check_finite('medial', 'simplify_m', self.simplify_m, 0.0, strict=False)
-        _check_common('medial', self.altitude_m, self.margin_m, self.bounds_padding_m)
-        _check_finite('medial', 'boundary_step_m', self.boundary_step_m, 0.0, strict=True)
-        _check_int('medial', 'terminal_neighbors', self.terminal_neighbors, 1)
-        _check_int('medial', 'terminal_candidates', self.terminal_candidates, 1)
-        if self.bottleneck_tolerance_m is not None:
-            _check_finite('medial', 'bottleneck_tolerance_m', self.bottleneck_tolerance_m,
-                          0.0, strict=False)
-        if self.terminal_candidates < self.terminal_neighbors:
-            raise ValueError(f'medial: terminal_candidates ({self.terminal_candidates}) must be '
-                             f'>= terminal_neighbors ({self.terminal_neighbors})')
+        validate(self)
+        require(self, 'terminal_candidates', self.terminal_candidates >= self.terminal_neighbors,
+                f'>= terminal_neighbors ({self.terminal_neighbors})')
 
 
 @dataclass(frozen=True)
