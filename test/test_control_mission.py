@@ -544,11 +544,12 @@ TOUCHDOWN_FIELDS = ('landing_floor_m', 'touchdown_speed_mps', 'touchdown_stall_m
 
 
 @pytest.mark.parametrize('field, value, message', [
-    *[(f, v, f'mission: {f} must be > 0') for f in TOUCHDOWN_FIELDS for v in (-0.1, 0.0)],
-    *[(f, v, f'mission: {f} must be a finite number') for f in TOUCHDOWN_FIELDS
-      for v in (math.nan, math.inf, '0.5', True)],
-    ('landing_floor_m', 0.5, r'landing_floor_m \(0.5\) must exceed touchdown_stall_m \(0.5\)'),
-    ('touchdown_stall_m', 2.0, r'landing_floor_m \(1.5\) must exceed touchdown_stall_m'),
+    *[(f, v, rf'MissionConfig\.{f} must be a finite number > 0 \[') for f in TOUCHDOWN_FIELDS
+      for v in (-0.1, 0.0, math.nan, math.inf, '0.5', True)],
+    ('landing_floor_m', 0.5, r'MissionConfig\.landing_floor_m must be > touchdown_stall_m '
+                             r'\(0\.5\).*, got 0\.5'),
+    ('touchdown_stall_m', 2.0, r'MissionConfig\.landing_floor_m must be > touchdown_stall_m '
+                               r'\(2\.0\).*, got 1\.5'),
 ])
 def test_the_touchdown_configuration_is_validated(field, value, message):
     with pytest.raises(ValueError, match=message):

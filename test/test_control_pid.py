@@ -68,10 +68,10 @@ def test_bad_input_raises(args, message):
 
 
 @pytest.mark.parametrize('kwargs, message', [
-    ({'kp': -1.0}, 'kp must be finite and >= 0'),
-    ({'ki': math.nan}, 'ki must be finite'),
-    ({'integral_limit': -1.0}, 'integral_limit must be >= 0'),
-    ({'output_min': 1.0, 'output_max': 1.0}, 'must be below output_max'),
+    ({'kp': -1.0}, r'PidConfig\.kp must be a finite number >= 0 \[output/input\], got -1\.0'),
+    ({'ki': math.nan}, r'PidConfig\.ki must be a finite number >= 0 .*, got nan'),
+    ({'integral_limit': -1.0}, r'PidConfig\.integral_limit must be a number \(not NaN\) >= 0'),
+    ({'output_min': 1.0, 'output_max': 1.0}, r'PidConfig\.output_min must be below output_max'),
 ])
 def test_bad_gains_are_refused(kwargs, message):
     with pytest.raises(ValueError, match=message):

@@ -230,7 +230,8 @@ def test_the_geofence_clamps_setpoints_and_a_breach_lands_inside():
     out = m.step(t + 0.06, np.array([20.5, 0.0, 5.0]), np.zeros(3), 0.0, 0.1)
     assert out.state is MissionState.LANDING and 'geofence breached' in out.event
     np.testing.assert_allclose(out.setpoint.p_W[:2], [18.0, 0.0])
-    with pytest.raises(ValueError, match='geofence'):
+    with pytest.raises(ValueError, match=r'Geofence\.east_m must be \(min, max\) with max - '
+                                         r'min > 2 \* margin \(4 m\)'):
         Geofence((0.0, 3.0), (0.0, 10.0))
 
 

@@ -65,6 +65,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from quad_common.config_field import config_field, require, validate
 from quad_common.rotations import TWO_PI, rotation_rows
 from quad_common.vehicle import VehicleParams, mixer_matrix
 from quad_control.mixer import Mixer, Thrusts, allocate
@@ -92,64 +93,65 @@ class CascadeConfig:
     """Gains [1/s, 1/s^2, 1/s^3] and limits [SI] of the cascade (config/control.yaml says
     why each has its value)."""
 
-    kp_pos_xy: float = 50.0
-    kp_pos_z: float = 20.0
-    ki_pos_z: float = 40.0
-    ki_vel_z: float = 20.0
-    """Integral gain of the vertical velocity error [1/s^2]."""
-    kp_vel_xy: float = 15.0
-    kp_vel_z: float = 9.0
-    kp_bank: float = 32.0
-    kp_yaw: float = 4.0
-    kp_pqr: tuple[float, float, float] = (95.0, 95.0, 15.0)
-    max_tilt_rad: float = 0.7
-    max_ascent_mps: float = 5.0
-    max_descent_mps: float = 2.0
-    max_speed_xy_mps: float = 5.0
-    max_accel_xy_mps2: float = 12.0
-    integral_limit_mps2: float = 15.0
-    """Largest vertical acceleration the altitude integrals may add, each and together
-    [m/s^2] (a vehicle 2.2 times as heavy as modelled needs 1.2 g)."""
-    max_collective_shift_n: float = 1.0
-    """How far the mixer may raise the mean rotor thrust above the asked collective to keep
-    the attitude torques when the rotors saturate [N per rotor] (quad_control.mixer)."""
-    integrate_within_m: float = 0.5
-    """The height-error integral runs only this close to the commanded height [m], or while
-    the gap is not closing: it corrects a steady offset, not the transient of a climb."""
-    position_brake_ratio: float = 0.6
-    """Share of the horizontal acceleration the tilt limit allows (g tan max_tilt_rad) that
-    the position loop plans to stop with [1]."""
-    tilt_brake_ratio: float = 0.35
-    """Share of the rotors' remaining torque the tilt loop plans to stop a rotation with
-    [1]."""
-    accel_filter_s: float = 0.01
-    """Time constant of the low-pass filter on the horizontal acceleration command [s]."""
-    motor_lag_target_s: float = 0.005
-    """Settling time constant the rotor commands are led to [s] (0: no lead)."""
-    gyro_lag_s: float = 0.004
-    """How far the measured body rates lag [s] (FCND's 250 Hz gyro filter)."""
-    ground_contact_speed_mps: float = 0.2
-    """With the collective asked for at its minimum and the vertical speed below this [m/s]
-    the vehicle is held up by the ground (PX4's land detector calls it ground contact): the
-    horizontal force is dropped and the thrust axis held up, since a position correction on
-    the ground only tips the vehicle over (0: off)."""
+    kp_pos_xy: float = config_field(50.0, '1/s^2', 'horizontal position gain', ge=0.0)
+    kp_pos_z: float = config_field(20.0, '1/s^2', 'vertical position gain (FCND kpPosZ)', ge=0.0)
+    ki_pos_z: float = config_field(40.0, '1/s^3', 'integral gain of the height error (FCND '
+                                   'KiPosZ)', ge=0.0)
+    ki_vel_z: float = config_field(
+        20.0, '1/s^2', "integral gain of the vertical velocity error (PX4's velocity integrator)",
+        ge=0.0)
+    kp_vel_xy: float = config_field(15.0, '1/s', 'horizontal velocity gain', ge=0.0)
+    kp_vel_z: float = config_field(9.0, '1/s', 'vertical velocity gain (FCND kpVelZ)', ge=0.0)
+    kp_bank: float = config_field(32.0, '1/s', 'tilt gain (roll and pitch)', ge=0.0)
+    kp_yaw: float = config_field(4.0, '1/s', 'yaw gain', ge=0.0)
+    kp_pqr: tuple[float, float, float] = config_field(
+        (95.0, 95.0, 15.0), '1/s', 'body-rate gains p, q, r (FCND kpPQR)', ge=0.0)
+    max_tilt_rad: float = config_field(
+        0.7, 'rad', 'largest tilt of the thrust axis from vertical (FCND)', gt=0.0,
+        lt=math.pi / 2)
+    max_ascent_mps: float = config_field(5.0, 'm/s', 'largest climb rate (FCND maxAscentRate)',
+                                         ge=0.0)
+    max_descent_mps: float = config_field(2.0, 'm/s', 'largest sink rate (FCND maxDescentRate)',
+                                          ge=0.0)
+    max_speed_xy_mps: float = config_field(5.0, 'm/s', 'largest horizontal speed (FCND '
+                                           'maxSpeedXY)', ge=0.0)
+    max_accel_xy_mps2: float = config_field(
+        12.0, 'm/s^2', 'largest horizontal acceleration (FCND maxHorizAccel)', ge=0.0)
+    integral_limit_mps2: float = config_field(
+        15.0, 'm/s^2', 'largest vertical acceleration the altitude integrals may add, each and '
+        'together (a vehicle 2.2 times as heavy as modelled needs 1.2 g)', ge=0.0)
+    max_collective_shift_n: float = config_field(
+        1.0, 'N per rotor', 'how far the mixer may raise the mean rotor thrust above the asked '
+        'collective to keep the attitude torques when the rotors saturate (quad_control.mixer)',
+        ge=0.0)
+    integrate_within_m: float = config_field(
+        0.5, 'm', 'the height-error integral runs only this close to the commanded height, or '
+        'while the gap is not closing: it corrects a steady offset, not the transient of a '
+        'climb', ge=0.0)
+    position_brake_ratio: float = config_field(
+        0.6, '1', 'share of the horizontal acceleration the tilt limit allows (g tan '
+        'max_tilt_rad) that the position loop plans to stop with', ge=0.0, le=1.0)
+    tilt_brake_ratio: float = config_field(
+        0.35, '1', "share of the rotors' remaining torque the tilt loop plans to stop a rotation "
+        'with', ge=0.0, le=1.0)
+    accel_filter_s: float = config_field(
+        0.01, 's', 'time constant of the low-pass filter on the horizontal acceleration command',
+        ge=0.0)
+    motor_lag_target_s: float = config_field(
+        0.005, 's', 'settling time constant the rotor commands are led to (0: no lead)', ge=0.0)
+    gyro_lag_s: float = config_field(
+        0.004, 's', "how far the measured body rates lag (FCND's 250 Hz gyro filter)", ge=0.0)
+    ground_contact_speed_mps: float = config_field(
+        0.2, 'm/s', 'with the collective asked for at its minimum and the vertical speed below '
+        "this the vehicle is held up by the ground (PX4's land detector calls it ground "
+        'contact): the horizontal force is dropped and the thrust axis held up, since a position '
+        'correction on the ground only tips the vehicle over (0: off)', ge=0.0)
 
     def __post_init__(self) -> None:
-        for name, value in self.__dict__.items():
-            values = value if isinstance(value, tuple) else (value,)
-            if not all(math.isfinite(v) and v >= 0 for v in values):
-                raise ValueError(f'cascade: {name} must be finite and >= 0, got {value}')
+        validate(self)
         for pos, vel in (('kp_pos_xy', 'kp_vel_xy'), ('kp_pos_z', 'kp_vel_z')):
-            if getattr(self, pos) > 0 and not getattr(self, vel) > 0:
-                raise ValueError(f'cascade: {pos} > 0 needs {vel} > 0 (the position loop '
-                                 f'commands a velocity)')
-        if not 0 < self.max_tilt_rad < math.pi / 2:
-            raise ValueError(f'cascade: max_tilt_rad must be in (0, pi/2), got '
-                             f'{self.max_tilt_rad}')
-        for name in ('position_brake_ratio', 'tilt_brake_ratio'):
-            if not getattr(self, name) <= 1:
-                raise ValueError(f'cascade: {name} must be in [0, 1], got '
-                                 f'{getattr(self, name)}')
+            require(self, vel, not getattr(self, pos) > 0 or getattr(self, vel) > 0,
+                    f'> 0 when {pos} is (the position loop commands a velocity) [1/s]')
 
 
 @dataclass(frozen=True)

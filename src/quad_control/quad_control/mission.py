@@ -153,10 +153,11 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
+from quad_common.config_field import config_field, require, validate
 from quad_control.cascade import Setpoint
 
 #: Period of the repeated arm and disarm requests [s].
@@ -189,116 +190,90 @@ _ARMED = (MissionState.PLANNING, *_FLYING)
 class MissionConfig:
     """Speeds, distances and timeouts of the mission; see the module docstring."""
 
-    cruise_speed_mps: float = 5.0
-    """Speed along the path between waypoints [m/s] (capped by ``max_safe_speed_mps``)."""
-    max_accel_mps2: float = 3.0
-    """Deceleration of the speed profile before corners and the final stop [m/s^2]."""
-    deadband_m: float = 1.0
-    """Dead-band radius at intermediate waypoints when hovering [m] (FCND: 1.0 m)."""
-    deadband_per_speed_s: float = 0.3
-    """Growth of the dead-band radius with speed [m per m/s = s]."""
-    safety_distance_m: float = 1.0
-    """Safety distance at rest [m]."""
-    safety_distance_per_speed_s: float = 0.5
-    """Growth of the safety distance with speed [m per m/s = s]."""
-    planner_margin_m: float = 5.0
-    """The planner's inflation margin [m]; the cruise speed is capped so that the safety
-    distance stays within it."""
-    arrival_radius_m: float = 0.2
-    """Final waypoint: land once horizontally this close [m] ..."""
-    land_speed_max_mps: float = 1.0
-    """... and horizontally slower than this [m/s] (FCND: 1.0 m/s)."""
-    takeoff_fraction: float = 0.95
-    """Takeoff is done above this fraction of the flight height above the ground [1]
-    (FCND: 0.95)."""
-    descent_speed_mps: float = 1.0
-    """Descent speed of the landing [m/s]."""
-    disarm_altitude_m: float = 0.1
-    """Ground level [m]: a path's first waypoint within this height above the ground is on the
-    ground, and the flight height is the second's. Landing no longer disarms below it (FCND
-    disarmed below 0.1 m): the disarm follows touchdown (``touchdown_*``)."""
-    landing_floor_m: float = 1.5
-    """The landing ramp goes down to this far below the ground height [m], so that a vehicle
-    whose ground height is estimated too high is still pushed to the ground (must exceed
-    ``touchdown_stall_m``)."""
-    touchdown_speed_mps: float = 0.2
-    """Touchdown: the vertical speed is below this [m/s] ..."""
-    touchdown_stall_m: float = 0.5
-    """... and the landing setpoint more than this below the vehicle [m] (commanded down, it
-    does not follow) ..."""
-    touchdown_time_s: float = 0.5
-    """... both for this long without a break [s]; then LANDING -> DISARMING."""
-    landing_grace_s: float = 3.0
-    """With the position lost (eph above ``eph_lost_m``), a landing lasting longer than its
-    ramp to the floor plus this [s] is taken as down (disarm): an estimate that drifts without
-    GPS may never show the touchdown."""
-    arm_timeout_s: float = 5.0
-    """ARMING gives up (MANUAL, failed) when not armed within this time [s]."""
-    plan_timeout_s: float = 10.0
-    """Longest wait for a valid plan [s]: on the ground it then disarms, in flight it lands."""
-    corner_speed_fraction_at_90deg: float = 0.5
-    """Speed through a 90-degree corner as a fraction of the cruise speed [1] (straight: 1,
-    hairpin: 0, piecewise linear in the turn angle)."""
-    eph_degraded_m: float = 0.3
-    """Horizontal position sigma above which the estimator counts as degraded [m] (about 2 s
-    of GPS loss in flight with the default EKF; with GPS it is about 0.1 m)."""
-    degraded_speed_mps: float = 2.0
-    """Path speed cap while degraded [m/s]."""
-    eph_lost_m: float = 0.6
-    """Horizontal position sigma above which the position counts as lost [m] (about 4 s of GPS
-    loss in flight): hold, then land."""
-    overload_timeout_s: float = 5.0
-    """Longest hold while the graph is overloaded before landing where it holds [s]."""
-    position_lost_timeout_s: float = 5.0
-    """Longest hold on the inertial estimate before landing where it holds [s] (the real
-    position drifts from the estimate by metres within 10 s: the planner's margin is 5 m)."""
-    position_jump_m: float = 1.0
-    """An estimate that moves between two steps by more than its velocity explains, by more
-    than this [m] ..."""
-    position_jump_sigmas: float = 3.0
-    """... plus this many of its eph [1], has jumped (an estimator reset): land there."""
-    arm_max_epv_m: float = 0.5
-    """Preflight: arming waits until the vertical position sigma is within this [m] (and eph
-    within ``eph_degraded_m``): the ground height is the estimate when it armed, and a fresh
-    estimator's first fix is off by up to metres (GPS' vertical sigma is 2 m)."""
+    cruise_speed_mps: float = config_field(
+        5.0, 'm/s', 'speed along the path between waypoints (capped by max_safe_speed_mps)',
+        gt=0.0)
+    max_accel_mps2: float = config_field(
+        3.0, 'm/s^2', 'deceleration of the speed profile before corners and the final stop',
+        gt=0.0)
+    deadband_m: float = config_field(
+        1.0, 'm', 'dead-band radius at intermediate waypoints when hovering (FCND: 1.0 m)', ge=0.0)
+    deadband_per_speed_s: float = config_field(
+        0.3, 's', 'growth of the dead-band radius with speed', ge=0.0)
+    safety_distance_m: float = config_field(1.0, 'm', 'safety distance at rest', ge=0.0)
+    safety_distance_per_speed_s: float = config_field(
+        0.5, 's', 'growth of the safety distance with speed', ge=0.0)
+    planner_margin_m: float = config_field(
+        5.0, 'm', "the planner's inflation margin; the cruise speed is capped so that the safety "
+        'distance stays within it', gt=0.0)
+    arrival_radius_m: float = config_field(
+        0.2, 'm', 'final waypoint: land once horizontally this close ...', gt=0.0)
+    land_speed_max_mps: float = config_field(
+        1.0, 'm/s', '... and horizontally slower than this (FCND: 1.0 m/s)', gt=0.0)
+    takeoff_fraction: float = config_field(
+        0.95, '1', 'takeoff is done above this fraction of the flight height above the ground '
+        '(FCND: 0.95)', gt=0.0, le=1.0)
+    descent_speed_mps: float = config_field(1.0, 'm/s', 'descent speed of the landing', gt=0.0)
+    disarm_altitude_m: float = config_field(
+        0.1, 'm', "ground level: a path's first waypoint within this height above the ground is "
+        "on the ground, and the flight height is the second's. Landing no longer disarms below "
+        'it (FCND disarmed below 0.1 m): the disarm follows touchdown (touchdown_*)', gt=0.0)
+    landing_floor_m: float = config_field(
+        1.5, 'm', 'the landing ramp goes down to this far below the ground height, so that a '
+        'vehicle whose ground height is estimated too high is still pushed to the ground (must '
+        'exceed touchdown_stall_m)', gt=0.0)
+    touchdown_speed_mps: float = config_field(
+        0.2, 'm/s', 'touchdown: the vertical speed is below this ...', gt=0.0)
+    touchdown_stall_m: float = config_field(
+        0.5, 'm', '... and the landing setpoint more than this below the vehicle (commanded '
+        'down, it does not follow) ...', gt=0.0)
+    touchdown_time_s: float = config_field(
+        0.5, 's', '... both for this long without a break; then LANDING -> DISARMING', gt=0.0)
+    landing_grace_s: float = config_field(
+        3.0, 's', 'with the position lost (eph above eph_lost_m), a landing lasting longer than '
+        'its ramp to the floor plus this is taken as down (disarm): an estimate that drifts '
+        'without GPS may never show the touchdown', gt=0.0)
+    arm_timeout_s: float = config_field(
+        5.0, 's', 'ARMING gives up (MANUAL, failed) when not armed within this time', gt=0.0)
+    plan_timeout_s: float = config_field(
+        10.0, 's', 'longest wait for a valid plan: on the ground it then disarms, in flight it '
+        'lands', gt=0.0)
+    corner_speed_fraction_at_90deg: float = config_field(
+        0.5, '1', 'speed through a 90-degree corner as a fraction of the cruise speed (straight: '
+        '1, hairpin: 0, piecewise linear in the turn angle)', ge=0.0, le=1.0)
+    eph_degraded_m: float = config_field(
+        0.3, 'm', 'horizontal position sigma above which the estimator counts as degraded (about '
+        '2 s of GPS loss in flight with the default EKF; with GPS it is about 0.1 m)', gt=0.0)
+    degraded_speed_mps: float = config_field(2.0, 'm/s', 'path speed cap while degraded', gt=0.0)
+    eph_lost_m: float = config_field(
+        0.6, 'm', 'horizontal position sigma above which the position counts as lost (about 4 s '
+        'of GPS loss in flight): hold, then land', gt=0.0)
+    overload_timeout_s: float = config_field(
+        5.0, 's', 'longest hold while the graph is overloaded before landing where it holds')
+    position_lost_timeout_s: float = config_field(
+        5.0, 's', 'longest hold on the inertial estimate before landing where it holds (the real '
+        "position drifts from the estimate by metres within 10 s: the planner's margin is 5 m)",
+        gt=0.0)
+    position_jump_m: float = config_field(
+        1.0, 'm', 'an estimate that moves between two steps by more than its velocity explains, '
+        'by more than this ...', gt=0.0)
+    position_jump_sigmas: float = config_field(
+        3.0, '1', '... plus this many of its eph, has jumped (an estimator reset): land there',
+        ge=0.0)
+    arm_max_epv_m: float = config_field(
+        0.5, 'm', 'preflight: arming waits until the vertical position sigma is within this (and '
+        'eph within eph_degraded_m): the ground height is the estimate when it armed, and a '
+        "fresh estimator's first fix is off by up to metres (GPS' vertical sigma is 2 m)", gt=0.0)
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(
-                    value, int | float | np.integer | np.floating) or not math.isfinite(value):
-                raise ValueError(f'mission: {f.name} must be a finite number, got {value!r}')
-            object.__setattr__(self, f.name, float(value))
-        for name in ('cruise_speed_mps', 'max_accel_mps2', 'planner_margin_m',
-                     'arrival_radius_m', 'land_speed_max_mps', 'descent_speed_mps',
-                     'disarm_altitude_m', 'landing_floor_m', 'touchdown_speed_mps',
-                     'touchdown_stall_m', 'touchdown_time_s', 'landing_grace_s',
-                     'arm_timeout_s',
-                     'plan_timeout_s', 'eph_degraded_m', 'degraded_speed_mps', 'eph_lost_m',
-                     'position_lost_timeout_s', 'arm_max_epv_m', 'position_jump_m'):
-            if getattr(self, name) <= 0.0:
-                raise ValueError(f'mission: {name} must be > 0, got {getattr(self, name)!r}')
-        for name in ('deadband_m', 'deadband_per_speed_s', 'safety_distance_m',
-                     'safety_distance_per_speed_s', 'position_jump_sigmas'):
-            if getattr(self, name) < 0.0:
-                raise ValueError(f'mission: {name} must be >= 0, got {getattr(self, name)!r}')
-        if not 0.0 < self.takeoff_fraction <= 1.0:
-            raise ValueError(f'mission: takeoff_fraction must be in (0, 1], got '
-                             f'{self.takeoff_fraction!r}')
-        if not 0.0 <= self.corner_speed_fraction_at_90deg <= 1.0:
-            raise ValueError(f'mission: corner_speed_fraction_at_90deg must be in [0, 1], got '
-                             f'{self.corner_speed_fraction_at_90deg!r}')
-        if self.planner_margin_m <= self.safety_distance_m:
-            raise ValueError(f'mission: planner_margin_m ({self.planner_margin_m!r}) must exceed '
-                             f'safety_distance_m ({self.safety_distance_m!r}): no speed would '
-                             'be safe')
-        if self.eph_lost_m <= self.eph_degraded_m:
-            raise ValueError(f'mission: eph_lost_m ({self.eph_lost_m!r}) must exceed '
-                             f'eph_degraded_m ({self.eph_degraded_m!r})')
-        if self.landing_floor_m <= self.touchdown_stall_m:
-            raise ValueError(f'mission: landing_floor_m ({self.landing_floor_m!r}) must exceed '
-                             f'touchdown_stall_m ({self.touchdown_stall_m!r}): the landing '
-                             'would never touch down')
+        validate(self)
+        require(self, 'planner_margin_m', self.planner_margin_m > self.safety_distance_m,
+                f'> safety_distance_m ({self.safety_distance_m!r}): no speed would be safe [m]')
+        require(self, 'eph_lost_m', self.eph_lost_m > self.eph_degraded_m,
+                f'> eph_degraded_m ({self.eph_degraded_m!r}) [m]')
+        require(self, 'landing_floor_m', self.landing_floor_m > self.touchdown_stall_m,
+                f'> touchdown_stall_m ({self.touchdown_stall_m!r}): the landing would never '
+                'touch down [m]')
 
     def safety_distance(self, speed_mps: float) -> float:
         """Safety distance at ``speed_mps`` [m]: ``safety_distance_m + per_speed * |speed|``."""
@@ -330,21 +305,21 @@ class Geofence:
     """Where the vehicle may be [m; map ENU]: east and north bounds (the map's) and a ceiling;
     setpoints stay ``margin_m`` inside."""
 
-    east_m: tuple[float, float] = (-math.inf, math.inf)
-    north_m: tuple[float, float] = (-math.inf, math.inf)
-    ceiling_m: float = math.inf
-    margin_m: float = 2.0
+    east_m: tuple[float, float] = config_field(
+        (-math.inf, math.inf), 'm; map', 'east bounds (min, max), more than 2 * margin_m apart',
+        finite=False)
+    north_m: tuple[float, float] = config_field(
+        (-math.inf, math.inf), 'm; map', 'north bounds (min, max), more than 2 * margin_m apart',
+        finite=False)
+    ceiling_m: float = config_field(math.inf, 'm; map', 'highest point', finite=False)
+    margin_m: float = config_field(2.0, 'm', 'how far inside the fence setpoints stay', ge=0.0)
 
     def __post_init__(self) -> None:
+        validate(self)
         for name in ('east_m', 'north_m'):
-            lo, hi = (float(v) for v in getattr(self, name))
-            if math.isnan(lo) or math.isnan(hi) or not hi - lo > 2 * self.margin_m:
-                raise ValueError(f'geofence: {name} must be (min, max) with max - min > 2 * '
-                                 f'margin ({2 * self.margin_m:g} m), got {getattr(self, name)}')
-            object.__setattr__(self, name, (lo, hi))
-        if math.isnan(self.ceiling_m) or not self.margin_m >= 0 or math.isinf(self.margin_m):
-            raise ValueError(f'geofence: ceiling_m must be a number and margin_m finite and >= '
-                             f'0, got {self.ceiling_m!r} and {self.margin_m!r}')
+            lo, hi = getattr(self, name)
+            require(self, name, hi - lo > 2 * self.margin_m,
+                    f'(min, max) with max - min > 2 * margin ({2 * self.margin_m:g} m) [m]')
 
     def contains(self, p: np.ndarray) -> bool:
         """Whether ``p`` is inside (on the boundary counts as inside)."""

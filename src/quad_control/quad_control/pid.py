@@ -12,34 +12,28 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from quad_common.config_field import config_field, require, validate
+
 
 @dataclass(frozen=True)
 class PidConfig:
     """Gains and limits of one loop (units are the loop's own, e.g. m -> m/s)."""
 
-    kp: float = 0.0
-    """Proportional gain."""
-    ki: float = 0.0
-    """Integral gain [1/s]."""
-    kd: float = 0.0
-    """Derivative gain [s] (applied to the measurement's rate)."""
-    integral_limit: float = math.inf
-    """Largest magnitude of ``ki * integral`` (the integral's share of the output)."""
-    output_min: float = -math.inf
-    """Lowest output."""
-    output_max: float = math.inf
-    """Highest output."""
+    kp: float = config_field(0.0, 'output/input', 'proportional gain', ge=0.0)
+    ki: float = config_field(0.0, 'output/(input s)', 'integral gain', ge=0.0)
+    kd: float = config_field(0.0, 'output s/input',
+                             "derivative gain (applied to the measurement's rate)", ge=0.0)
+    integral_limit: float = config_field(
+        math.inf, 'output', "largest magnitude of ki * integral (the integral's share of the "
+        'output)', ge=0.0, finite=False)
+    output_min: float = config_field(-math.inf, 'output', 'lowest output', finite=False)
+    output_max: float = config_field(math.inf, 'output', 'highest output (above output_min)',
+                                     finite=False)
 
     def __post_init__(self) -> None:
-        for name in ('kp', 'ki', 'kd'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f'pid: {name} must be finite and >= 0, got {value}')
-        if not self.integral_limit >= 0:
-            raise ValueError(f'pid: integral_limit must be >= 0, got {self.integral_limit}')
-        if not self.output_min < self.output_max:
-            raise ValueError(f'pid: output_min ({self.output_min}) must be below output_max '
-                             f'({self.output_max})')
+        validate(self)
+        require(self, 'output_min', self.output_min < self.output_max,
+                f'below output_max ({self.output_max})')
 
 
 class Pid:
