@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from quad_common.config_field import config_field, validate
 from quad_common.rotations import euler_zyx_from_quat, quat_from_euler_zyx, quat_multiply
 from quad_common.vehicle import VehicleParams
 from quad_control.cascade import Cascade, CascadeConfig, Setpoint
@@ -61,29 +62,26 @@ FCND_TRAJECTORY_STEP_S = 0.02
 class NoiseConfig:
     """Motor and sensor noise of a scenario run (see the module docstring)."""
 
-    motor_noise_n: float = 0.25
-    """Half-width of the uniform noise on each rotor command per physics step [N] (FCND)."""
-    gyro_noise_int: float = 1e-5
-    """Gyro white-noise intensity [rad^2/s] (FCND gyroNoiseInt): sigma sqrt(int / dt)."""
-    gyro_filter_tau_s: float = 0.004
-    """Time constant of the gyro's low-pass filter [s] (FCND: 250 Hz)."""
-    position_sigma_m: float = 0.01
-    """Error of the position the controller is given [m] (one sigma, per axis)."""
-    velocity_sigma_mps: float = 0.02
-    """Error of the velocity it is given [m/s]."""
-    attitude_sigma_rad: float = 0.005
-    """Error of each attitude angle it is given [rad]."""
-    correlation_time_s: float = 1.0
-    """Correlation time of those errors [s]: a navigation solution's error wanders (first-
-    order Gauss-Markov), it does not jump every sample."""
+    motor_noise_n: float = config_field(
+        0.25, 'N', 'half-width of the uniform noise on each rotor command per physics step '
+        '(FCND)', ge=0.0)
+    gyro_noise_int: float = config_field(
+        1e-5, 'rad^2/s', 'gyro white-noise intensity (FCND gyroNoiseInt): sigma sqrt(int / dt)',
+        ge=0.0)
+    gyro_filter_tau_s: float = config_field(
+        0.004, 's', "time constant of the gyro's low-pass filter (FCND: 250 Hz)", ge=0.0)
+    position_sigma_m: float = config_field(
+        0.01, 'm', 'error of the position the controller is given (one sigma, per axis)', ge=0.0)
+    velocity_sigma_mps: float = config_field(
+        0.02, 'm/s', 'error of the velocity it is given', ge=0.0)
+    attitude_sigma_rad: float = config_field(
+        0.005, 'rad', 'error of each attitude angle it is given', ge=0.0)
+    correlation_time_s: float = config_field(
+        1.0, 's', "correlation time of those errors: a navigation solution's error wanders "
+        '(first-order Gauss-Markov), it does not jump every sample', gt=0.0)
 
     def __post_init__(self) -> None:
-        for name, value in self.__dict__.items():
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f'noise: {name} must be finite and >= 0, got {value}')
-        if not self.correlation_time_s > 0:
-            raise ValueError(f'noise: correlation_time_s must be > 0, got '
-                             f'{self.correlation_time_s}')
+        validate(self)
 
 
 #: A reference: the setpoint at time t [s].
