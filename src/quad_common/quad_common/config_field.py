@@ -34,6 +34,8 @@ import numbers
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
+import numpy as np
+
 #: The kinds of config field.
 KINDS = ('number', 'integer', 'bool', 'choice', 'vector', 'config')
 #: Kinds whose values have a unit (the others have none: ``unit`` is '').
@@ -190,8 +192,7 @@ def _fail(owner: str, name: str, value: Any, meta: Mapping[str, Any]) -> ConfigE
 
 
 def _is_real(value: Any) -> bool:
-    return isinstance(value, numbers.Real) and not isinstance(value, bool) and \
-        type(value).__name__ != 'bool_'
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
 
 
 def _scalar(value: Any, meta: Mapping[str, Any], integer: bool) -> float | int | None:
@@ -219,7 +220,7 @@ def _check(owner: str, name: str, value: Any, meta: Mapping[str, Any]) -> Any:
     if kind == 'bool':
         if isinstance(value, bool):
             return value
-        if type(value).__name__ == 'bool_':  # numpy's
+        if isinstance(value, np.bool_):
             return bool(value)
         raise _fail(owner, name, value, meta)
     if kind == 'choice':
@@ -244,8 +245,10 @@ def _check(owner: str, name: str, value: Any, meta: Mapping[str, Any]) -> Any:
                 raise _fail(owner, name, value, meta)
             out.append(number)
         clean = tuple(out)
-        return value if clean == value and type(value) is tuple and all(
-            type(a) is type(b) for a, b in zip(clean, value, strict=True)) else clean
+        if type(value) is tuple and all(type(a) is type(b) and a == b
+                                        for a, b in zip(clean, value, strict=True)):
+            return value  # as given: no new object
+        return clean
     number = _scalar(value, meta, kind == 'integer')
     if number is None:
         raise _fail(owner, name, value, meta)

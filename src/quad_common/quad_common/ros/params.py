@@ -2,7 +2,9 @@
 
 Every field with a default becomes a parameter ``<prefix>.<field>`` with that default (tuples
 as arrays), so the dataclass stays the one place where defaults live, and its ``__post_init__``
-validation makes a node fail at start-up on a bad value, naming the field.
+validation makes a node fail at start-up on a bad value, naming the field. Every field is a
+:func:`quad_common.config_field.config_field`, whose meaning and unit are the parameter's
+description (``'sample rate [Hz]'``); a field declared otherwise is a TypeError.
 """
 from __future__ import annotations
 
@@ -11,6 +13,7 @@ from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
 
+from quad_common.config_field import description, is_config_field
 from quad_common.param_file import coerce_like
 
 
@@ -36,12 +39,11 @@ def declare_dataclass(node: Any, prefix: str, cls: type, **fixed: Any) -> Any:
         default = getattr(defaults, field.name)
         if default is None or default == () or dataclasses.is_dataclass(default):
             continue  # optional, empty or nested: keep the dataclass default
+        if not is_config_field(field):
+            raise TypeError(f'{cls.__name__}.{field.name} is not declared with config_field: '
+                            'its parameter would have no description')
         name = f'{prefix}.{field.name}' if prefix else field.name
-        doc = field.metadata.get('doc')
-        unit = field.metadata.get('unit')
-        description = (f'{doc} [{unit}]' if doc and unit else doc) or \
-            f'{cls.__name__}.{field.name} (see the config file\'s comment)'
         value = node.declare_parameter(name, _ros_value(default), ParameterDescriptor(
-            description=description, dynamic_typing=True)).value
+            description=description(field), dynamic_typing=True)).value
         values[field.name] = coerce_like(default, value, f'parameter {name}')
     return cls(**values, **fixed)
