@@ -36,12 +36,17 @@ def quat_normalize(q: np.ndarray) -> np.ndarray:
 
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a * b of (x, y, z, w) quaternions (apply b first, then a)."""
-    ax, ay, az, aw = np.asarray(a, dtype=float).reshape(4)
-    bx, by, bz, bw = np.asarray(b, dtype=float).reshape(4)
-    return np.array([aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw,
-                     aw * bw - ax * bx - ay * by - az * bz])
+    return np.array(quat_multiply_scalars(*np.asarray(a, dtype=float).reshape(4),
+                                          *np.asarray(b, dtype=float).reshape(4)))
+
+
+def quat_multiply_scalars(ax: float, ay: float, az: float, aw: float, bx: float, by: float,
+                          bz: float, bw: float) -> tuple[float, float, float, float]:
+    """``quat_multiply`` on the eight components (floats, no numpy): (x, y, z, w) of a * b."""
+    return (aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz)
 
 
 def quat_conjugate(q: np.ndarray) -> np.ndarray:
@@ -60,6 +65,19 @@ def quat_from_rotation_vector(rotvec: np.ndarray) -> np.ndarray:
     return np.array([*(scale * rotvec), math.cos(half)])
 
 
+def quat_exp_scalars(ox: float, oy: float, oz: float) -> tuple[float, float, float, float]:
+    """``quat_from_rotation_vector`` on the three components (floats, no numpy): the unit
+    quaternion (x, y, z, w) of a rotation by |o| [rad] about o. Below 1e-4 rad both
+    sin(a/2)/a and cos(a/2) are their Taylor series (exact to rounding; the numpy form takes
+    the cosine itself), as the EKF's integration has always computed them."""
+    angle = math.sqrt(ox * ox + oy * oy + oz * oz)
+    if angle < 1e-4:
+        s, c = 0.5 - angle * angle / 48.0, 1.0 - angle * angle / 8.0
+    else:
+        s, c = math.sin(0.5 * angle) / angle, math.cos(0.5 * angle)
+    return s * ox, s * oy, s * oz, c
+
+
 def rotation_rows(q: Any, name: str = 'q_WB') -> tuple[tuple[float, float, float], ...]:
     """The rows of ``rotation_matrix(q)`` as Python floats (for 3-vector work on floats,
     several times faster than numpy calls). ValueError as ``rotation_matrix``."""
@@ -72,10 +90,22 @@ def rotation_rows(q: Any, name: str = 'q_WB') -> tuple[tuple[float, float, float
     if not (math.isfinite(norm) and norm > 1e-12):
         raise ValueError(f'{name} must be four finite numbers (x, y, z, w), not all zero, '
                          f'got {values}')
-    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    return unit_rotation_rows(x / norm, y / norm, z / norm, w / norm)
+
+
+def unit_rotation_rows(x: float, y: float, z: float,
+                       w: float) -> tuple[tuple[float, float, float], ...]:
+    """The rows of the rotation matrix of a quaternion (x, y, z, w) taken as unit, not
+    normalized (floats; for a filter that keeps its quaternion normalized itself)."""
     return ((1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)),
             (2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)),
             (2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)))
+
+
+def unit_rotation_matrix(q: Any) -> np.ndarray:
+    """``unit_rotation_rows`` of the four components of ``q`` as a (3, 3) array."""
+    x, y, z, w = q
+    return np.array(unit_rotation_rows(x, y, z, w))
 
 
 def rotation_matrix(q: np.ndarray, name: str = 'q_WB') -> np.ndarray:

@@ -77,9 +77,14 @@ from scipy.stats import chi2
 
 from quad_common.geodesy import LocalFrame
 from quad_common.rotations import (
+    quat_exp_scalars,
     quat_from_euler_zyx,
+    quat_multiply_scalars,
     quat_normalize,
     rotation_matrix,
+    unit_rotation_matrix,
+    unit_rotation_rows,
+    wrap_angle,
 )
 from quad_common.vehicle import VehicleParams
 from quad_estimation.config import EkfConfig
@@ -377,7 +382,7 @@ class Ekf:
         pose = np.zeros((6, 6))
         idx = [*range(IDX_P, IDX_P + 3), *range(IDX_THETA, IDX_THETA + 3)]
         pose[:, :] = P[np.ix_(idx, idx)]
-        R = _rotation(self._q)
+        R = unit_rotation_matrix(self._q)
         twist = np.zeros((6, 6))
         twist[:3, :3] = R.T @ P[IDX_V:IDX_V + 3, IDX_V:IDX_V + 3] @ R
         dt = self._h_cached if self._h_cached > 0 else 0.002
@@ -539,7 +544,7 @@ class Ekf:
             self._clipped += 1
             sigma2 = self.config.clip_velocity_sigma_mps ** 2
             lost_B = np.diag([sigma2 if abs(a) >= clip else 0.0 for a in (ax, ay, az)])
-            R_WB = _rotation(self._q)
+            R_WB = unit_rotation_matrix(self._q)
             P = self._kf.P.copy()
             P[IDX_V:IDX_V + 3, IDX_V:IDX_V + 3] += R_WB @ lost_B @ R_WB.T
             self._kf.P = P
@@ -584,11 +589,7 @@ class Ekf:
         noise variances times ``noise_scale``)."""
         x, y, z, w = self._q
         fx, fy, fz = ax - self._ba[0], ay - self._ba[1], az - self._ba[2]
-        xx, yy, zz = x * x, y * y, z * z
-        xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
-        r00, r01, r02 = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
-        r10, r11, r12 = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
-        r20, r21, r22 = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = unit_rotation_rows(x, y, z, w)
         ux = r00 * fx + r01 * fy + r02 * fz  # specific force in map axes
         uy = r10 * fx + r11 * fy + r12 * fz
         uz = r20 * fx + r21 * fy + r22 * fz
@@ -602,17 +603,8 @@ class Ekf:
         v[1] += uy * h
         v[2] += awz * h
         # q <- q * Exp(omega h), omega the bias-corrected rates
-        ox, oy, oz = (gx - self._bg[0]) * h, (gy - self._bg[1]) * h, (gz - self._bg[2]) * h
-        angle = math.sqrt(ox * ox + oy * oy + oz * oz)
-        if angle < 1e-4:  # sin(a/2)/a and cos(a/2) by their Taylor series (exact to rounding)
-            s, c = 0.5 - angle * angle / 48.0, 1.0 - angle * angle / 8.0
-        else:
-            s, c = math.sin(0.5 * angle) / angle, math.cos(0.5 * angle)
-        bx, by, bz = s * ox, s * oy, s * oz
-        qx = w * bx + x * c + y * bz - z * by
-        qy = w * by - x * bz + y * c + z * bx
-        qz = w * bz + x * by - y * bx + z * c
-        qw = w * c - x * bx - y * by - z * bz
+        qx, qy, qz, qw = quat_multiply_scalars(x, y, z, w, *quat_exp_scalars(
+            (gx - self._bg[0]) * h, (gy - self._bg[1]) * h, (gz - self._bg[2]) * h))
         norm = 1.0 / math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
         self._q = [qx * norm, qy * norm, qz * norm, qw * norm]
 
@@ -746,23 +738,8 @@ class Ekf:
         if result.accepted:
             self._vel_reject_since = None
             self._t_aided_ns = self._t_ns
-        else:
-            since = self._vel_reject_since
-            if since is None:
-                self._vel_reject_since = t
-            elif t - since >= self.config.gps_reset_after_s * NS_PER_S:
-                self._reset_block(IDX_V, v, cov)
-                self._vel_reject_since = None
-                self._t_aided_ns = self._t_ns
-                stats = self.stats['gps_velocity']
-                stats.resets += 1
-                stats.rejected -= 1
-                stats.accepted += 1
-                reason = (f'velocity reset to the GPS after {(t - since) / NS_PER_S:.1f} s of '
-                          f'rejections ({result.reason})')
-                stats.last_reason = reason
-                return UpdateResult(True, result.nis, reason, 3)
-        return result
+            return result
+        return self._after_gps_rejection('gps_velocity', t, v, cov, result, result.nis)
 
     def _update_gps_position(self, t: int, p_meas: np.ndarray, cov: np.ndarray,
                              note: str) -> UpdateResult:
@@ -800,22 +777,38 @@ class Ekf:
             self._pos_reject_since = None
             self._t_aided_ns = self._t_ns
             return result
-        since = self._pos_reject_since
+        return self._after_gps_rejection('gps_position', t, p_meas, cov, result, nis)
+
+    def _after_gps_rejection(self, sensor: str, t: int, value: np.ndarray, cov: np.ndarray,
+                             result: UpdateResult, nis: float) -> UpdateResult:
+        """A GPS position or velocity (``sensor``) at ``t`` [ns] was rejected (``result``):
+        start timing the run of rejections, or, once it has lasted ``gps_reset_after_s``, reset
+        the three states to the measurement ``value`` with its covariance ``cov`` and count the
+        fix as accepted (a position reset also restarts the drift and rejection monitors)."""
+        position = sensor == 'gps_position'
+        since = self._pos_reject_since if position else self._vel_reject_since
         if since is None:
-            self._pos_reject_since = t
-        elif t - since >= self.config.gps_reset_after_s * NS_PER_S:
-            self._reset_block(IDX_P, p_meas, cov)
+            if position:
+                self._pos_reject_since = t
+            else:
+                self._vel_reject_since = t
+            return result
+        if t - since < self.config.gps_reset_after_s * NS_PER_S:
+            return result
+        self._reset_block(IDX_P if position else IDX_V, value, cov)
+        if position:
             self._reset_gps_monitors()
-            self._t_aided_ns = self._t_ns
-            stats = self.stats['gps_position']
-            stats.resets += 1
-            stats.rejected -= 1
-            stats.accepted += 1
-            reason = (f'position reset to the GPS after {(t - since) / NS_PER_S:.1f} s of '
-                      f'rejections ({result.reason})')
-            stats.last_reason = reason
-            return UpdateResult(True, nis, reason, 3)
-        return result
+        else:
+            self._vel_reject_since = None
+        self._t_aided_ns = self._t_ns
+        stats = self.stats[sensor]
+        stats.resets += 1
+        stats.rejected -= 1
+        stats.accepted += 1
+        reason = (f'{"position" if position else "velocity"} reset to the GPS after '
+                  f'{(t - since) / NS_PER_S:.1f} s of rejections ({result.reason})')
+        stats.last_reason = reason
+        return UpdateResult(True, nis, reason, 3)
 
     def update_mag(self, t_ns: int, field_B: Sequence[float] | np.ndarray,
                    covariance: Any = None) -> UpdateResult:
@@ -844,7 +837,7 @@ class Ekf:
         timed = self._timed('magnetometer', t)
         if timed is not None:
             return timed
-        R_WB = _rotation(self._q)
+        R_WB = unit_rotation_matrix(self._q)
         m_B = np.array((mx, my, mz))
         y = mag_yaw_residual(R_WB, m_B, self._mag_ref)
         # the residual's noise: its gradient with respect to the body-axes field noise
@@ -911,7 +904,7 @@ class Ekf:
         av = self._accel_var
         model = self.config.drag_model_sigma_mps2 ** 2
         R_noise = np.diag([av[0] / span + model, av[1] / span + model])
-        R_WB = _rotation(self._q)
+        R_WB = unit_rotation_matrix(self._q)
         v = np.array(self._v)
         wind = np.array(self._wind)
         predicted = drag_specific_force(R_WB, v, wind, np.array(self._ba), self._drag)
@@ -1000,20 +993,10 @@ class Ekf:
         if self.idx_baro >= 0:
             self._baro_bias += d[self.idx_baro]
         tx, ty, tz = d[IDX_THETA:IDX_THETA + 3]
-        angle = math.sqrt(tx * tx + ty * ty + tz * tz)
-        if angle == 0.0:
+        if tx * tx + ty * ty + tz * tz == 0.0:  # the rotation's angle is 0
             return
         # q <- Exp(dtheta) * q (map-axes error: applied on the left)
-        if angle < 1e-4:
-            s, c = 0.5 - angle * angle / 48.0, 1.0 - angle * angle / 8.0
-        else:
-            s, c = math.sin(0.5 * angle) / angle, math.cos(0.5 * angle)
-        ax, ay, az = s * tx, s * ty, s * tz
-        x, y, z, w = self._q
-        qx = c * x + ax * w + ay * z - az * y
-        qy = c * y - ax * z + ay * w + az * x
-        qz = c * z + ax * y - ay * x + az * w
-        qw = c * w - ax * x - ay * y - az * z
+        qx, qy, qz, qw = quat_multiply_scalars(*quat_exp_scalars(tx, ty, tz), *self._q)
         norm = 1.0 / math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
         if qw < 0.0:
             norm = -norm
@@ -1054,7 +1037,8 @@ def mag_yaw_residual(R_WB: np.ndarray, field_B: np.ndarray, field_ref_W: np.ndar
     the estimate is right and the reading noise-free; ``+d`` when the true heading is ``d``
     to the left (counter-clockwise) of the estimate."""
     m_W = R_WB @ field_B
-    return _wrap(math.atan2(field_ref_W[1], field_ref_W[0]) - math.atan2(m_W[1], m_W[0]))
+    return float(wrap_angle(math.atan2(field_ref_W[1], field_ref_W[0])
+                            - math.atan2(m_W[1], m_W[0])))
 
 
 def mag_yaw_jacobian(field_ref_W: np.ndarray) -> tuple[float, float, float]:
@@ -1088,20 +1072,6 @@ def drag_jacobian(R_WB: np.ndarray, v_W: np.ndarray, wind_W: np.ndarray,
 
 
 # -- helpers -----------------------------------------------------------------------------------
-def _rotation(q: list[float]) -> np.ndarray:
-    """R_WB (3, 3) of a unit quaternion (x, y, z, w) given as floats."""
-    x, y, z, w = q
-    return np.array(((1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)),
-                     (2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)),
-                     (2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))))
-
-
-def _wrap(angle: float) -> float:
-    """Angle wrapped to (-pi, pi] [rad]."""
-    wrapped = math.remainder(angle, 2.0 * math.pi)
-    return math.pi if wrapped <= -math.pi else wrapped
-
-
 def _ns(name: str, value: object) -> int:
     if type(value) is int:
         return value
