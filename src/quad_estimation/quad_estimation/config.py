@@ -3,9 +3,14 @@
 One frozen dataclass, :class:`EkfConfig`, validated in ``__post_init__`` (a bad value raises
 ValueError naming the key); :func:`load_ekf_config` reads it from the ROS 2 parameter file in
 the layout ``/**: ros__parameters: ekf: {...}``, the same file the ekf node takes with
-``--params-file``. Defaults equal the file's: FCND's sensor noise (``config/sensors.yaml``,
-../shared/REFERENCE_BARS.md "Estimation") written as noise densities, the simulator's bias
-random walks, the WMM2025 field at the FCND map origin. Every field documents its unit.
+``--params-file``. Defaults equal the file's, which are the simulator's (``config/sensors.yaml``):
+the sensor noise Udacity's FCND estimation project publishes (udacity/FCND-Estimation-CPP,
+``config/SimulatedSensors.txt``: accelerometer 0.5, 0.5, 1.5 m/s^2 and gyro 0.5 rad/s per
+sample at 500 Hz, GPS position 0.7, 0.7, 2.0 m and velocity 0.1, 0.1, 0.3 m/s, magnetometer yaw
+0.1 rad, barometer 0.1 m), written as noise densities; the bias random walks of the ADIS16448
+datasheet doubled, as rotors_simulator's and PX4's Gazebo IMU plugin (``gazebo_imu_plugin.h``)
+use them (accelerometer 2 x 3.0e-3 m/s^2/sqrt(s), gyro 2 x 4 deg/h/sqrt(h) = 3.8785e-5
+rad/s/sqrt(s)); the WMM2025 field at the FCND map origin. Every field documents its unit.
 
 Noise densities: the simulator (like FCND) gives a standard deviation per sample ``sigma`` at a
 rate ``r``; the equivalent white-noise density is ``sigma / sqrt(r)``, so FCND's 0.5 m/s^2 at
