@@ -265,7 +265,7 @@ def test_the_arm_service_switches_the_rotors(ros):
 @pytest.mark.parametrize('period, rate, message', [
     (0.001, 3000.0, 'whole nanoseconds'),
     (0.002, 1250.0, 'whole number of steps'),
-    (0.0, 1000.0, 'control_period_s must be > 0'),
+    (0.0, 1000.0, r'SimConfig\.control_period_s must be a finite number > 0 \[s\], got 0\.0'),
 ])
 def test_bad_timing_is_refused(period, rate, message):
     from quad_sim.simulator import SimConfig

@@ -6,7 +6,7 @@ default, its unit, its meaning, the values it takes) and calls :func:`validate` 
 :class:`ConfigError`, a ValueError whose ``key`` is the field's name and whose message names
 the class and field, what the value must be (the bound with its unit) and the value given::
 
-    VehicleParams.mass_kg must be > 0 [kg], got -0.5
+    VehicleParams.mass_kg must be a finite number > 0 [kg], got -0.5
 
 The unit and the meaning are also what a ROS node shows for the field's parameter
 (:func:`description`; ``quad_common.ros.params.declare_dataclass``). ROS-free.
