@@ -6,8 +6,8 @@ sample draws a fixed number of normals, so a seed and a sequence of calls give i
 Frames follow REP 103/105: world ``map`` is ENU, body ``base_link`` is FLU, quaternions are
 ``(x, y, z, w)`` body-to-world ``q_WB``, units SI (the magnetic field in tesla).
 
-Defaults are FCND's (udacity/FCND-Estimation-CPP ``config/SimulatedSensors.txt``, the values
-REFERENCE_BARS.md "Estimation" records, which students' measured 0.7 m and 0.51 m/s^2 confirm):
+Defaults are FCND's (udacity/FCND-Estimation-CPP ``config/SimulatedSensors.txt``; students'
+measured 0.7 m and 0.51 m/s^2 confirm them; docs/references.md, "FCND vehicle and sensors"):
 IMU 500 Hz, accelerometer sigma 0.5, 0.5, 1.5 m/s^2, gyro sigma 0.5 rad/s, clipping at 6 g; GPS
 10 Hz, position sigma 0.7, 0.7, 2.0 m, velocity sigma 0.1, 0.1, 0.3 m/s; magnetometer 100 Hz, yaw
 sigma 0.1 rad; barometer 100 Hz, sigma 0.1 m. FCND has no accelerometer bias and a gyro walk of

@@ -19,7 +19,7 @@ from quad_common.config_field import (
     validate,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 #: Every config dataclass of the cores, by module (each validates with config_field).
 CONFIGS = {
@@ -39,7 +39,7 @@ CONFIGS = {
     'quad_control.pid': ['PidConfig'],
     'quad_control.mission': ['MissionConfig', 'Geofence'],
     'quad_estimation.config': ['EkfConfig'],
-    'quad_bringup.scenarios': ['NoiseConfig'],
+    'quad_evaluation.scenarios': ['NoiseConfig'],
 }
 
 
