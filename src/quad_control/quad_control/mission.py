@@ -153,7 +153,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -163,8 +163,16 @@ from quad_control.cascade import Setpoint
 REQUEST_PERIOD_S = 1.0
 #: Slack on time comparisons [s], so that sums of control periods meet their deadlines.
 _TIME_EPS_S = 1e-6
-#: The holds for something outside the mission (``on_planner_lost``, ``on_overloaded``).
-PLANNER_LOST, OVERLOADED = 'planner lost', 'graph overloaded'
+#: Why the mission holds (``Hold.reason``): the position estimate lost, the planner lost, the
+#: graph overloaded, no path from the planner.
+POSITION_LOST, PLANNER_LOST, OVERLOADED, NO_PATH = ('position lost', 'planner lost',
+                                                   'graph overloaded', 'no path')
+#: The mission's own holds (on the estimate and the plan) and those for something outside it,
+#: reported by the node (``on_planner_lost``, ``on_overloaded``; their own input ends them).
+_OWN, _OUTSIDE = (POSITION_LOST, NO_PATH), (PLANNER_LOST, OVERLOADED)
+#: Precedence of the holds: those of the lowest rank present are in effect, the others wait
+#: (their clocks running); holds of one rank share their hover point.
+_RANK = {POSITION_LOST: 0, PLANNER_LOST: 1, OVERLOADED: 1, NO_PATH: 2}
 #: Consecutive poses closer than this are one waypoint [m].
 _DUPLICATE_M = 1e-6
 
@@ -379,6 +387,28 @@ class MissionOutput:
     an abort or failure; otherwise None."""
 
 
+@dataclass(frozen=True, eq=False)
+class Hold:
+    """One hold of the mission in TAKEOFF or WAYPOINT: hover at ``where``, and land there once
+    the hold has lasted ``timeout_s``; see the module docstring."""
+
+    reason: str
+    """Why: ``POSITION_LOST``, ``PLANNER_LOST``, ``OVERLOADED`` or ``NO_PATH``."""
+    since_s: float
+    """When it began [s]."""
+    where: np.ndarray | None
+    """The hover point [m; map ENU]; None until the first step of the hold sets it to where it
+    finds the vehicle."""
+    timeout_s: float
+    """How long it may last [s] ..."""
+    then_land: str
+    """... then it lands where it holds, this being why (the landing event's text)."""
+
+    def expired(self, t_s: float) -> bool:
+        """Whether the hold has lasted its timeout at ``t_s`` [s]."""
+        return t_s - self.since_s >= self.timeout_s - _TIME_EPS_S
+
+
 class Mission:
     """The state machine and waypoint follower; see the module docstring."""
 
@@ -386,29 +416,22 @@ class Mission:
                  fence: Geofence | None = None) -> None:
         self.config = config or MissionConfig()
         self.fence = fence or Geofence()
-        self._degraded = False       # eph above eph_degraded_m: slow
-        self._eph_settled = False    # eph has been within eph_degraded_m since the start
-        self._preflight_said = False  # the wait for a settled estimate was logged
-        self._lost_t: float | None = None  # since when the position is lost (holding) [s]
-        self._lost_p: np.ndarray | None = None  # where it holds then
-        # holds for something outside the mission (PLANNER_LOST, OVERLOADED): since when [s]
-        self._suspended: dict[str, float] = {}
-        self._prev: tuple | None = None  # the last step's (t, p, v, eph), for jumps
-        self._suspend_p: np.ndarray | None = None  # where it holds for them
         self._state = MissionState.MANUAL
         self._t_state = 0.0          # when the current state was entered [s]
         self._goal = np.zeros(3)
         self._armed = False          # the vehicle's arming state, as last reported
-        self._aborted = False
+        self._failed = False         # aborted or failed: the mission's success is False
         self._request_t: float | None = None  # last arm or disarm request [s]
         self._p: np.ndarray | None = None     # last state estimate
         self._v = np.zeros(3)
+        self._prev: tuple | None = None  # the last step's (t, p, v, eph), for jumps
+        self._degraded = False       # eph above eph_degraded_m: slow
+        self._eph_settled = False    # eph has been within eph_degraded_m since the start
+        self._preflight_said = False  # the wait for a settled estimate was logged
+        self._holds: list[Hold] = []  # sorted by _RANK (the first is in effect), then by age
         self._home = np.zeros(3)     # where it armed; z is the ground height
         self._yaw = 0.0              # yaw when armed, held throughout
         self._flight_z = 0.0         # takeoff target height [m; map z]
-        self._holding = False
-        self._hold_p: np.ndarray | None = None  # hover point, set by the first step of a hold
-        self._hold_t = 0.0
         self._landing_xy: np.ndarray | None = None  # None: set by the next step (abort)
         self._landing_z0 = 0.0
         self._landing_t0 = 0.0
@@ -445,7 +468,7 @@ class Mission:
     @property
     def holding(self) -> bool:
         """True while hovering for want of a plan (TAKEOFF or WAYPOINT)."""
-        return self._holding
+        return self._hold_for(NO_PATH) is not None
 
     @property
     def goal(self) -> np.ndarray:
@@ -466,11 +489,9 @@ class Mission:
             raise ValueError(f'mission: start() is only possible in MANUAL, not in '
                              f'{self._state.value}')
         self._goal = goal.copy()
-        self._aborted = False
+        self._failed = False
         self._degraded = self._eph_settled = self._preflight_said = False
-        self._lost_t = self._lost_p = None
-        self._end_suspensions()
-        self._end_hold()
+        self._end_holds(*_RANK)
         self._set_path(np.zeros((0, 3)))
         return self._goto(MissionState.ARMING, t_s, f'goal {_fmt(goal)}')
 
@@ -506,11 +527,12 @@ class Mission:
             return 'plan rejected: fewer than 2 distinct poses'
         if state not in (MissionState.PLANNING, MissionState.TAKEOFF, MissionState.WAYPOINT):
             return f'plan ignored in {state.value}'
-        resumed = ' (hold ended)' if self.holding or PLANNER_LOST in self._suspended else ''
-        self._resume(PLANNER_LOST)
+        resumed = ' (hold ended)' if self.holding or self._hold_for(PLANNER_LOST) is not None \
+            else ''
+        self._resume(PLANNER_LOST)  # a plan comes from a planner that is there
         if state is MissionState.WAYPOINT:
             self._set_path(W)
-            self._end_hold()
+            self._end_holds(NO_PATH)
             self._join()
             return (f'plan replaced{resumed}: {len(W)} waypoints, joined at waypoint '
                     f'{self._i}')
@@ -520,7 +542,7 @@ class Mission:
             return (f'plan rejected: flight height {flight_z - self._home[2]:.2f} m is not '
                     'above the ground')
         self._set_path(W)
-        self._end_hold()
+        self._end_holds(NO_PATH)
         self._flight_z = float(flight_z)
         if state is MissionState.TAKEOFF:
             return f'plan replaced during takeoff{resumed}: {len(W)} waypoints'
@@ -533,15 +555,48 @@ class Mission:
         state = self._state
         if state in (MissionState.MANUAL, MissionState.DISARMING):
             return f'abort: nothing to abort in {state.value}'
-        self._aborted = True
-        self._end_hold()
-        self._lost_t = self._lost_p = None
-        self._end_suspensions()
+        self._failed = True
+        self._end_holds(*_RANK)
         if state in (MissionState.ARMING, MissionState.PLANNING):
             return self._goto(MissionState.DISARMING, t_s, 'aborted on the ground')
         self._landing_xy = None  # where the next step finds it, also when it was holding
         return self._goto(MissionState.LANDING, t_s, 'aborted, landing where it is',
                           force=True)
+
+    def on_planner_lost(self, t_s: float) -> str:
+        """The planner is gone (its node died, or does not answer): in flight hold where the
+        next step finds the vehicle, keeping the path; ``on_planner_back`` or a new plan
+        resumes, and after ``plan_timeout_s`` without either it lands there (abort). Returns
+        the event ('' when nothing changes)."""
+        limit = self.config.plan_timeout_s
+        if not self._hold_outside(PLANNER_LOST, _time(t_s), limit, f'planner not back within '
+                                  f'{limit:g} s, landing where it holds'):
+            return ''
+        return (f'failsafe: planner lost: holding for up to {limit:g} s for it to come back, '
+                'then landing')
+
+    def on_planner_back(self, t_s: float) -> str:
+        """The planner is there again: a hold for it ends and the path is flown on."""
+        _time(t_s)
+        return 'failsafe: planner back: resuming' if self._resume(PLANNER_LOST) else ''
+
+    def on_overloaded(self, t_s: float, detail: str = '') -> str:
+        """The graph has fallen behind (the controller acts on a stale estimate): in flight
+        hold where the next step finds the vehicle, asking nothing fast of the controller;
+        ``on_overload_cleared`` resumes, and after ``overload_timeout_s`` it lands there
+        (abort). Returns the event ('' when nothing changes)."""
+        limit = self.config.overload_timeout_s
+        if not self._hold_outside(OVERLOADED, _time(t_s), limit, f'graph still overloaded '
+                                  f'after {limit:g} s, landing where it holds'):
+            return ''
+        why = f' ({detail})' if detail else ''
+        return (f'failsafe: graph overloaded{why}: holding for up to {limit:g} s, then '
+                'landing')
+
+    def on_overload_cleared(self, t_s: float) -> str:
+        """The graph keeps up again: a hold for it ends and the path is flown on."""
+        _time(t_s)
+        return 'failsafe: graph keeps up again: resuming' if self._resume(OVERLOADED) else ''
 
     # -- the step -------------------------------------------------------------------------------
     def step(self, t_s: float, p_W: np.ndarray, v_W: np.ndarray,
@@ -561,191 +616,247 @@ class Mission:
         if not (np.isfinite(p).all() and np.isfinite(v).all() and math.isfinite(yaw_rad)):
             raise ValueError('mission: a state value is not finite')
         self._p, self._v = p, v
-        events: list[str] = []
-        goal_request: np.ndarray | None = None
-        success: bool | None = None
-        c, S = self.config, MissionState
-        state = self._state
-        jump = self._jump(t_s, p, v, eph_m)
-        if jump is not None and state in _FLYING and self._armed:
+        before = self._state
+        events = self._watch(t_s, p, v, eph_m)
+        events += self._step_state(t_s, p, v, yaw_rad, eph_m)
+        entered = self._state if self._state is not before else None
+        arm_request, preflight = self._arm_request(t_s, eph_m, epv_m)
+        events.append(preflight)
+        return MissionOutput(
+            self._state, self._setpoint(t_s), arm_request,
+            self._goal.copy() if entered is MissionState.PLANNING else None,  # the one request
+            '; '.join(e for e in events if e),
+            not self._failed if entered is MissionState.MANUAL else None)
+
+    def _watch(self, t_s: float, p: np.ndarray, v: np.ndarray, eph: float | None
+               ) -> list[str]:
+        """The failsafes that watch the estimate in flight, before the state's own step: a
+        jump (TAKEOFF, WAYPOINT, LANDING), the geofence and the position accuracy (TAKEOFF,
+        WAYPOINT). Returns the events."""
+        S = MissionState
+        events = []
+        jump = self._jump(t_s, p, v, eph)  # every step: it keeps the last estimate
+        if jump is not None and self._state in _FLYING and self._armed:
             events.append(self._on_jump(t_s, p, jump))
-        state = self._state
-        if state in (S.TAKEOFF, S.WAYPOINT) and self._armed:
-            events += self._failsafes(t_s, p, eph_m)
-        state, age = self._state, t_s - self._t_state
-        height = p[2] - self._home[2]
-
-        if state in _ARMED and not self._armed:
-            events.append(self._goto(S.MANUAL, t_s, 'the vehicle disarmed unexpectedly'))
-            success = False
-        elif state is S.ARMING:
-            if self._armed:
-                self._home = p.copy()
-                self._yaw = float(yaw_rad)
-                events.append(self._goto(S.PLANNING, t_s, f'armed at {_fmt(p)}'))
-                goal_request = self._goal.copy()
-            elif age >= c.arm_timeout_s - _TIME_EPS_S:
-                events.append(self._goto(S.MANUAL, t_s,
-                                         f'not armed within {c.arm_timeout_s:g} s'))
-                success = False
-        elif state is S.PLANNING:
-            if age >= c.plan_timeout_s - _TIME_EPS_S:
-                self._aborted = True
-                events.append(self._goto(S.DISARMING, t_s,
-                                         f'no valid plan within {c.plan_timeout_s:g} s'))
-        elif self._lost_t is not None and state in (S.TAKEOFF, S.WAYPOINT):
-            pass  # holding on the inertial estimate (_failsafes decides when it ends)
-        elif self._suspended and state in (S.TAKEOFF, S.WAYPOINT):
-            events += self._suspension_step(t_s, p)
-        elif self._holding and state in (S.TAKEOFF, S.WAYPOINT):
-            if self._hold_p is None:  # where it was when the plan went away
-                self._hold_p = p.copy()
-                events.append(f'holding: no path, hovering at {_fmt(p)} for up to '
-                              f'{c.plan_timeout_s:g} s, then landing')
-            if t_s - self._hold_t >= c.plan_timeout_s - _TIME_EPS_S:
-                self._aborted = True
-                self._begin_landing(self._hold_p[:2], t_s)
-                self._end_hold()
-                events.append(self._goto(S.LANDING, t_s, f'no valid plan within '
-                                         f'{c.plan_timeout_s:g} s, landing where it holds'))
-        elif state is S.TAKEOFF:
-            if height > c.takeoff_fraction * (self._flight_z - self._home[2]):
-                self._join()
-                events.append(self._goto(S.WAYPOINT, t_s, f'at {height:.2f} m, joined at '
-                                         f'waypoint {self._i} of {len(self._W)}'))
-        elif state is S.WAYPOINT:
-            self._advance(p, v)
-            final = self._W[-1]
-            if (self._i == len(self._W) - 1
-                    and math.hypot(*(final[:2] - p[:2])) < c.arrival_radius_m
-                    and math.hypot(*v[:2]) < c.land_speed_max_mps):
-                self._begin_landing(final[:2], t_s)
-                events.append(self._goto(S.LANDING, t_s, 'at the final waypoint'))
-        elif state is S.LANDING:
-            if self._landing_xy is None:
-                self._begin_landing(p[:2], t_s)
-            z_set, _ = self._landing_z(t_s)
-            if z_set < p[2] - c.touchdown_stall_m and abs(v[2]) < c.touchdown_speed_mps:
-                if self._touchdown_t is None:
-                    self._touchdown_t = t_s
-                if t_s - self._touchdown_t >= c.touchdown_time_s - _TIME_EPS_S:
-                    events.append(self._goto(S.DISARMING, t_s, f'touched down (height '
-                                             f'{height:.2f} m above home)'))
+        if self._state in (S.TAKEOFF, S.WAYPOINT) and self._armed:
+            if not self.fence.contains(p):
+                events.append('failsafe: ' + self._land(
+                    self.fence.clamp(p)[:2], t_s, f'geofence breached at {_fmt(p)}, landing '
+                    'inside it', _OWN))
             else:
-                self._touchdown_t = None
-            # with the position lost, the ramp's whole time to its floor and a grace: taken as
-            # down (an estimate drifting without GPS may never show a touchdown; one that is
-            # good shows it, and a vehicle slow to come down is not disarmed in the air)
-            if eph_m is not None and eph_m > c.eph_lost_m:
-                self._landing_blind = True
-            limit = (self._landing_z0 - float(self._home[2]) + c.landing_floor_m) \
-                / c.descent_speed_mps + c.landing_grace_s
-            if self._state is S.LANDING and self._landing_blind \
-                    and t_s - self._landing_t0 >= limit - _TIME_EPS_S:
-                events.append('failsafe: ' + self._goto(
-                    S.DISARMING, t_s, f'no touchdown seen within {limit:.1f} s of landing: '
-                    'down by the clock (the estimate may be off)'))
-        elif state is S.DISARMING:
-            if not self._armed and self._request_t is not None:
-                success = not self._aborted
-                events.append(self._goto(S.MANUAL, t_s, 'disarmed, mission '
-                                         + ('succeeded' if success else 'failed')))
+                events += self._watch_eph(t_s, p, eph)
+        return events
 
-        arm_request: bool | None = None
-        settled = (eph_m is None or eph_m <= c.eph_degraded_m) and (
-            epv_m is None or epv_m <= c.arm_max_epv_m)
+    def _step_state(self, t_s: float, p: np.ndarray, v: np.ndarray, yaw_rad: float,
+                    eph: float | None) -> list[str]:
+        """The transitions of the current state that depend on time or the vehicle's state;
+        returns the events."""
+        S = MissionState
+        state = self._state
+        if state in _ARMED and not self._armed:
+            self._failed = True
+            return [self._goto(S.MANUAL, t_s, 'the vehicle disarmed unexpectedly')]
+        if state in (S.TAKEOFF, S.WAYPOINT) and self._holds:
+            return self._step_hold(t_s, p)
+        match state:
+            case S.ARMING:
+                return self._step_arming(t_s, p, yaw_rad)
+            case S.PLANNING:
+                return self._step_planning(t_s)
+            case S.TAKEOFF:
+                return self._step_takeoff(t_s, p)
+            case S.WAYPOINT:
+                return self._step_waypoint(t_s, p, v)
+            case S.LANDING:
+                return self._step_landing(t_s, p, v, eph)
+            case S.DISARMING:
+                return self._step_disarming(t_s)
+        return []  # MANUAL: nothing until start()
+
+    def _step_arming(self, t_s: float, p: np.ndarray, yaw_rad: float) -> list[str]:
+        """ARMING: armed, record home and yaw and go PLANNING (the step asks the planner);
+        not armed within ``arm_timeout_s``, give up."""
+        c, S = self.config, MissionState
+        if self._armed:
+            self._home = p.copy()
+            self._yaw = float(yaw_rad)
+            return [self._goto(S.PLANNING, t_s, f'armed at {_fmt(p)}')]
+        if t_s - self._t_state >= c.arm_timeout_s - _TIME_EPS_S:
+            self._failed = True
+            return [self._goto(S.MANUAL, t_s, f'not armed within {c.arm_timeout_s:g} s')]
+        return []
+
+    def _step_planning(self, t_s: float) -> list[str]:
+        """PLANNING: no valid plan (``on_plan``) within ``plan_timeout_s``, disarm."""
+        c = self.config
+        if t_s - self._t_state >= c.plan_timeout_s - _TIME_EPS_S:
+            self._failed = True
+            return [self._goto(MissionState.DISARMING, t_s,
+                               f'no valid plan within {c.plan_timeout_s:g} s')]
+        return []
+
+    def _step_takeoff(self, t_s: float, p: np.ndarray) -> list[str]:
+        """TAKEOFF (not holding): above ``takeoff_fraction`` of the flight height, join the
+        path (WAYPOINT)."""
+        height = p[2] - self._home[2]
+        if height > self.config.takeoff_fraction * (self._flight_z - self._home[2]):
+            self._join()
+            return [self._goto(MissionState.WAYPOINT, t_s, f'at {height:.2f} m, joined at '
+                               f'waypoint {self._i} of {len(self._W)}')]
+        return []
+
+    def _step_waypoint(self, t_s: float, p: np.ndarray, v: np.ndarray) -> list[str]:
+        """WAYPOINT (not holding): pass waypoints in their dead-bands; at the final one, slow
+        enough, land there."""
+        c = self.config
+        self._advance(p, v)
+        final = self._W[-1]
+        if (self._i == len(self._W) - 1
+                and math.hypot(*(final[:2] - p[:2])) < c.arrival_radius_m
+                and math.hypot(*v[:2]) < c.land_speed_max_mps):
+            self._begin_landing(final[:2], t_s)
+            return [self._goto(MissionState.LANDING, t_s, 'at the final waypoint')]
+        return []
+
+    def _step_landing(self, t_s: float, p: np.ndarray, v: np.ndarray, eph: float | None
+                      ) -> list[str]:
+        """LANDING: disarm on touchdown, or, with the position lost during the landing, once
+        it has outlasted its ramp to the floor by ``landing_grace_s``."""
+        c, S = self.config, MissionState
+        if self._landing_xy is None:
+            self._begin_landing(p[:2], t_s)
+        events = []
+        z_set, _ = self._landing_z(t_s)
+        if z_set < p[2] - c.touchdown_stall_m and abs(v[2]) < c.touchdown_speed_mps:
+            if self._touchdown_t is None:
+                self._touchdown_t = t_s
+            if t_s - self._touchdown_t >= c.touchdown_time_s - _TIME_EPS_S:
+                events.append(self._goto(S.DISARMING, t_s, f'touched down (height '
+                                         f'{p[2] - self._home[2]:.2f} m above home)'))
+        else:
+            self._touchdown_t = None
+        # with the position lost, the ramp's whole time to its floor and a grace: taken as
+        # down (an estimate drifting without GPS may never show a touchdown; one that is
+        # good shows it, and a vehicle slow to come down is not disarmed in the air)
+        if eph is not None and eph > c.eph_lost_m:
+            self._landing_blind = True
+        limit = (self._landing_z0 - float(self._home[2]) + c.landing_floor_m) \
+            / c.descent_speed_mps + c.landing_grace_s
+        if self._state is S.LANDING and self._landing_blind \
+                and t_s - self._landing_t0 >= limit - _TIME_EPS_S:
+            events.append('failsafe: ' + self._goto(
+                S.DISARMING, t_s, f'no touchdown seen within {limit:.1f} s of landing: '
+                'down by the clock (the estimate may be off)'))
+        return events
+
+    def _step_disarming(self, t_s: float) -> list[str]:
+        """DISARMING: disarmed after a request, back to MANUAL (the mission's success)."""
+        if not self._armed and self._request_t is not None:
+            return [self._goto(MissionState.MANUAL, t_s, 'disarmed, mission '
+                               + ('failed' if self._failed else 'succeeded'))]
+        return []
+
+    def _arm_request(self, t_s: float, eph: float | None, epv: float | None
+                     ) -> tuple[bool | None, str]:
+        """This step's request, True: arm, False: disarm, None: nothing (every
+        ``REQUEST_PERIOD_S`` in ARMING and DISARMING; ARMING first waits for a settled
+        estimate), and the event of that wait ('' but on its first step)."""
+        c, S = self.config, MissionState
+        settled = (eph is None or eph <= c.eph_degraded_m) and (
+            epv is None or epv <= c.arm_max_epv_m)
         if self._state is S.ARMING and not self._armed and not settled:
-            if not self._preflight_said:
-                self._preflight_said = True
-                events.append(f'preflight: waiting for the estimate to settle (eph '
-                              f'{eph_m if eph_m is not None else math.nan:.2f} m, epv '
-                              f'{epv_m if epv_m is not None else math.nan:.2f} m)')
-            return MissionOutput(self._state, None, None, goal_request,
-                                 '; '.join(e for e in events if e), success)
+            if self._preflight_said:
+                return None, ''
+            self._preflight_said = True
+            return None, (f'preflight: waiting for the estimate to settle (eph '
+                          f'{eph if eph is not None else math.nan:.2f} m, epv '
+                          f'{epv if epv is not None else math.nan:.2f} m)')
         if self._state in (S.ARMING, S.DISARMING) and (
                 self._request_t is None or t_s - self._request_t >= REQUEST_PERIOD_S
                 - _TIME_EPS_S):
-            arm_request = self._state is S.ARMING
             self._request_t = t_s
-        return MissionOutput(self._state, self._setpoint(t_s), arm_request, goal_request,
-                             '; '.join(e for e in events if e), success)
+            return self._state is S.ARMING, ''
+        return None, ''
 
-    def on_planner_lost(self, t_s: float) -> str:
-        """The planner is gone (its node died, or does not answer): in flight hold where the
-        next step finds the vehicle, keeping the path; ``on_planner_back`` or a new plan
-        resumes, and after ``plan_timeout_s`` without either it lands there (abort). Returns
-        the event ('' when nothing changes)."""
-        if not self._suspend(PLANNER_LOST, _time(t_s)):
-            return ''
-        return (f'failsafe: planner lost: holding for up to {self.config.plan_timeout_s:g} s '
-                'for it to come back, then landing')
+    # -- holds ----------------------------------------------------------------------------------
+    def _hold_for(self, reason: str) -> Hold | None:
+        return next((h for h in self._holds if h.reason == reason), None)
 
-    def on_planner_back(self, t_s: float) -> str:
-        """The planner is there again: a hold for it ends and the path is flown on."""
-        _time(t_s)
-        return 'failsafe: planner back: resuming' if self._resume(PLANNER_LOST) else ''
+    def _begin_hold(self, reason: str, t_s: float, timeout_s: float, then_land: str,
+                    where: np.ndarray | None = None) -> None:
+        """Hold for ``reason`` from ``t_s``; holds of one rank share their hover point."""
+        rank = _RANK[reason]
+        if where is None:
+            where = next((h.where for h in self._holds if _RANK[h.reason] == rank), None)
+        at = sum(_RANK[h.reason] <= rank for h in self._holds)
+        self._holds.insert(at, Hold(reason, t_s, where, timeout_s, then_land))
 
-    def on_overloaded(self, t_s: float, detail: str = '') -> str:
-        """The graph has fallen behind (the controller acts on a stale estimate): in flight
-        hold where the next step finds the vehicle, asking nothing fast of the controller;
-        ``on_overload_cleared`` resumes, and after ``overload_timeout_s`` it lands there
-        (abort). Returns the event ('' when nothing changes)."""
-        if not self._suspend(OVERLOADED, _time(t_s)):
-            return ''
-        why = f' ({detail})' if detail else ''
-        return (f'failsafe: graph overloaded{why}: holding for up to '
-                f'{self.config.overload_timeout_s:g} s, then landing')
-
-    def on_overload_cleared(self, t_s: float) -> str:
-        """The graph keeps up again: a hold for it ends and the path is flown on."""
-        _time(t_s)
-        return 'failsafe: graph keeps up again: resuming' if self._resume(OVERLOADED) else ''
-
-    # -- internals ------------------------------------------------------------------------------
-    def _suspend(self, reason: str, t_s: float) -> bool:
-        """Hold for ``reason`` from ``t_s`` (in TAKEOFF or WAYPOINT); False if nothing changes."""
+    def _hold_outside(self, reason: str, t_s: float, timeout_s: float, then_land: str
+                      ) -> bool:
+        """Hold for something outside the mission (in TAKEOFF or WAYPOINT); False if nothing
+        changes."""
         if self._state not in (MissionState.TAKEOFF, MissionState.WAYPOINT) \
-                or reason in self._suspended:
+                or self._hold_for(reason) is not None:
             return False
-        if not self._suspended:
-            self._suspend_p = None  # where the next step finds the vehicle
-        self._suspended[reason] = t_s
+        self._begin_hold(reason, t_s, timeout_s, then_land)
         return True
 
     def _resume(self, reason: str) -> bool:
-        """End the hold for ``reason``; the path is flown on once no hold is left. False if
-        there was none."""
-        if self._suspended.pop(reason, None) is None:
+        """End the hold for ``reason``; once no hold of its kind (``_OWN``, ``_OUTSIDE``) is
+        left, WAYPOINT joins its path again. False if there was none."""
+        hold = self._hold_for(reason)
+        if hold is None:
             return False
-        if not self._suspended:
-            self._suspend_p = None
-            if self._state is MissionState.WAYPOINT and len(self._W) >= 2 \
-                    and self._p is not None:
-                self._join()
+        self._holds.remove(hold)
+        kind = _OUTSIDE if reason in _OUTSIDE else _OWN
+        if not any(h.reason in kind for h in self._holds) \
+                and self._state is MissionState.WAYPOINT and len(self._W) >= 2 \
+                and self._p is not None:
+            self._join()
         return True
 
-    def _end_suspensions(self) -> None:
-        self._suspended.clear()
-        self._suspend_p = None
+    def _end_holds(self, *reasons: str) -> None:
+        self._holds = [h for h in self._holds if h.reason not in reasons]
 
-    def _suspension_step(self, t_s: float, p: np.ndarray) -> list[str]:
-        """A step while holding for something outside: land where it holds once a hold has
-        lasted its timeout."""
-        c = self.config
-        if self._suspend_p is None:
-            self._suspend_p = p.copy()
-        for reason, since in self._suspended.items():
-            limit = c.plan_timeout_s if reason == PLANNER_LOST else c.overload_timeout_s
-            if t_s - since >= limit - _TIME_EPS_S:
-                self._aborted = True
-                self._begin_landing(self._suspend_p[:2], t_s)
-                self._end_suspensions()
-                why = (f'planner not back within {limit:g} s' if reason == PLANNER_LOST
-                       else f'graph still overloaded after {limit:g} s')
-                return ['failsafe: ' + self._goto(MissionState.LANDING, t_s,
-                                                  f'{why}, landing where it holds')]
-        return []
+    def _step_hold(self, t_s: float, p: np.ndarray) -> list[str]:
+        """A step of TAKEOFF or WAYPOINT while holding. The holds of the first one's rank are
+        in effect: without a hover point they get where this step finds the vehicle, and the
+        first of them to have lasted its timeout lands there. The position-lost hold ends or
+        lands on the estimate, in ``_watch_eph``."""
+        first = self._holds[0]
+        if first.reason == POSITION_LOST:
+            return []
+        rank, events = _RANK[first.reason], []
+        if first.where is None:
+            where = p.copy()
+            self._holds = [replace(h, where=where) if _RANK[h.reason] == rank else h
+                           for h in self._holds]
+            if first.reason == NO_PATH:
+                events.append(f'holding: no path, hovering at {_fmt(p)} for up to '
+                              f'{first.timeout_s:g} s, then landing')
+        for hold in self._holds:
+            if _RANK[hold.reason] == rank and hold.expired(t_s):
+                events.append(self._land_from(hold, t_s))
+                break
+        return events
 
+    def _land_from(self, hold: Hold, t_s: float) -> str:
+        """A hold has lasted its timeout: land where it holds (the mission fails), ending the
+        holds of its kind. Returns the event."""
+        assert hold.where is not None
+        event = self._land(hold.where[:2], t_s, hold.then_land,
+                           _OUTSIDE if hold.reason in _OUTSIDE else _OWN)
+        return event if hold.reason == NO_PATH else 'failsafe: ' + event
+
+    def _land(self, xy: np.ndarray, t_s: float, why: str, ending: tuple[str, ...]) -> str:
+        """Fail the mission and land at ``xy``, ending the holds for ``ending``; returns the
+        transition's event."""
+        self._failed = True
+        self._end_holds(*ending)
+        self._begin_landing(xy, t_s)
+        return self._goto(MissionState.LANDING, t_s, why, force=True)
+
+    # -- failsafes on the estimate --------------------------------------------------------------
     def _jump(self, t_s: float, p: np.ndarray, v: np.ndarray, eph: float | None
               ) -> float | None:
         """How far the estimate jumped since the last step beyond where its velocity took it
@@ -766,29 +877,16 @@ class Mission:
         """The estimate jumped in flight: the vehicle is not where the path assumed, so land
         where the estimate now is (no move to chase the jump); in LANDING, go on landing there.
         Returns the event."""
-        S = MissionState
         why = f'failsafe: position estimate jumped {jump:.1f} m (an estimator reset)'
-        if self._state is S.LANDING:
+        if self._state is MissionState.LANDING:
             self._landing_xy = p[:2].copy()
             return f'{why}: landing where it now is'
-        self._aborted = True
-        self._lost_t = self._lost_p = None
-        self._end_suspensions()
-        self._end_hold()
-        self._begin_landing(p[:2], t_s)
-        return f'{why}: ' + self._goto(S.LANDING, t_s, 'landing where it now is', force=True)
+        return f'{why}: ' + self._land(p[:2], t_s, 'landing where it now is', tuple(_RANK))
 
-    def _failsafes(self, t_s: float, p: np.ndarray, eph: float | None) -> list[str]:
-        """Geofence and position-accuracy failsafes of a step in TAKEOFF or WAYPOINT; see the
-        module docstring. Returns the events."""
-        c, S = self.config, MissionState
-        if not self.fence.contains(p):
-            self._aborted = True
-            self._lost_t = self._lost_p = None
-            self._end_hold()
-            self._begin_landing(self.fence.clamp(p)[:2], t_s)
-            return ['failsafe: ' + self._goto(S.LANDING, t_s, f'geofence breached at {_fmt(p)}, '
-                                              'landing inside it', force=True)]
+    def _watch_eph(self, t_s: float, p: np.ndarray, eph: float | None) -> list[str]:
+        """The position-accuracy failsafes of a step in TAKEOFF or WAYPOINT (degraded: slow;
+        lost: hold, then land); see the module docstring. Returns the events."""
+        c = self.config
         if eph is None or not math.isfinite(eph):
             return []
         if not self._eph_settled:  # the estimator's start (its prior): not a loss
@@ -801,29 +899,23 @@ class Mission:
             out.append(f'failsafe: estimator degraded (eph {eph:.2f} m > {c.eph_degraded_m:g} '
                        f'm): speed limited to {c.degraded_speed_mps:g} m/s' if degraded else
                        f'failsafe: estimator recovered (eph {eph:.2f} m): full speed')
-        if self._lost_t is None:
+        lost = self._hold_for(POSITION_LOST)
+        if lost is None:
             if eph > c.eph_lost_m:
-                self._lost_t, self._lost_p = t_s, p.copy()
+                limit = c.position_lost_timeout_s
+                self._begin_hold(POSITION_LOST, t_s, limit, f'position estimate not back '
+                                 f'within {limit:g} s, landing where it holds', p.copy())
                 out.append(f'failsafe: position estimate lost (eph {eph:.2f} m > '
                            f'{c.eph_lost_m:g} m): holding on the inertial estimate for up to '
-                           f'{c.position_lost_timeout_s:g} s, then landing')
+                           f'{limit:g} s, then landing')
         elif not degraded:
-            self._lost_t = self._lost_p = None
+            self._resume(POSITION_LOST)
             out.append(f'failsafe: position estimate back (eph {eph:.2f} m): resuming')
-            if self._state is S.WAYPOINT and len(self._W) >= 2:
-                self._join()
-        elif t_s - self._lost_t >= c.position_lost_timeout_s - _TIME_EPS_S:
-            assert self._lost_p is not None
-            xy = self._lost_p[:2]
-            self._aborted = True
-            self._lost_t = self._lost_p = None
-            self._end_hold()
-            self._begin_landing(xy, t_s)
-            out.append('failsafe: ' + self._goto(
-                S.LANDING, t_s, f'position estimate not back within '
-                f'{c.position_lost_timeout_s:g} s, landing where it holds', force=True))
+        elif lost.expired(t_s):
+            out.append(self._land_from(lost, t_s))
         return out
 
+    # -- internals ------------------------------------------------------------------------------
     def _goto(self, state: MissionState, t_s: float, why: str, force: bool = False) -> str:
         old = self._state
         if state is old and not force:
@@ -842,15 +934,11 @@ class Mission:
             return f'plan with no poses ignored in {state.value}'
         if self.holding:
             return 'planner found no path: still holding'
-        self._holding = True
-        self._hold_p = None
-        self._hold_t = t_s
+        limit = self.config.plan_timeout_s
+        self._begin_hold(NO_PATH, t_s, limit, f'no valid plan within {limit:g} s, landing '
+                         'where it holds')
         self._set_path(np.zeros((0, 3)))
         return 'planner found no path: holding'
-
-    def _end_hold(self) -> None:
-        self._holding = False
-        self._hold_p = None
 
     def _begin_landing(self, xy: np.ndarray, t_s: float) -> None:
         assert self._p is not None
@@ -932,14 +1020,10 @@ class Mission:
 
     def _target(self, t_s: float) -> Setpoint | None:
         S = MissionState
-        if self._state in (S.TAKEOFF, S.WAYPOINT) and self._lost_p is not None:
-            return Setpoint(self._lost_p.copy(), yaw_rad=self._yaw)
-        if self._state in (S.TAKEOFF, S.WAYPOINT) and self._suspended:
-            hold = self._suspend_p if self._suspend_p is not None else self._p
-            if hold is not None:
-                return Setpoint(np.array(hold, dtype=float), yaw_rad=self._yaw)
-        if self._state in (S.TAKEOFF, S.WAYPOINT) and self._hold_p is not None:
-            return Setpoint(self._hold_p.copy(), yaw_rad=self._yaw)
+        if self._state in (S.TAKEOFF, S.WAYPOINT) and self._holds:
+            where = self._holds[0].where
+            assert where is not None  # set by this step (_step_hold)
+            return Setpoint(where.copy(), yaw_rad=self._yaw)
         if self._state is S.TAKEOFF:
             return Setpoint(np.array([self._home[0], self._home[1], self._flight_z]),
                             yaw_rad=self._yaw)
