@@ -11,7 +11,7 @@ import pytest
 from quad_common.rotations import euler_zyx_from_quat
 from quad_common.vehicle import VehicleParams
 from quad_control.cascade import Cascade
-from quad_control.mission import Mission, MissionConfig, MissionOutput, MissionState
+from quad_control.mission import Geofence, Mission, MissionConfig, MissionOutput, MissionState
 from quad_sim.dynamics import Quadrotor
 
 S = MissionState
@@ -31,7 +31,11 @@ class Kinematic:
     feed-forward, at most ``max_speed`` [m/s], and not below the ground (z = 0, where it
     stops: vertical velocity 0); without a setpoint it sits on the ground. It arms
     ``arm_delay_s`` after an arm request (None: never) and disarms when asked. ``triggers``:
-    (state, seconds in that state, action(sim)), each fired once."""
+    (state, seconds in that state, action(sim)), each fired once; an action may return an
+    event. The estimate given to the mission is the vehicle's position plus ``offset`` (None:
+    exact), which grows at ``drift`` [m/s] (also in the velocity), with the sigma ``eph``; the
+    vehicle moves so that the estimate goes to the setpoint. ``events``: every event of the
+    inputs and steps, split at '; ', with the state after it."""
 
     dt = 0.02
 
@@ -51,6 +55,10 @@ class Kinematic:
         self.entered = 0.0
         self.fired: set[int] = set()
         self.notes: dict[str, object] = {}
+        self.eph: float | None = None
+        self.offset: np.ndarray | None = None
+        self.drift: np.ndarray | None = None
+        self.events: list[tuple[MissionState, str]] = []
 
     def observe(self) -> None:
         if self.mission.state is not self.states[-1]:
@@ -59,7 +67,7 @@ class Kinematic:
 
     def run(self, until_s: float = 120.0) -> Kinematic:
         if self.mission.state is M:
-            self.mission.start(GOAL, self.t)
+            self.say(self.mission.start(GOAL, self.t))
             self.observe()
         while self.t < until_s:
             if self.arm_at is not None and self.t >= self.arm_at - 1e-9:
@@ -69,10 +77,13 @@ class Kinematic:
                 if (k not in self.fired and self.mission.state is state
                         and self.t - self.entered >= after_s - 1e-9):
                     self.fired.add(k)
-                    action(self)
+                    self.say(action(self))
                     self.observe()
-            out = self.mission.step(self.t, self.p, self.v, 0.0)
+            if self.drift is not None:
+                self.offset = self.offset + self.drift * self.dt
+            out = self.mission.step(self.t, *self.estimate(), 0.0, self.eph)
             self.log.append((self.t, self.p.copy(), out))
+            self.say(out.event)
             self.observe()
             if out.arm_request is True and self.arm_delay_s is not None and self.arm_at is None:
                 self.arm_at = self.t + self.arm_delay_s
@@ -84,11 +95,20 @@ class Kinematic:
                 break
         return self
 
+    def say(self, event: str | None) -> None:
+        self.events += [(self.mission.state, e) for e in (event or '').split('; ') if e]
+
+    def estimate(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.offset is None:
+            return self.p, self.v
+        return self.p + self.offset, self.v if self.drift is None else self.v + self.drift
+
     def move(self, out: MissionOutput) -> None:
         if out.setpoint is None:
             self.p[2], self.v = 0.0, np.zeros(3)
             return
-        step = out.setpoint.p_W + out.setpoint.v_W * self.dt - self.p
+        target = out.setpoint.p_W if self.offset is None else out.setpoint.p_W - self.offset
+        step = target + out.setpoint.v_W * self.dt - self.p
         step *= min(1.0, self.max_speed * self.dt / max(np.linalg.norm(step), 1e-12))
         p = self.p + step
         p[2] = max(p[2], 0.0)  # the ground
@@ -103,25 +123,88 @@ class Kinematic:
         return next(entry for entry in self.log if entry[2].state is state)
 
 
-def give(waypoints: np.ndarray = PATH) -> Callable[[Kinematic], None]:
-    def action(sim: Kinematic) -> None:
+Action = Callable[[Kinematic], 'str | None']
+
+
+def give(waypoints: np.ndarray = PATH) -> Action:
+    def action(sim: Kinematic) -> str:
         sim.notes.setdefault('plan events', []).append(sim.mission.on_plan(waypoints, sim.t))
+        return sim.notes['plan events'][-1]
     return action
 
 
-def abort(sim: Kinematic) -> None:
+def abort(sim: Kinematic) -> str:
     sim.notes['abort at'] = sim.p.copy()
+    sim.notes['abort t'] = sim.t
     sim.notes['abort event'] = sim.mission.abort(sim.t)
+    return sim.notes['abort event']
 
 
-def no_path(sim: Kinematic) -> None:
+def no_path(sim: Kinematic) -> str:
     sim.notes['hold at'] = sim.p.copy()
     sim.notes['hold t'] = sim.t
     sim.notes.setdefault('plan events', []).append(sim.mission.on_plan(NO_POSES, sim.t))
+    return sim.notes['plan events'][-1]
 
 
 def vehicle_disarms(sim: Kinematic) -> None:
     sim.armed = False
+
+
+def sigma(eph: float) -> Action:
+    """The estimate's eph from now on (GPS: 0.1 m; none given before)."""
+    def action(sim: Kinematic) -> None:
+        sim.eph = eph
+    return action
+
+
+def hold_begins(begin: Action) -> Action:
+    """``begin``, noting where and when (a hold begins where the vehicle is)."""
+    def action(sim: Kinematic) -> str | None:
+        sim.notes['hold at'] = sim.estimate()[0].copy()
+        sim.notes['hold t'] = sim.t
+        return begin(sim)
+    return action
+
+
+def hold_ends(end: Action) -> Action:
+    """``end``, noting when."""
+    def action(sim: Kinematic) -> str | None:
+        sim.notes['end t'] = sim.t
+        return end(sim)
+    return action
+
+
+def jumped(offset: tuple[float, float, float]) -> Action:
+    """The estimate jumps by ``offset`` [m] (an estimator reset), noting where to."""
+    def action(sim: Kinematic) -> None:
+        sim.offset = np.array(offset, dtype=float)
+        sim.notes['jump to'] = sim.estimate()[0].copy()
+        sim.notes['jump t'] = sim.t
+    return action
+
+
+def drifting(sim: Kinematic) -> None:
+    """The position lost (eph 1.5 m) and the estimate sinking at 1 m/s (it may never show a
+    touchdown)."""
+    sim.eph, sim.offset, sim.drift = 1.5, np.zeros(3), np.array([0.0, 0.0, -1.0])
+
+
+#: A geofence 10 m short of the goal (east): setpoints stay 2 m inside it.
+FENCE = Geofence((-50.0, 30.0), (-50.0, 50.0))
+
+
+def fenced(sim: Kinematic) -> None:
+    sim.mission.fence = FENCE
+
+
+settled = sigma(0.1)
+position_lost = hold_begins(sigma(0.7))
+position_back = hold_ends(sigma(0.1))
+planner_lost = hold_begins(lambda sim: sim.mission.on_planner_lost(sim.t))
+planner_back = hold_ends(lambda sim: sim.mission.on_planner_back(sim.t))
+overloaded = hold_begins(lambda sim: sim.mission.on_overloaded(sim.t, 'estimate stale: 42 ms old'))
+overload_cleared = hold_ends(lambda sim: sim.mission.on_overload_cleared(sim.t))
 
 
 def horizontal(a, b) -> float:
@@ -222,6 +305,96 @@ def check_disarmed_in_flight(sim: Kinematic) -> None:
     assert sim.outputs[-1].event == 'WAYPOINT -> MANUAL: the vehicle disarmed unexpectedly'
 
 
+def disarmed_in(state: MissionState) -> Callable[[Kinematic], None]:
+    def check(sim: Kinematic) -> None:
+        assert sim.outputs[-1].event == f'{state.value} -> MANUAL: the vehicle disarmed ' \
+            'unexpectedly'
+    return check
+
+
+def check_preflight(sim: Kinematic) -> None:
+    # no arm request until the estimate settled (1 s into ARMING), the wait logged once
+    assert [t for t, _, out in sim.log if out.arm_request][0] == pytest.approx(1.0)
+    waits = [e for _, e in sim.events if e.startswith('preflight:')]
+    assert waits == ['preflight: waiting for the estimate to settle (eph 1.00 m, epv nan m)']
+
+
+def check_new_plan_in_takeoff(sim: Kinematic) -> None:
+    assert sim.notes['plan events'][-1] == 'plan replaced during takeoff: 4 waypoints'
+    assert np.array_equal(sim.mission.waypoints, PATH + [0, 0, 1.0])
+    _, _, out = sim.first(W)  # the new flight height, 6 m
+    assert out.event.startswith('TAKEOFF -> WAYPOINT: at 5.7') and horizontal(sim.p, GOAL) < 0.2
+
+
+def check_new_plan_in_flight(sim: Kinematic) -> None:
+    assert sim.notes['plan events'][-1] == 'plan replaced: 4 waypoints, joined at waypoint 1'
+    assert horizontal(sim.p, GOAL + [0, 2.0, 0]) < 0.2
+
+
+def held(sim: Kinematic, state: MissionState) -> list[MissionOutput]:
+    """The outputs from the hold's beginning on that hover where it began, velocity 0."""
+    outputs = []
+    for t, _, out in sim.log:
+        if t >= sim.notes['hold t'] - 1e-9:
+            if not (out.state is state and np.array_equal(out.setpoint.p_W,
+                                                          sim.notes['hold at'])
+                    and not out.setpoint.v_W.any()):
+                break
+            outputs.append(out)
+    return outputs
+
+
+def holds_then_resumes(state: MissionState) -> Callable[[Kinematic], None]:
+    def check(sim: Kinematic) -> None:
+        seconds = sim.notes['end t'] - sim.notes['hold t']
+        assert len(held(sim, state)) == round(seconds / Kinematic.dt) > 0
+        assert horizontal(sim.p, GOAL) < 0.2
+    return check
+
+
+def holds_then_lands(state: MissionState, seconds: float) -> Callable[[Kinematic], None]:
+    def check(sim: Kinematic) -> None:
+        assert len(held(sim, state)) == round(seconds / Kinematic.dt)
+        t_landing, _, out = sim.first(L)
+        assert t_landing - sim.notes['hold t'] == pytest.approx(seconds)
+        assert np.array_equal(out.setpoint.p_W[:2], sim.notes['hold at'][:2])
+        assert horizontal(sim.p, sim.notes['hold at']) < 1e-9
+    return check
+
+
+def check_lands_inside(sim: Kinematic) -> None:
+    t_landing, _, out = sim.first(L)
+    assert t_landing == sim.notes['jump t']
+    assert np.array_equal(out.setpoint.p_W[:2], FENCE.clamp(sim.notes['jump to'])[:2])
+    assert out.setpoint.p_W[0] == FENCE.east_m[1] - FENCE.margin_m
+
+
+def check_lands_where_it_now_is(sim: Kinematic) -> None:
+    t, p, out = next(entry for entry in sim.log if entry[0] == sim.notes['jump t'])
+    assert out.state is L and np.array_equal(out.setpoint.p_W[:2], sim.notes['jump to'][:2])
+    assert horizontal(sim.p, p) < 1e-9  # no move to chase the jump
+
+
+def check_abort_while_landing(sim: Kinematic) -> None:
+    assert sim.notes['abort event'] == 'LANDING -> LANDING: aborted, landing where it is'
+    t, p, out = next(entry for entry in sim.log if entry[0] == sim.notes['abort t'])
+    assert np.array_equal(out.setpoint.p_W, p) and out.setpoint.v_W[2] == -1.0  # starts again
+
+
+def check_down_by_the_clock(sim: Kinematic) -> None:
+    # the ramp from 5 m to 1.5 m below the ground takes 6.5 s, then 3 s of grace
+    t_landing, *_ = sim.first(L)
+    t_disarming, p, _ = sim.first(D)
+    assert t_disarming - t_landing == pytest.approx(6.5 + 3.0, abs=0.03) and p[2] > 0.5
+
+
+def check_degraded(sim: Kinematic) -> None:
+    speed = {t: np.linalg.norm(out.setpoint.v_W) for t, _, out in sim.log if out.state is W}
+    slow = [v for t, v in speed.items() if sim.notes['hold t'] <= t < sim.notes['end t']]
+    assert max(slow) == pytest.approx(2.0)
+    assert max(v for t, v in speed.items() if t >= sim.notes['end t']) == pytest.approx(5.0)
+
+
 ROWS = [
     # (name, arm delay [s] (None: never), triggers, expected states, success, check)
     ('nominal', 0.1, [(P, 0.5, give())], NOMINAL, True, check_nominal),
@@ -244,6 +417,76 @@ ROWS = [
      check_disarm_requested),
     ('vehicle disarmed in flight', 0.1, [(P, 0.5, give()), (W, 1.0, vehicle_disarms)],
      [M, A, P, T, W, M], False, check_disarmed_in_flight),
+    ('vehicle disarmed while planning', 0.1, [(P, 0.2, vehicle_disarms)], [M, A, P, M], False,
+     disarmed_in(P)),
+    ('vehicle disarmed during takeoff', 0.1, [(P, 0.5, give()), (T, 0.2, vehicle_disarms)],
+     [M, A, P, T, M], False, disarmed_in(T)),
+    ('vehicle disarmed while landing', 0.1, [(P, 0.5, give()), (L, 0.5, vehicle_disarms)],
+     [M, A, P, T, W, L, M], False, disarmed_in(L)),
+    ('preflight: arming waits for a settled estimate', 0.1,
+     [(A, 0.0, sigma(1.0)), (A, 1.0, settled), (P, 0.5, give())], NOMINAL, True,
+     check_preflight),
+    ('a new plan during takeoff', 0.1, [(P, 0.5, give()), (T, 0.2, give(PATH + [0, 0, 1.0]))],
+     NOMINAL, True, check_new_plan_in_takeoff),
+    ('a new plan in flight', 0.1, [(P, 0.5, give()), (W, 2.0, give(PATH + [0, 2.0, 0]))],
+     NOMINAL, True, check_new_plan_in_flight),
+    ('user abort while landing', 0.1, [(P, 0.5, give()), (L, 0.5, abort)], NOMINAL, False,
+     check_abort_while_landing),
+    ('no path during takeoff: hold, a plan resumes', 0.1,
+     [(P, 0.5, give()), (T, 0.2, no_path), (T, 3.0, hold_ends(give()))], NOMINAL, True,
+     holds_then_resumes(T)),
+    ('no path during takeoff: hold, timeout, land', 0.1, [(P, 0.5, give()), (T, 0.2, no_path)],
+     [M, A, P, T, L, D, M], False, holds_then_lands(T, 10.0)),
+    ('estimator degraded in flight: slower, then full speed', 0.1,
+     [(A, 0.0, settled), (P, 0.5, give()), (W, 1.0, hold_begins(sigma(0.4))),
+      (W, 3.0, hold_ends(settled))], NOMINAL, True, check_degraded),
+    ('position lost in flight: hold, back, resume', 0.1,
+     [(A, 0.0, settled), (P, 0.5, give()), (W, 2.0, position_lost), (W, 4.0, position_back)],
+     NOMINAL, True, holds_then_resumes(W)),
+    ('position lost in flight: hold, timeout, land', 0.1,
+     [(A, 0.0, settled), (P, 0.5, give()), (W, 2.0, position_lost)], NOMINAL, False,
+     holds_then_lands(W, 5.0)),
+    ('position lost during takeoff: hold, timeout, land', 0.1,
+     [(A, 0.0, settled), (P, 0.5, give()), (T, 0.2, position_lost)], [M, A, P, T, L, D, M],
+     False, holds_then_lands(T, 5.0)),
+    ('planner lost in flight: hold, back, resume', 0.1,
+     [(P, 0.5, give()), (W, 2.0, planner_lost), (W, 4.0, planner_back)], NOMINAL, True,
+     holds_then_resumes(W)),
+    ('planner lost in flight: a new plan resumes', 0.1,
+     [(P, 0.5, give()), (W, 2.0, planner_lost), (W, 3.0, hold_ends(give()))], NOMINAL, True,
+     holds_then_resumes(W)),
+    ('planner lost in flight: hold, timeout, land', 0.1,
+     [(P, 0.5, give()), (W, 2.0, planner_lost)], NOMINAL, False, holds_then_lands(W, 10.0)),
+    ('planner lost during takeoff: hold, timeout, land', 0.1,
+     [(P, 0.5, give()), (T, 0.2, planner_lost)], [M, A, P, T, L, D, M], False,
+     holds_then_lands(T, 10.0)),
+    ('graph overloaded in flight: hold, cleared, resume', 0.1,
+     [(P, 0.5, give()), (W, 2.0, overloaded), (W, 3.0, overload_cleared)], NOMINAL, True,
+     holds_then_resumes(W)),
+    ('graph overloaded in flight: hold, timeout, land', 0.1,
+     [(P, 0.5, give()), (W, 2.0, overloaded)], NOMINAL, False, holds_then_lands(W, 5.0)),
+    ('graph overloaded during takeoff: hold, timeout, land', 0.1,
+     [(P, 0.5, give()), (T, 0.2, overloaded)], [M, A, P, T, L, D, M], False,
+     holds_then_lands(T, 5.0)),
+    # no eph: no jump failsafe, the estimate jumps out of the fence
+    ('geofence breached in flight: land inside', 0.1,
+     [(A, 0.0, fenced), (P, 0.5, give()), (W, 2.0, jumped((40.0, 0.0, 0.0)))], NOMINAL, False,
+     check_lands_inside),
+    ('geofence breached during takeoff: land inside', 0.1,
+     [(A, 0.0, fenced), (P, 0.5, give()), (T, 0.2, jumped((40.0, 0.0, 0.0)))],
+     [M, A, P, T, L, D, M], False, check_lands_inside),
+    ('estimate jump in flight: land where it now is', 0.1,
+     [(A, 0.0, settled), (P, 0.5, give()), (W, 2.0, jumped((0.0, 10.0, 0.0)))], NOMINAL, False,
+     check_lands_where_it_now_is),
+    ('estimate jump during takeoff: land where it now is', 0.1,
+     [(A, 0.0, settled), (P, 0.5, give()), (T, 0.2, jumped((0.0, 10.0, 0.0)))],
+     [M, A, P, T, L, D, M], False, check_lands_where_it_now_is),
+    ('estimate jump while landing: land where it now is', 0.1,
+     [(A, 0.0, settled), (P, 0.5, give()), (L, 0.5, jumped((0.0, 10.0, 0.0)))], NOMINAL, True,
+     check_lands_where_it_now_is),
+    ('landing with the position lost: down by the clock', 0.1,
+     [(A, 0.0, settled), (P, 0.5, give()), (L, 0.5, drifting)], NOMINAL, True,
+     check_down_by_the_clock),
 ]
 
 
