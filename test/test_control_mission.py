@@ -1,9 +1,14 @@
 """The mission state machine and waypoint follower: every transition on an ideal kinematic
-vehicle, and the dead-band flight closed around the cascade and the simulator's dynamics."""
+vehicle, as docs/mission.md's tables say (the test reads them), and the dead-band flight
+closed around the cascade and the simulator's dynamics."""
 from __future__ import annotations
 
+import functools
+import itertools
 import math
+import re
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -488,12 +493,74 @@ ROWS = [
      [(A, 0.0, settled), (P, 0.5, give()), (L, 0.5, drifting)], NOMINAL, True,
      check_down_by_the_clock),
 ]
+SCENARIOS = {row[0]: row for row in ROWS}
+
+
+@functools.cache
+def simulate(name: str) -> Kinematic:
+    """The run of the scenario ``name`` of ROWS (once per session)."""
+    _, arm_delay_s, triggers, *_ = SCENARIOS[name]
+    return Kinematic(arm_delay_s=arm_delay_s, triggers=triggers).run()
+
+
+# -- docs/mission.md's tables -------------------------------------------------------------------
+DOC = Path(__file__).resolve().parents[1] / 'docs' / 'mission.md'
+
+
+def doc_table(heading: str) -> list[dict[str, str]]:
+    """The first Markdown table after ``## heading`` in docs/mission.md: a dict per row."""
+    lines = DOC.read_text(encoding='utf-8').splitlines()
+    start = lines.index(f'## {heading}')
+    rows = []
+    for line in lines[start:]:
+        if line.startswith('|'):
+            rows.append([cell.strip() for cell in line.strip().strip('|').split('|')])
+        elif rows:
+            break
+    header, separator, *body = rows
+    assert all(set(cell) <= set('-:') for cell in separator), f'{heading}: no table'
+    return [dict(zip(header, row, strict=True)) for row in body]
+
+
+def code(cell: str) -> list[str]:
+    """The code spans of a cell."""
+    return re.findall(r'`([^`]*)`', cell)
+
+
+def event_regex(pattern: str, from_state: str) -> str:
+    """An event written in the tables as a regular expression: ``<from>`` is ``from_state``
+    (a regular expression), any other ``<...>`` any text."""
+    parts = re.split(r'(<[a-z ]+>)', pattern)
+    return ''.join(from_state if part == '<from>' else '.*' if re.fullmatch(r'<[a-z ]+>', part)
+                   else re.escape(part) for part in parts)
+
+
+def shown(row: dict[str, str], sim: Kinematic) -> set[str]:
+    """The from states of a transition row (all of them for a failsafe row) whose transition
+    ``sim`` made, saying the row's event."""
+    (pattern,) = code(row['event'])
+    if 'from' not in row:  # a failsafe: its event, said in any state
+        rx = event_regex(pattern, '[A-Z]+')
+        return {'any'} if any(re.fullmatch(rx, e) for _, e in sim.events) else set()
+    out = set()
+    for source in row['from'].split(', '):
+        to = source if row['to'] == '(same)' else row['to']
+        rx = event_regex(pattern, source)
+        pairs = set(itertools.pairwise(sim.states))
+        if any(s.value == to and re.fullmatch(rx, e) for s, e in sim.events) \
+                and (to == source or (S(source), S(to)) in pairs):
+            out.add(source)
+    return out
+
+
+TRANSITIONS = doc_table('Transitions')
+FAILSAFES = doc_table('Failsafes')
 
 
 @pytest.mark.parametrize('name, arm_delay_s, triggers, states, success, check', ROWS,
                          ids=[row[0] for row in ROWS])
 def test_transitions(name, arm_delay_s, triggers, states, success, check):
-    sim = Kinematic(arm_delay_s=arm_delay_s, triggers=triggers).run()
+    sim = simulate(name)
     assert sim.states == states
     assert sim.outputs[-1].success is success
     # success is only reported on the step that returns to MANUAL
@@ -504,6 +571,42 @@ def test_transitions(name, arm_delay_s, triggers, states, success, check):
         assert (out.setpoint is None) == (out.state in (M, A, P, D))
         assert out.setpoint is None or out.setpoint.yaw_rad == 0.0
     check(sim)
+    # and it does what each row of docs/mission.md that names it says
+    for row in TRANSITIONS + FAILSAFES:
+        if name in code(row['scenarios']):
+            assert shown(row, sim), f'docs/mission.md: {name!r} does not show {row}'
+
+
+def test_docs_mission_md_tables_are_complete():
+    # every row is shown by the scenarios it names, for each of its from states ...
+    for row in TRANSITIONS + FAILSAFES:
+        names = code(row['scenarios'])
+        assert names and set(names) <= set(SCENARIOS), row
+        expected = set(row['from'].split(', ')) if 'from' in row else {'any'}
+        assert set().union(*(shown(row, simulate(n)) for n in names)) == expected, row
+    # ... every scenario is named, and every transition a scenario makes has its row
+    assert {n for row in TRANSITIONS + FAILSAFES for n in code(row['scenarios'])} \
+        == set(SCENARIOS)
+    for name in SCENARIOS:
+        sim = simulate(name)
+        for a, b in itertools.pairwise(sim.states):
+            assert any(a.value in row['from'].split(', ') and row['to'] == b.value
+                       for row in TRANSITIONS), f'{name}: {a.value} -> {b.value} not in the doc'
+    # the thresholds are the configuration's
+    config, fence = MissionConfig(), Geofence()
+    for row in FAILSAFES:
+        for name in code(row['threshold']):
+            assert hasattr(config, name) or hasattr(fence, name), (name, row)
+
+
+def test_a_wrong_row_in_docs_mission_md_fails():
+    sim = simulate('nominal')
+    row = {'from': 'WAYPOINT', 'trigger': '', 'to': 'LANDING',
+           'event': '`WAYPOINT -> LANDING: at the final waypoint`', 'scenarios': '`nominal`'}
+    assert shown(row, sim) == {'WAYPOINT'}
+    for wrong in ({'to': 'DISARMING'}, {'from': 'TAKEOFF'},
+                  {'event': '`WAYPOINT -> LANDING: at the goal`'}):
+        assert not shown(row | wrong, sim), wrong
 
 
 def test_yaw_and_ground_height_are_the_ones_when_armed():

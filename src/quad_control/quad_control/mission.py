@@ -1,153 +1,18 @@
 """The mission state machine and waypoint follower of the quadcopter (ROS-free).
 
-After the Udacity FCND mission (arm, plan, take off, fly the waypoints, land, disarm) with the
-thesis' waypoints passed inside dead-bands, so that the vehicle does not stop at intermediate
-waypoints. Time is passed in as ``t_s`` [s]; nothing here reads a clock. Frames: ``map`` ENU,
-SI units. The node feeds the inputs (``start``, ``on_armed``, ``on_plan``, ``abort``) and calls
-``step`` with the state estimate at its control rate; ``step`` makes the transitions that depend
-on time or state and returns a :class:`MissionOutput` (setpoint for the cascade, arm or disarm
-request, goal for the planner, log line). Inputs change the state at once where they can; what
-needs the vehicle's state (arming, disarming) happens in the next ``step``.
+After the Udacity FCND mission (arm, plan, take off, fly the waypoints, land, disarm), with the
+thesis' waypoints passed inside dead-bands so that the vehicle does not stop at intermediate
+waypoints. The node feeds the inputs (``start``, ``on_armed``, ``on_plan``, ``abort``, and the
+holds for something outside the mission: ``on_planner_lost``, ``on_planner_back``,
+``on_overloaded``, ``on_overload_cleared``) and calls ``step`` with the state estimate at its
+control rate; ``step`` makes the transitions that depend on time or the vehicle's state and
+returns a :class:`MissionOutput` (setpoint for the cascade, arm or disarm request, goal for the
+planner, log line). Time is passed in as ``t_s`` [s]; nothing here reads a clock. Frames:
+``map`` ENU, SI units.
 
-Transitions (the spec; "abort" marks the mission failed: the final ``success`` is False):
-
-=========  ==================================================  =========  =======================
-from       input, or condition checked in ``step``             to         on that step
-=========  ==================================================  =========  =======================
-MANUAL     ``start(goal)``                                     ARMING     arm_request True next
-                                                                          step (once the
-                                                                          estimate has settled:
-                                                                          eph, epv within
-                                                                          ``eph_degraded_m``,
-                                                                          ``arm_max_epv_m``),
-                                                                          then every 1 s
-ARMING     vehicle armed (``on_armed(True)``)                  PLANNING   goal_request = goal;
-                                                                          home and yaw recorded
-ARMING     not armed within ``arm_timeout_s``                  MANUAL     success False
-ARMING     ``abort()``                                         DISARMING  abort
-PLANNING   valid plan (``on_plan``)                            TAKEOFF
-PLANNING   plan with no poses                                  PLANNING   keeps waiting
-PLANNING   no valid plan within ``plan_timeout_s``             DISARMING  abort
-PLANNING   ``abort()``                                         DISARMING  abort
-TAKEOFF    height > ``takeoff_fraction`` * flight height       WAYPOINT   joins the path
-TAKEOFF    valid plan                                          TAKEOFF    it replaces the plan
-WAYPOINT   valid plan                                          WAYPOINT   joins the new path
-WAYPOINT   on the last segment, final waypoint horizontally    LANDING    at the final waypoint
-           within ``arrival_radius_m`` and horizontal speed
-           below ``land_speed_max_mps``
-TAKEOFF,   plan with no poses: hold (hover, velocity 0, where  (same)     event 'holding: ...'
-WAYPOINT   the next step finds the vehicle)                               once
-holding    valid plan within ``plan_timeout_s``                (same)     resumes (WAYPOINT
-                                                                          joins, TAKEOFF climbs)
-holding    ``plan_timeout_s`` without a valid plan             LANDING    where it holds; abort
-TAKEOFF,   ``abort()``                                         LANDING    where the next step
-WAYPOINT,                                                                 finds it; abort
-LANDING
-LANDING    touched down: for ``touchdown_time_s`` the          DISARMING  arm_request False,
-           setpoint more than ``touchdown_stall_m`` below                 every 1 s
-           the vehicle (commanded down, does not follow)
-           and |vertical speed| < ``touchdown_speed_mps``
-LANDING    eph above ``eph_lost_m`` during the landing, and    DISARMING  (a failsafe: by the
-           the ramp's time to its floor plus                              clock)
-           ``landing_grace_s`` has passed
-DISARMING  vehicle disarmed, after at least one request        MANUAL     success = not aborted
-PLANNING   vehicle disarmed though not asked to                MANUAL     success False
-..LANDING
-=========  ==================================================  =========  =======================
-
-Landing ends on touchdown, as PX4's land detector does, not below a height as in FCND (which
-disarmed below 0.1 m): the ground height is the estimator's z when it armed, soon after the
-estimator started, and can be off by tenths of a metre, so a height rule disarms in the air or
-never. The descent goes on below the ground height until the ground stops the vehicle; the
-disarm comes ``touchdown_stall_m / descent_speed_mps + touchdown_time_s`` after contact (1 s
-with the defaults) whatever the error of the ground height, too high or too low: the floor is
-``landing_floor_m`` below the lower of the ground height and the current estimate, so a
-ground height estimated too high still leaves the setpoint below a vehicle on the ground.
-
-``abort()`` in MANUAL or DISARMING does nothing. The planner is asked once per mission (no
-retries): ``goal_request`` is set only on the step that enters PLANNING.
-
-Heights are above the ground height, the vehicle's z when it armed. The published state stays
-TAKEOFF or WAYPOINT while holding (the mission topic has only the seven states). Rejected
-inputs change nothing and return an event text naming the problem: a plan of the wrong shape,
-with NaN or infinite values, with fewer than two distinct poses, or (in PLANNING and TAKEOFF)
-whose flight height is not above the ground; ``on_plan`` in ARMING, LANDING, DISARMING or
-MANUAL is ignored. ``start`` with a bad goal, outside MANUAL, and ``step`` with a non-finite
-state raise ValueError (the caller holds its last command).
-
-Setpoints (``quad_control.cascade.Setpoint``; None means motors idle, on the ground): TAKEOFF
-climbs to (home x, y, flight height), the flight height being the z of the path's first
-waypoint or, when that is at ground level (within ``disarm_altitude_m``), of the second.
-LANDING holds x, y (the final waypoint's, or where the abort happened) and ramps z down from the
-height where landing began at ``descent_speed_mps`` to ``landing_floor_m`` below the lower of
-the ground height and the estimate (so that a ground height estimated too high still brings
-it down), with -descent speed
-as vertical velocity feed-forward until the floor, then 0. The yaw is held at the yaw when
-armed throughout (the vehicle flies sideways as readily as forwards; turning it is left to a
-later heading mode). The acceleration feed-forward is zero.
-
-Failsafes (PX4's position-accuracy failsafe and geofence, after its commander). ``step``
-takes the estimator's horizontal position sigma ``eph_m`` (from the odometry's covariance:
-with GPS about 0.1 m; it grows once fixes stop coming or are rejected). They watch it from
-the first step at which it is within ``eph_degraded_m`` (an estimator's start, its prior's
-sigma, is no loss):
-
-=======================  =========================================  ==========================
-condition (in TAKEOFF,   response                                    ends
-WAYPOINT)
-=======================  =========================================  ==========================
-eph > ``eph_degraded_m``  the path speed is capped at                eph back below
-(estimator degraded)      ``degraded_speed_mps``                     ``eph_degraded_m``
-eph > ``eph_lost_m``      hold: hover where the estimate is, on the  eph below ``eph_degraded_m``
-(position lost: GPS      inertial estimate; after                    (resumes: WAYPOINT joins
-gone or rejected)        ``position_lost_timeout_s`` land there     the path again)
-                         (abort)
-``on_planner_lost``      hold where it is, keeping the path; land    ``on_planner_back``, or a
-(planner dead)           there after ``plan_timeout_s`` (abort)     valid plan (a restarted
-                                                                     planner's)
-``on_overloaded`` (the    hold where it is, keeping the path; land    ``on_overload_cleared``
-controller acts on a      there after ``overload_timeout_s`` (abort)
-stale estimate)
-estimate outside the     land at the nearest point inside (abort)    -
-geofence
-estimate jumped (in      land where the estimate now is (abort); in  -
-TAKEOFF, WAYPOINT or     LANDING the landing point moves with it
-LANDING) by more than
-``position_jump_m`` +
-``position_jump_sigmas``
-eph beyond its velocity
-=======================  =========================================  ==========================
-
-The geofence (``Geofence``: map bounds and a ceiling) also clamps every setpoint to lie
-``margin_m`` inside it (the velocity feed-forward's outward part dropped there), so a path or
-a hold never leads out. Each failsafe action's event text starts with ``failsafe:``.
-
-Waypoint follower (WAYPOINT). The path is the polyline W[0..n-1], the target index i the
-waypoint flown to. Dead-band: at an intermediate waypoint (i < n-1), once ``|p - W[i]| <= r``
-with ``r = deadband_m + deadband_per_speed_s * |v|`` (3D), (i, |v|) is appended to
-``passed_speeds`` and i advances (repeatedly while it holds). A vehicle that has gone past the
-end of its segment without entering the dead-band (cross-track error larger than r) also
-advances, so that it never flies back to a missed waypoint; those indices are also listed in
-``overshot_waypoints``. The final waypoint has no dead-band. The position setpoint is the point
-of the segment W[i-1]..W[i] closest to the vehicle (along-track error zero, the position loop
-corrects the cross-track error), the velocity feed-forward ``speed * unit(W[i] - W[i-1])``, and
-
-    speed = min(max_safe_speed, sqrt(V[i]^2 + 2 a d_i)),
-
-with d_i the distance left to W[i] and V the speed allowed at each waypoint: V[n-1] = 0 (the
-final stop), ``V[j] = min(v_c(j), sqrt(V[j+1]^2 + 2 a |W[j+1] - W[j]|))``, so every corner
-and the final stop ahead are respected with deceleration a = ``max_accel_mps2``. The corner
-speed v_c is ``max_safe_speed * f(theta)`` for the turn angle theta between the segments into
-and out of the waypoint, f piecewise linear in theta: 1 at 0, ``corner_speed_fraction_at_90deg``
-at 90 degrees, 0 at 180. On the last segment, once the closest point is the final waypoint, the
-setpoint is the final waypoint with zero velocity.
-
-A plan that replaces the path in flight (WAYPOINT or holding) is joined at the nearest point
-ahead: of the new path's segments the one with the closest point to the vehicle (its last
-estimate given to ``step``; the first of
-equals, so a path that comes back to the same place is flown in order), i set to its end
-index, and the dead-band rule applied at once; the old path and ``passed_speeds`` are dropped.
-Entering WAYPOINT from TAKEOFF joins the path the same way.
+``docs/mission.md`` is the specification: the states, every transition, the holds and the
+failsafes (trigger, response, event, threshold), the landing and the waypoint follower; the
+table-driven test (``test/test_control_mission.py``) reads its tables.
 """
 from __future__ import annotations
 
@@ -390,7 +255,7 @@ class MissionOutput:
 @dataclass(frozen=True, eq=False)
 class Hold:
     """One hold of the mission in TAKEOFF or WAYPOINT: hover at ``where``, and land there once
-    the hold has lasted ``timeout_s``; see the module docstring."""
+    the hold has lasted ``timeout_s``; see ``docs/mission.md``."""
 
     reason: str
     """Why: ``POSITION_LOST``, ``PLANNER_LOST``, ``OVERLOADED`` or ``NO_PATH``."""
@@ -410,7 +275,7 @@ class Hold:
 
 
 class Mission:
-    """The state machine and waypoint follower; see the module docstring."""
+    """The state machine and waypoint follower; see ``docs/mission.md``."""
 
     def __init__(self, config: MissionConfig | None = None,
                  fence: Geofence | None = None) -> None:
@@ -885,7 +750,7 @@ class Mission:
 
     def _watch_eph(self, t_s: float, p: np.ndarray, eph: float | None) -> list[str]:
         """The position-accuracy failsafes of a step in TAKEOFF or WAYPOINT (degraded: slow;
-        lost: hold, then land); see the module docstring. Returns the events."""
+        lost: hold, then land); see ``docs/mission.md``. Returns the events."""
         c = self.config
         if eph is None or not math.isfinite(eph):
             return []
