@@ -1025,3 +1025,21 @@ def test_bad_goals_and_states_raise():
     assert mission.state is A
     # nothing was asked yet: the first good step asks to arm
     assert mission.step(0.1, [0, 0, 0], [0, 0, 0], 0.0).arm_request is True
+
+
+def test_an_estimate_jump_on_the_step_after_an_abort_lands_from_where_it_is():
+    # the abort leaves the landing to its next step; a jump on that step begins the landing
+    # there, from the current height (it once moved only the landing point: the ramp kept the
+    # values of no landing, and the setpoint fell at once to the floor below the ground)
+    def abort_then_jump(sim: Kinematic) -> str:
+        event = abort(sim)
+        jumped((0.0, 10.0, 0.0))(sim)
+        return event
+    sim = Kinematic(triggers=[(A, 0.0, settled), (P, 0.5, give()), (W, 2.0, abort_then_jump)]
+                    ).run()
+    t, p, out = sim.first(L)
+    assert t == sim.notes['jump t'] and p[2] > 2.0
+    assert np.array_equal(out.setpoint.p_W[:2], sim.notes['jump to'][:2])
+    descent = sim.mission.config.descent_speed_mps
+    assert out.setpoint.p_W[2] == pytest.approx(sim.notes['jump to'][2], abs=descent * sim.dt)
+    assert sim.states[-3:] == [L, D, M] and sim.outputs[-1].success is False

@@ -719,7 +719,10 @@ class Mission:
         Returns the event."""
         why = f'failsafe: position estimate jumped {jump:.1f} m (an estimator reset)'
         if self._state is MissionState.LANDING:
-            self._landing_xy = p[:2].copy()
+            if self._landing_xy is None:  # aborted on the step before: the landing begins here
+                self._begin_landing(p[:2], t_s)
+            else:
+                self._landing_xy = p[:2].copy()
             return f'{why}: landing where it now is'
         return f'{why}: ' + self._land(p[:2], t_s, 'landing where it now is', tuple(_RANK))
 
