@@ -69,12 +69,12 @@ def odometry_bytes(t_ns: int, p_W: np.ndarray, q_WB: np.ndarray, v_W: np.ndarray
 
     ``pose_cov``/``twist_cov`` are 6x6 (x, y, z, rot x, rot y, rot z); zero when not given.
     """
-    q_WB = _floats(q_WB, 4, 'q_WB')
-    return cdr.odometry_cdr(t_ns, _floats(p_W, 3, 'p_W'), q_WB,
+    q_WB = checked_floats(q_WB, 4, 'q_WB')
+    return cdr.odometry_cdr(t_ns, checked_floats(p_W, 3, 'p_W'), q_WB,
                             _covariance36(pose_cov, 'pose_cov'),
-                            rotate_inverse(q_WB, _floats(v_W, 3, 'v_W')),
-                            _floats(omega_B, 3, 'omega_B'), _covariance36(twist_cov, 'twist_cov'),
-                            frame_id, child_frame_id)
+                            rotate_inverse(q_WB, checked_floats(v_W, 3, 'v_W')),
+                            checked_floats(omega_B, 3, 'omega_B'),
+                            _covariance36(twist_cov, 'twist_cov'), frame_id, child_frame_id)
 
 
 def odometry_msg(t_ns: int, p_W: np.ndarray, q_WB: np.ndarray, v_W: np.ndarray,
@@ -90,19 +90,37 @@ _NO_COVARIANCE = (0.0,) * 36
 _UNKNOWN_COVARIANCE = (-1.0,) + (0.0,) * 35
 
 
-def _floats(values: Any, n: int, name: str) -> list[float]:
-    """``n`` floats of an array of any shape; ValueError naming ``name`` otherwise."""
+def checked_floats(values: Any, n: int, name: str) -> list[float]:
+    """``n`` floats of an array of any shape (NaN and the infinities pass: the consumers check
+    finiteness); ValueError naming ``name`` for anything else: a wrong count, a ragged array,
+    values that are not numbers, a number no double holds (10**400: the message would carry
+    something else)."""
     try:
         out = np.asarray(values, dtype=float).reshape(-1).tolist()
-    except (TypeError, ValueError, OverflowError) as exc:  # ragged, not numbers, 10**400
+    except OverflowError as exc:
+        raise ValueError(f'{name} must be {n} numbers, got one too large for a double '
+                         f'({exc})') from None
+    except (TypeError, ValueError) as exc:  # ragged, not numbers
         raise ValueError(f'{name} must be {n} numbers ({exc})') from None
     if len(out) != n:
         raise ValueError(f'{name} must be {n} numbers, got {len(out)}')
     return out
 
 
+def checked_float(value: Any, name: str) -> float:
+    """``value`` as a float (NaN and the infinities pass); ValueError naming ``name`` for
+    something that is not a number or a number no double holds (10**400)."""
+    try:
+        return float(value)
+    except OverflowError as exc:
+        raise ValueError(f'{name} must be a number, got one too large for a double '
+                         f'({exc})') from None
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f'{name} must be a number ({exc})') from None
+
+
 def _covariance36(cov: np.ndarray | None, name: str) -> Any:
-    return _NO_COVARIANCE if cov is None else _floats(cov, 36, name)
+    return _NO_COVARIANCE if cov is None else checked_floats(cov, 36, name)
 
 
 def checked_frame(frame_id: str) -> str:
@@ -220,9 +238,9 @@ def imu_bytes(t_ns: int, accel_B: np.ndarray, gyro_B: np.ndarray,
     if q_WB is None:
         orientation, orientation_cov = (0.0, 0.0, 0.0, 0.0), _UNKNOWN_ORIENTATION
     else:
-        orientation, orientation_cov = _floats(q_WB, 4, 'q_WB'), _NO_COVARIANCE[:9]
-    return cdr.imu_cdr(t_ns, orientation, orientation_cov, _floats(gyro_B, 3, 'gyro_B'),
-                       _diagonal(gyro_var, 'gyro_var'), _floats(accel_B, 3, 'accel_B'),
+        orientation, orientation_cov = checked_floats(q_WB, 4, 'q_WB'), _NO_COVARIANCE[:9]
+    return cdr.imu_cdr(t_ns, orientation, orientation_cov, checked_floats(gyro_B, 3, 'gyro_B'),
+                       _diagonal(gyro_var, 'gyro_var'), checked_floats(accel_B, 3, 'accel_B'),
                        _diagonal(accel_var, 'accel_var'), frame_id)
 
 
@@ -240,21 +258,32 @@ _UNKNOWN_ORIENTATION = (-1.0,) + (0.0,) * 8
 def _diagonal(values: np.ndarray | None, name: str) -> list[float]:
     out = [0.0] * 9
     if values is not None:
-        for i, v in enumerate(_floats(values, 3, name)):
+        for i, v in enumerate(checked_floats(values, 3, name)):
             out[4 * i] = v
     return out
 
 
 def all_finite(*values: Any) -> bool:
-    """Whether every number in the given arrays or scalars is finite."""
-    return all(np.isfinite(np.asarray(v, dtype=float)).all() for v in values)
+    """Whether every number in the given arrays or scalars is finite; ValueError naming the
+    argument for one that is not numbers or holds a number no double holds (10**400)."""
+    for i, value in enumerate(values, 1):
+        try:
+            array = np.asarray(value, dtype=float)
+        except OverflowError as exc:
+            raise ValueError(f'all_finite: argument {i} holds a number too large for a double '
+                             f'({exc})') from None
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f'all_finite: argument {i} is not numbers ({exc})') from None
+        if not np.isfinite(array).all():
+            return False
+    return True
 
 
 def motor_command_bytes(t_ns: int, thrusts_n: np.ndarray) -> bytes:
     """sensor_msgs/JointState, serialized: one entry per rotor, ``effort`` = commanded thrust
     [N]."""
     return cdr.joint_state_cdr(t_ns, ROTOR_NAMES,
-                               effort=_floats(thrusts_n, len(ROTOR_NAMES), 'thrusts_n'))
+                               effort=checked_floats(thrusts_n, len(ROTOR_NAMES), 'thrusts_n'))
 
 
 def motor_command_msg(t_ns: int, thrusts_n: np.ndarray) -> JointState:
@@ -287,8 +316,9 @@ def motor_command_arrays(msg: JointState | bytes | cdr.JointStateData) -> np.nda
 def pose_stamped_msg(t_ns: int, p_W: np.ndarray, yaw_rad: float = 0.0,
                      frame_id: str = 'map') -> PoseStamped:
     """geometry_msgs/PoseStamped at ``p_W`` [m] facing ``yaw_rad`` [rad, ENU]; ValueError for
-    a position that is not three numbers, a yaw that is not finite, a stamp out of range or a
-    frame no message carries (the position's values are not checked: NaN passes)."""
+    a position that is not three numbers (a double holds), a yaw that is not a finite double,
+    a stamp out of range or a frame no message carries (the position's values are not
+    checked: NaN passes)."""
     msg = PoseStamped()
     msg.header.stamp, msg.header.frame_id = time_msg(t_ns), checked_frame(frame_id)
     _set_pose(msg, p_W, yaw_rad)
@@ -296,10 +326,11 @@ def pose_stamped_msg(t_ns: int, p_W: np.ndarray, yaw_rad: float = 0.0,
 
 
 def _set_pose(msg: PoseStamped, p_W: np.ndarray, yaw_rad: float) -> None:
+    yaw_rad = checked_float(yaw_rad, 'yaw_rad')
     if not math.isfinite(yaw_rad):
         raise ValueError(f'yaw_rad must be finite, got {yaw_rad!r}')
     position, orientation = msg.pose.position, msg.pose.orientation
-    position.x, position.y, position.z = _floats(p_W, 3, 'p_W')
+    position.x, position.y, position.z = checked_floats(p_W, 3, 'p_W')
     orientation.x, orientation.y, orientation.z, orientation.w = (
         float(v) for v in quat_from_euler_zyx(0.0, 0.0, yaw_rad))
 
