@@ -1,5 +1,10 @@
 """Messages of the simulator and the scanner, built from the cores' numpy outputs (motor
-commands, shared with the controller, are in ``quad_common.ros.conversions``)."""
+commands, shared with the controller, are in ``quad_common.ros.conversions``).
+
+As those of ``quad_common.ros.conversions``, every builder carries NaN and the infinities as
+they are and raises ValueError naming the argument for anything a message cannot carry: an
+array of the wrong size, something that is not a number, a number no double holds (10**400),
+a stamp out of builtin_interfaces/Time's range, a frame id with a NUL character."""
 from __future__ import annotations
 
 import math
@@ -10,7 +15,7 @@ from geometry_msgs.msg import TwistWithCovarianceStamped
 from sensor_msgs.msg import MagneticField, NavSatFix, NavSatStatus
 from visualization_msgs.msg import Marker, MarkerArray
 
-from quad_common.ros.conversions import time_msg
+from quad_common.ros.conversions import checked_float, checked_floats, checked_frame, time_msg
 from quad_common.world import World
 from quad_sim.faults import FaultChange
 
@@ -19,13 +24,12 @@ def navsatfix_msg(t_ns: int, lat_deg: float, lon_deg: float, alt_m: float,
                   variance_enu: np.ndarray, frame_id: str = 'base_link') -> NavSatFix:
     """sensor_msgs/NavSatFix with a diagonal ENU covariance [m^2]."""
     msg = NavSatFix()
-    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), frame_id
+    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), checked_frame(frame_id)
     msg.status.status, msg.status.service = NavSatStatus.STATUS_FIX, NavSatStatus.SERVICE_GPS
-    msg.latitude, msg.longitude, msg.altitude = float(lat_deg), float(lon_deg), float(alt_m)
-    cov = [0.0] * 9
-    for i, v in enumerate(np.asarray(variance_enu, dtype=float).reshape(3)):
-        cov[4 * i] = float(v)
-    msg.position_covariance = cov
+    msg.latitude, msg.longitude, msg.altitude = (
+        checked_float(lat_deg, 'lat_deg'), checked_float(lon_deg, 'lon_deg'),
+        checked_float(alt_m, 'alt_m'))
+    msg.position_covariance = _diagonal(variance_enu, 3, 'variance_enu')
     msg.position_covariance_type = NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN
     return msg
 
@@ -34,12 +38,10 @@ def gps_velocity_msg(t_ns: int, v_enu: np.ndarray, variance: np.ndarray,
                      frame_id: str = 'map') -> TwistWithCovarianceStamped:
     """geometry_msgs/TwistWithCovarianceStamped: GPS velocity [m/s; ENU axes]."""
     msg = TwistWithCovarianceStamped()
-    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), frame_id
+    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), checked_frame(frame_id)
     lin = msg.twist.twist.linear
-    lin.x, lin.y, lin.z = (float(v) for v in v_enu)
-    cov = [0.0] * 36
-    for i, v in enumerate(np.asarray(variance, dtype=float).reshape(3)):
-        cov[7 * i] = float(v)
+    lin.x, lin.y, lin.z = checked_floats(v_enu, 3, 'v_enu')
+    cov = _diagonal(variance, 6, 'variance')
     for i in range(3, 6):
         cov[7 * i] = -1.0  # angular velocity not measured
     msg.twist.covariance = cov
@@ -50,20 +52,30 @@ def magnetic_field_msg(t_ns: int, field_B: np.ndarray, variance: np.ndarray,
                        frame_id: str = 'base_link') -> MagneticField:
     """sensor_msgs/MagneticField [T; FLU], per-axis noise variances [T^2] on the diagonal."""
     msg = MagneticField()
-    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), frame_id
+    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), checked_frame(frame_id)
     f = msg.magnetic_field
-    f.x, f.y, f.z = (float(v) for v in field_B)
-    cov = [0.0] * 9
-    for i, v in enumerate(np.asarray(variance, dtype=float).reshape(3)):
-        cov[4 * i] = float(v)
-    msg.magnetic_field_covariance = cov
+    f.x, f.y, f.z = checked_floats(field_B, 3, 'field_B')
+    msg.magnetic_field_covariance = _diagonal(variance, 3, 'variance')
     return msg
+
+
+def _diagonal(variances: np.ndarray, size: int, name: str) -> list[float]:
+    """A ``size`` x ``size`` covariance, row-major, with three ``variances`` first on its
+    diagonal and zeros elsewhere; ValueError naming ``name`` (see ``checked_floats``)."""
+    cov = [0.0] * (size * size)
+    for i, v in enumerate(checked_floats(variances, 3, name)):
+        cov[(size + 1) * i] = v
+    return cov
 
 
 def world_markers(world: World, frame_id: str = 'map', t_ns: int = 0,
                   color: tuple[float, float, float, float] = (0.6, 0.6, 0.65, 0.8),
                   namespace: str = 'buildings') -> MarkerArray:
-    """One CUBE marker per box (marker id = building id), for Foxglove and RViz."""
+    """One CUBE marker per box (marker id = building id), for Foxglove and RViz; ValueError
+    for a frame id or ``color`` (four numbers) no message carries, or a stamp out of range."""
+    frame_id = checked_frame(frame_id)
+    time_msg(t_ns)  # refused before any marker, even with no boxes
+    r, g, b, a = checked_floats(color, 4, 'color')
     out = MarkerArray()
     for centre, half, building in zip(world.centers, world.half_sizes, world.ids, strict=True):
         m = Marker()
@@ -72,7 +84,7 @@ def world_markers(world: World, frame_id: str = 'map', t_ns: int = 0,
         m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in centre)
         m.pose.orientation.w = 1.0
         m.scale.x, m.scale.y, m.scale.z = (float(2 * v) for v in half)
-        m.color.r, m.color.g, m.color.b, m.color.a = color
+        m.color.r, m.color.g, m.color.b, m.color.a = r, g, b, a
         out.markers.append(m)
     return out
 
