@@ -1,6 +1,7 @@
 """Input fuzzing of every message conversion (issue 9, point 3): NaN, infinities, huge
 numbers, empty and wrongly shaped arrays, wrong frames, stamps out of range, random bytes and
-valid bytes with one mutation into every decoder.
+valid bytes with one mutation into every decoder; numbers no double holds (10**400) and frame
+ids with a NUL character into every builder (issue 19, point 4).
 
 Builders either return a message that reads back as what went in, or raise ValueError; decoders
 return fields (values unchecked: NaN passes, the consumers check finiteness) or raise
@@ -11,6 +12,8 @@ reshape errors are ValueErrors). Budget and seed: ``fuzzing.FUZZ``.
 from __future__ import annotations
 
 import math
+from fractions import Fraction
+from typing import Any
 
 import numpy as np
 import pytest
@@ -22,6 +25,7 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Imu, JointState, PointCloud2, PointField
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+from visualization_msgs.msg import MarkerArray
 
 from fuzzing import FRAMES, FUZZ, HOSTILE_FLOATS, NASTY_FLOATS, mutated_bytes
 from quad_common.ros import cdr
@@ -48,8 +52,15 @@ from quad_common.ros.conversions import (
     time_msg,
     time_ns,
 )
+from quad_common.world import World
 from quad_control.cascade import Setpoint
 from quad_control.conversions import setpoint_from_msg, setpoint_hold_ns, setpoint_msg
+from quad_sim.conversions import (
+    gps_velocity_msg,
+    magnetic_field_msg,
+    navsatfix_msg,
+    world_markers,
+)
 
 NS = 10**9
 #: builtin_interfaces/Time's range: int32 seconds, nanoseconds below a second.
@@ -60,6 +71,18 @@ HOSTILE_STAMPS = st.one_of(
     GOOD_STAMPS, st.integers(STAMP_MIN, -1),
     st.sampled_from([STAMP_MAX + 1, STAMP_MIN - 1, 2**63, -(2**63), 2**64, 10**30]),
     st.integers(), st.sampled_from(NASTY_FLOATS))
+#: Numbers no double holds: converting one to float overflows (an int of 2**1024 or more, a
+#: fraction of such). A message must refuse them, not carry something else (rosidl
+#: serializes such an int in a float field as 0).
+OVERFLOWING = st.one_of(
+    st.sampled_from([10**400, -(10**400), 2**1024, Fraction(10**400, 3)]),
+    st.integers(2**1024, 2**1100), st.integers(-(2**1100), -(2**1024)))
+#: Numbers a double holds, as a caller may pass them: hostile doubles, integers (rounded).
+NUMBERS = st.one_of(HOSTILE_FLOATS, st.integers(-(2**80), 2**80))
+#: Numbers a caller may pass: those and the ones no double holds.
+CALLER_NUMBERS = st.one_of(NUMBERS, OVERFLOWING)
+#: Frame ids with a NUL character inside (no CDR string carries one: it ends there).
+NUL_FRAMES = st.builds(lambda a, b: f'{a}\x00{b}', FRAMES, FRAMES)
 
 
 def vector(n: int) -> st.SearchStrategy:
@@ -88,6 +111,37 @@ def break_one(data, args: dict, lengths: dict[str, int]) -> str | None:
     return which
 
 
+def number_vector(n: int) -> st.SearchStrategy:
+    """An array of ``n`` numbers a double holds (``NUMBERS``), or of a wrong length."""
+    return st.one_of(st.lists(NUMBERS, min_size=n, max_size=n),
+                     st.lists(NUMBERS, max_size=n + 2))
+
+
+def spoiled(data, args: dict[str, Any], frame: str) -> tuple[dict[str, Any], str]:
+    """``args`` and ``frame``, or (half the time) with one of them spoiled: a number no double
+    holds in one argument (anywhere in an array), or a NUL in the frame id."""
+    if not data.draw(st.booleans(), label='spoil one'):
+        return args, frame
+    which = data.draw(st.sampled_from(['frame_id', *args]), label='spoiled')
+    if which == 'frame_id':
+        return args, data.draw(NUL_FRAMES, label='frame_id')
+    number, value = data.draw(OVERFLOWING, label=which), args[which]
+    if np.ndim(value) == 0:
+        return {**args, which: number}, frame
+    value = list(value) or [0.0]
+    value[data.draw(st.integers(0, len(value) - 1), label='index')] = number
+    return {**args, which: value}, frame
+
+
+def overflows(value: Any) -> bool:
+    """Whether ``value`` (a number or an array) holds a number no double holds."""
+    try:
+        np.asarray(value, dtype=float)
+    except OverflowError:
+        return True
+    return False
+
+
 def same(a, b) -> bool:
     """Equal doubles, NaN equal to NaN."""
     a, b = np.asarray(a, dtype=float).ravel(), np.asarray(b, dtype=float).ravel()
@@ -98,6 +152,21 @@ def valid_stamp(t_ns) -> bool:
     """Whether a builder takes this as a stamp: an integer in builtin_interfaces/Time's range
     (a finite float is taken as its integer part)."""
     return (isinstance(t_ns, int) or math.isfinite(t_ns)) and STAMP_MIN <= int(t_ns) <= STAMP_MAX
+
+
+def refused_for(what: str, bad: set[str], call, *args, **kwargs):
+    """``call(*args)`` when ``bad`` (the names of the arguments a message cannot carry) is
+    empty; a ValueError whose message begins with one of their names otherwise. None when it
+    raised; anything else fails the property."""
+    try:
+        result = call(*args, **kwargs)
+    except ValueError as exc:
+        event(f'{what}: refused')
+        assert any(str(exc).startswith(f'{name} ') for name in bad), (bad, str(exc))
+        return None
+    event(f'{what}: built')
+    assert not bad, f'{what} built a message of bad {", ".join(sorted(bad))}'
+    return result
 
 
 def expect(what: str, call, *args, **kwargs):
@@ -407,10 +476,14 @@ def test_any_point_cloud_gives_points_or_a_value_error(fields, width, height, po
 
 # -- poses and paths ------------------------------------------------------------------------
 @FUZZ
-@given(HOSTILE_STAMPS, vector(3), HOSTILE_FLOATS, FRAMES)
-def test_poses_read_back_or_are_refused(t_ns, p, yaw, frame):
+@given(HOSTILE_STAMPS, vector(3), HOSTILE_FLOATS, FRAMES, st.data())
+def test_poses_read_back_or_are_refused(t_ns, p, yaw, frame, data):
+    values, frame = spoiled(data, {'p_W': p, 'yaw_rad': yaw}, frame)
+    p, yaw = values.values()
     msg = expect('pose_stamped_msg', pose_stamped_msg, t_ns, p, yaw, frame)
     if msg is None:
+        assert (not valid_stamp(t_ns) or len(p) != 3 or overflows(p) or overflows(yaw)
+                or not math.isfinite(yaw) or '\x00' in frame)
         return
     assert same(pose_point(msg), p) and msg.header.frame_id == frame
     o = msg.pose.orientation
@@ -522,28 +595,147 @@ def test_a_setpoint_heading_of_any_finite_quaternion_is_its_yaw_or_a_value_error
 
 # -- the finite-value check -----------------------------------------------------------------
 @FUZZ
-@given(st.lists(st.one_of(HOSTILE_FLOATS, st.lists(HOSTILE_FLOATS, max_size=4)), max_size=4))
+@given(st.lists(st.one_of(CALLER_NUMBERS, st.lists(CALLER_NUMBERS, max_size=4)), max_size=4))
 def test_all_finite_says_whether_every_number_is_finite(values):
-    expected = all(np.isfinite(np.asarray(v, dtype=float)).all() for v in values)
+    expected = True
+    for i, value in enumerate(values, 1):
+        if overflows(value):  # not a double: refused, naming the argument
+            with pytest.raises(ValueError, match=f'^all_finite: argument {i} holds a number '
+                                                 'too large for a double'):
+                all_finite(*values)
+            return
+        if not np.isfinite(np.asarray(value, dtype=float)).all():
+            expected = False
+            break
     assert all_finite(*values) == expected
 
 
 # -- the simulator's sensor messages (quad_sim.conversions) -----------------------------------
 @FUZZ
-@given(GOOD_STAMPS, HOSTILE_FLOATS, HOSTILE_FLOATS, HOSTILE_FLOATS, vector(3), vector(3),
-       FRAMES)
-def test_sensor_messages_carry_hostile_values_or_are_refused(t_ns, lat, lon, alt, v, var,
-                                                             frame):
-    from quad_sim.conversions import gps_velocity_msg, magnetic_field_msg, navsatfix_msg
+@given(GOOD_STAMPS, NUMBERS, NUMBERS, NUMBERS, number_vector(3), number_vector(3), FRAMES,
+       st.data())
+def test_sensor_messages_carry_hostile_values_or_are_refused_naming_why(t_ns, lat, lon, alt,
+                                                                        v, var, frame, data):
+    values, frame = spoiled(data, dict(lat=lat, lon=lon, alt=alt, v=v, var=var), frame)
+    lat, lon, alt, v, var = values.values()
 
-    fix = expect('navsatfix_msg', navsatfix_msg, t_ns, lat, lon, alt, var, frame)
+    def bad(**named) -> set[str]:
+        """The arguments a message cannot carry."""
+        out = {name for name, value in named.items()
+               if overflows(value) or np.ndim(value) and len(value) != 3}
+        return out | ({'frame_id'} if '\x00' in frame else set())
+
+    fix = refused_for('navsatfix_msg', bad(lat_deg=lat, lon_deg=lon, alt_m=alt,
+                                           variance_enu=var),
+                      navsatfix_msg, t_ns, lat, lon, alt, var, frame)
     if fix is not None:
         assert same([fix.latitude, fix.longitude, fix.altitude], [lat, lon, alt])
         assert same(np.diag(np.reshape(fix.position_covariance, (3, 3))), var)
-    velocity = expect('gps_velocity_msg', gps_velocity_msg, t_ns, v, var, frame)
+        assert fix.header.frame_id == frame
+    velocity = refused_for('gps_velocity_msg', bad(v_enu=v, variance=var),
+                           gps_velocity_msg, t_ns, v, var, frame)
     if velocity is not None:
         lin = velocity.twist.twist.linear
         assert same([lin.x, lin.y, lin.z], v)
-    field = expect('magnetic_field_msg', magnetic_field_msg, t_ns, v, var, frame)
+        assert same(np.diag(np.reshape(velocity.twist.covariance, (6, 6))), [*var, -1, -1, -1])
+    field = refused_for('magnetic_field_msg', bad(field_B=v, variance=var),
+                        magnetic_field_msg, t_ns, v, var, frame)
     if field is not None:
-        assert len(v) == 3 and len(var) == 3
+        f = field.magnetic_field
+        assert same([f.x, f.y, f.z], v) and field.header.frame_id == frame
+
+
+@FUZZ
+@given(number_vector(4), FRAMES, st.data())
+def test_world_markers_carry_the_colour_or_are_refused_naming_why(color, frame, data):
+    world = World([[0.0, 0.0, 5.0], [20.0, 0.0, 10.0]], [[5.0, 5.0, 5.0], [4.0, 4.0, 10.0]])
+    values, frame = spoiled(data, {'color': color}, frame)
+    color = values['color']
+    bad = ({'color'} if overflows(color) or len(color) != 4 else set()) | (
+        {'frame_id'} if '\x00' in frame else set())
+    markers = refused_for('world_markers', bad, world_markers, world, frame, NS, color)
+    if markers is not None:
+        markers = deserialize_message(serialize_message(markers), MarkerArray)  # the wire's
+        assert [m.header.frame_id for m in markers.markers] == [frame, frame]
+        c = markers.markers[0].color
+        with np.errstate(over='ignore'):  # float32 fields: beyond their range, +-inf
+            assert same([c.r, c.g, c.b, c.a], np.asarray(color, dtype=np.float32))
+
+
+# -- every builder: a number no double holds, a frame with a NUL ------------------------------
+#: Every message builder with valid arguments, by keyword.
+BUILDERS = {
+    'odometry_bytes': (odometry_bytes, dict(
+        t_ns=NS, p_W=[1.0, 2.0, 3.0], q_WB=[0.0, 0.0, 0.0, 1.0], v_W=[4.0, 5.0, 6.0],
+        omega_B=[0.1, 0.2, 0.3], pose_cov=np.eye(6), twist_cov=np.eye(6), frame_id='map',
+        child_frame_id='base_link')),
+    'no_estimate_bytes': (no_estimate_bytes, dict(t_ns=NS, frame_id='map',
+                                                  child_frame_id='base_link')),
+    'imu_bytes': (imu_bytes, dict(t_ns=NS, accel_B=[0.0, 0.0, 9.8], gyro_B=[0.1, 0.2, 0.3],
+                                  accel_var=[1.0, 1.0, 1.0], gyro_var=[2.0, 2.0, 2.0],
+                                  q_WB=[0.0, 0.0, 0.0, 1.0], frame_id='base_link')),
+    'motor_command_bytes': (motor_command_bytes, dict(t_ns=NS, thrusts_n=[1.0, 2.0, 3.0, 4.0])),
+    'cloud_msg': (cloud_msg, dict(t_ns=NS, points=[[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]],
+                                  frame_id='map')),
+    'pose_stamped_msg': (pose_stamped_msg, dict(t_ns=NS, p_W=[1.0, 2.0, 3.0], yaw_rad=0.5,
+                                                frame_id='map')),
+    'path_msg': (path_msg, dict(t_ns=NS, points_W=[[0.0, 0.0, 1.0], [3.0, 4.0, 1.0]],
+                                frame_id='map')),
+    'navsatfix_msg': (navsatfix_msg, dict(t_ns=NS, lat_deg=37.79, lon_deg=-122.4, alt_m=10.0,
+                                          variance_enu=[1.0, 1.0, 4.0], frame_id='base_link')),
+    'gps_velocity_msg': (gps_velocity_msg, dict(t_ns=NS, v_enu=[1.0, 2.0, 0.5],
+                                                variance=[0.01, 0.01, 0.04], frame_id='map')),
+    'magnetic_field_msg': (magnetic_field_msg, dict(t_ns=NS, field_B=[2e-5, 0.0, -4e-5],
+                                                    variance=[1e-14] * 3,
+                                                    frame_id='base_link')),
+    'world_markers': (world_markers, dict(
+        world=World([[0.0, 0.0, 5.0]], [[5.0, 5.0, 5.0]]), frame_id='map', t_ns=NS,
+        color=(0.6, 0.6, 0.65, 0.8))),
+}
+
+
+def numeric_arguments(name: str) -> list[str]:
+    """The arguments of a builder that are numbers or arrays of numbers (not the stamp)."""
+    return [k for k, v in BUILDERS[name][1].items()
+            if k != 't_ns' and not isinstance(v, str | World)]
+
+
+def frame_arguments(name: str) -> list[str]:
+    return [k for k in BUILDERS[name][1] if k.endswith('frame_id')]
+
+
+@pytest.mark.parametrize('name', sorted(BUILDERS))
+def test_every_builder_builds_from_its_valid_arguments(name):
+    build, args = BUILDERS[name]
+    assert build(**args) is not None
+
+
+@FUZZ
+@given(st.sampled_from([n for n in sorted(BUILDERS) if numeric_arguments(n)]), OVERFLOWING,
+       st.data())
+def test_a_number_no_double_holds_is_refused_naming_its_argument(name, number, data):
+    build, args = BUILDERS[name]
+    args = dict(args)
+    which = data.draw(st.sampled_from(numeric_arguments(name)), label='argument')
+    if np.ndim(args[which]) == 0:
+        args[which] = number
+    else:
+        values = np.ravel(args[which]).tolist()  # any shape of the right size is taken
+        values[data.draw(st.integers(0, len(values) - 1), label='index')] = number
+        args[which] = values
+    with pytest.raises(ValueError) as refusal:
+        build(**args)
+    message = str(refusal.value)
+    assert message.startswith(f'{which} ') and 'too large' in message, message
+
+
+@FUZZ
+@given(st.sampled_from([n for n in sorted(BUILDERS) if frame_arguments(n)]), NUL_FRAMES,
+       st.data())
+def test_a_frame_id_with_a_nul_is_refused_naming_it(name, frame, data):
+    build, args = BUILDERS[name]
+    which = data.draw(st.sampled_from(frame_arguments(name)), label='argument')
+    with pytest.raises(ValueError) as refusal:
+        build(**{**args, which: frame})
+    message = str(refusal.value)
+    assert message.startswith(f'{which} ') and 'holds a NUL character' in message, message
