@@ -9,6 +9,7 @@ in this test process and in a child process, and kill them with SIGKILL.
 from __future__ import annotations
 
 import io
+import json
 import os
 import signal
 import struct
@@ -256,6 +257,37 @@ def test_appending_after_a_file_cut_before_its_first_chunk(tmp_path):
     assert info.truncated and info.message_count == 15
     assert [f.path.name for f in info.files] == ['bag_0.mcap', 'bag_1.mcap']
     assert len(_read(bag)) == 15
+
+
+def test_bag_info_lists_every_file_of_a_split_bag(tmp_path):
+    bag = tmp_path / 'bag'
+    messages = small_messages(20)
+    first = BagWriter(bag)
+    _write(first, messages[:30])
+    first.close()
+    (bag / 'bag_1.mcap').write_bytes(MCAP_MAGIC)  # a restarted recorder killed at once
+    second = BagWriter(bag, append=True)
+    assert second.file_name == 'bag_2.mcap'
+    _write(second, messages[30:])
+    second.close()
+
+    result = run_quad('bag', 'info', str(bag))
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[:3] == ['Files:             bag_0.mcap',  # one per line, as ros2 bag info
+                         '                   bag_1.mcap',
+                         '                   bag_2.mcap']
+    assert lines[3].startswith('Bag size:          ')
+    assert 'Messages:          60' in lines and 'TRUNCATED' in result.stdout
+    report = json.loads(run_quad('bag', 'info', str(bag), '--json').stdout)
+    assert report['file'] == str(bag / 'bag_0.mcap')  # the first, as before
+    assert [f['path'] for f in report['files']] == [str(bag / f'bag_{k}.mcap') for k in range(3)]
+    assert [f['truncated'] for f in report['files']] == [False, True, False]
+
+    single = run_quad('bag', 'info', str(bag / 'bag_2.mcap'))  # one file of it: that one
+    assert single.returncode == 0, single.stderr
+    lines = single.stdout.splitlines()
+    assert lines[0] == 'Files:             bag_2.mcap' and lines[1].startswith('Bag size:')
 
 
 def test_split_files_are_read_in_split_order_whatever_metadata_says(tmp_path):

@@ -66,8 +66,10 @@ def _cmd_bag_info(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(info.to_dict(), indent=2))
         return EXIT_OK
+    names = [f.path.name for f in info.files] or [info.mcap_file.name]
     lines = [
-        f'Files:             {info.mcap_file.name}',
+        f'Files:             {names[0]}',
+        *(f'                   {name}' for name in names[1:]),  # as ros2 bag info
         f'Bag size:          {_format_size(info.size_bytes)}',
         'Storage id:        mcap',
         f'Duration:          {info.duration_s:.3f} s',
