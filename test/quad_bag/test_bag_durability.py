@@ -259,7 +259,7 @@ def test_appending_after_a_file_cut_before_its_first_chunk(tmp_path):
     assert len(_read(bag)) == 15
 
 
-def test_bag_info_lists_every_file_of_a_split_bag(tmp_path):
+def test_bag_info_lists_every_file_of_a_split_bag_and_names_the_one_cut_short(tmp_path):
     bag = tmp_path / 'bag'
     messages = small_messages(20)
     first = BagWriter(bag)
@@ -279,6 +279,9 @@ def test_bag_info_lists_every_file_of_a_split_bag(tmp_path):
                          '                   bag_2.mcap']
     assert lines[3].startswith('Bag size:          ')
     assert 'Messages:          60' in lines and 'TRUNCATED' in result.stdout
+    assert result.stderr == (f'quad bag info: warning: {bag / "bag_1.mcap"} is truncated (the '
+                             'recorder did not finish it); the figures above cover what could '
+                             'be read\n')  # the file cut short, not the first
     report = json.loads(run_quad('bag', 'info', str(bag), '--json').stdout)
     assert report['file'] == str(bag / 'bag_0.mcap')  # the first, as before
     assert [f['path'] for f in report['files']] == [str(bag / f'bag_{k}.mcap') for k in range(3)]

@@ -85,8 +85,15 @@ def _cmd_bag_info(args: argparse.Namespace) -> int:
         lines.append(f'  {topic.name:<{width}} | {topic.type} | {topic.message_count} msgs | cdr')
     print('\n'.join(lines))
     if info.truncated:
-        print(f'quad bag info: warning: {info.mcap_file} is truncated (the recorder did not '
-              'finish it); the figures above cover what could be read', file=sys.stderr)
+        cut = [str(f.path) for f in info.files if f.truncated]
+        if len(cut) == 1:
+            what = f'{cut[0]} is truncated (the recorder did not finish it)'
+        elif cut:
+            what = f'{", ".join(cut)} are truncated (the recorders did not finish them)'
+        else:  # a file metadata.yaml lists is missing
+            what = f'{info.path} is truncated ({info.truncation_detail})'
+        print(f'quad bag info: warning: {what}; the figures above cover what could be read',
+              file=sys.stderr)
     return EXIT_OK
 
 
