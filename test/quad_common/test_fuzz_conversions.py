@@ -691,6 +691,10 @@ BUILDERS = {
     'world_markers': (world_markers, dict(
         world=World([[0.0, 0.0, 5.0]], [[5.0, 5.0, 5.0]]), frame_id='map', t_ns=NS,
         color=(0.6, 0.6, 0.65, 0.8))),
+    'setpoint_msg': (lambda t_ns, p_W, v_W, a_W, yaw_rad, frame_id: setpoint_msg(
+        t_ns, Setpoint(p_W, v_W, a_W, yaw_rad), frame_id), dict(
+        t_ns=NS, p_W=[1.0, 2.0, 3.0], v_W=[0.5, 0.0, 0.0], a_W=[0.0, 0.0, 0.1], yaw_rad=0.3,
+        frame_id='map')),
 }
 
 

@@ -24,6 +24,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 
 from quad_common.ros.conversions import (
     NS_PER_S,
+    checked_float,
+    checked_floats,
     checked_frame,
     duration_msg,
     time_msg,
@@ -41,7 +43,8 @@ def setpoint_msg(t_ns: int, setpoint: Setpoint | None, frame_id: str = 'map',
     """The message of a setpoint for time ``t_ns``, holding ``hold_ns`` (see the module
     docstring); ``None`` gives the idle message. ValueError for a stamp or hold out of
     builtin_interfaces' range, a frame no message carries, vectors that are not three numbers
-    or a heading that is not finite (the vectors' values are not checked)."""
+    (a number no double holds, 10**400, included) or a heading that is not a finite number
+    (the vectors' values may be NaN or infinite: the controller checks them)."""
     msg = MultiDOFJointTrajectory()
     msg.header.stamp, msg.header.frame_id = time_msg(t_ns), checked_frame(frame_id)
     msg.joint_names = [JOINT]
@@ -56,16 +59,17 @@ def setpoint_msg(t_ns: int, setpoint: Setpoint | None, frame_id: str = 'map',
 
 
 def _point(setpoint: Setpoint, t_ns: int = 0) -> MultiDOFJointTrajectoryPoint:
-    if not math.isfinite(setpoint.yaw_rad):
+    yaw = checked_float(setpoint.yaw_rad, 'yaw_rad')
+    if not math.isfinite(yaw):
         raise ValueError(f'setpoint heading must be finite, got {setpoint.yaw_rad!r}')
     transform, velocity, acceleration = Transform(), Twist(), Twist()
     t = transform.translation
-    t.x, t.y, t.z = (float(v) for v in setpoint.p_W)
+    t.x, t.y, t.z = checked_floats(setpoint.p_W, 3, 'p_W')
     r = transform.rotation
-    r.x, r.y, r.z, r.w = (float(v) for v in quat_from_euler_zyx(0.0, 0.0, setpoint.yaw_rad))
+    r.x, r.y, r.z, r.w = (float(v) for v in quat_from_euler_zyx(0.0, 0.0, yaw))
     v, a = velocity.linear, acceleration.linear
-    v.x, v.y, v.z = (float(x) for x in setpoint.v_W)
-    a.x, a.y, a.z = (float(x) for x in setpoint.a_W)
+    v.x, v.y, v.z = checked_floats(setpoint.v_W, 3, 'v_W')
+    a.x, a.y, a.z = checked_floats(setpoint.a_W, 3, 'a_W')
     return MultiDOFJointTrajectoryPoint(transforms=[transform], velocities=[velocity],
                                         accelerations=[acceleration],
                                         time_from_start=duration_msg(t_ns))
