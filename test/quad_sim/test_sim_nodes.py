@@ -174,6 +174,26 @@ def test_the_scanner_reports_each_new_cell_once(ros):
     assert got['lockstep/scan'] and time_ns(got['lockstep/scan'][-1].clock) >= 498_000_000
 
 
+def test_a_lidar_blackout_delivers_no_scans_and_time_goes_on(ros):
+    # blacked out from 0.2 s for 0.2 s: no scan/points at 0.2 and 0.3 s (an empty cloud would be
+    # open sky to the mission, no cloud is a silent lidar), while the lockstep reports go on
+    got = listen(ros, {'scan/points': PointCloud2, 'lockstep/scan': Clock,
+                       'faults': DiagnosticArray})
+    sim_node(ros, start_position_m=[-400.0, -240.0, 0.0], lockstep_participants=['scan'])
+    ros.node('scan', ScanNode, parameter_overrides=[
+        Parameter('lockstep_report', value=True),
+        Parameter('faults', value=['lidar-blackout@0.2:0.2'])])
+    pilot = Pilot(ros, [HOVER_N / 2] * 4, stop_ns=600_000_000)
+    ros.spin_until(lambda: pilot.clock_ns >= 600_000_000, 60.0, '0.6 s with a blackout')
+    ros.spin_for(0.3)
+    stamps = sorted({time_ns(m.header.stamp) for m in got['scan/points']} - {0})
+    assert stamps == [100_000_000 * k for k in (1, 4, 5, 6)]
+    assert all(len(cloud_points(m)) > 10 for m in got['scan/points'])  # no empty clouds
+    reports = {time_ns(m.clock) for m in got['lockstep/scan']}
+    assert {199_999_999, 299_999_999, 399_999_999} <= reports  # the blackout's scans too
+    assert [s.message for m in got['faults'] for s in m.status] == ['active', 'ended']
+
+
 def test_a_scan_with_detections_holds_time_until_the_listed_nodes_answer(ros):
     got = listen(ros, {'obstacles/detected': PointCloud2, 'lockstep/scan': Clock})
     sim_node(ros, start_position_m=[-400.0, -240.0, 0.0], lockstep_participants=['scan'])

@@ -18,8 +18,10 @@ was lost); the listed nodes answer a repeat without handling it again.
 
 Detections are kept for late joiners (transient local, the last 1000 messages), so a planner
 restarted after a crash learns every obstacle found before. With ``faults`` (quad_sim.faults
-specs; only ``lidar-blackout`` acts here) the scans of a blackout see nothing: no points, no
-detections; its start and end go out on ``faults``.
+specs; only ``lidar-blackout`` acts here) a blacked-out lidar delivers nothing: no
+``scan/points`` (the mission notices the silence, an empty cloud would be open sky), no
+detections, while the lockstep reports go on so that time does; its start and end go out on
+``faults``. A ground truth that cannot be scanned (NaN, a bad quaternion) gives an empty cloud.
 """
 from __future__ import annotations
 
@@ -31,6 +33,7 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
@@ -90,7 +93,9 @@ class ScanNode(Node):
         self.memory = CellMemory([*origin, 0.0], resolution, vertical)
         self.period_ns = round(NS_PER_S / config.rate_hz)
         self.next_ns = 0
-        self.pub_points = self.create_publisher(PointCloud2, 'scan/points', SENSOR_QOS)
+        # bytes, on the bus of a composed process: the mission takes the scans' arrival in
+        # publish order with the rest of the lockstep
+        self.pub_points = StreamPublisher(self, PointCloud2, 'scan/points', SENSOR_QOS)
         self.pub_new = self.create_publisher(PointCloud2, 'obstacles/detected', HISTORY_QOS)
         self.pub_faults = self.create_publisher(DiagnosticArray, 'faults', HISTORY_QOS)
         self.pub_ack = StreamPublisher(self, Clock, 'lockstep/scan', SENSOR_QOS)
@@ -147,25 +152,26 @@ class ScanNode(Node):
         self._report(again=repeated)  # also after a scan that saw nothing: lockstep goes on
 
     def _scan(self, t: int, data: bytes) -> None:
-        """The scan of time ``t``: its hits, and the cells never reported before; none in a
-        blackout or from a ground truth that cannot be scanned (NaN, a bad quaternion)."""
+        """The scan of time ``t``: its hits, and the cells never reported before; nothing in a
+        blackout, no hits from a ground truth that cannot be scanned (NaN, a bad
+        quaternion)."""
         try:
             state = odometry_arrays(data)
         except ValueError as exc:
             self.get_logger().warn(f'ground truth ignored: {exc}', throttle_duration_sec=1.0)
             return
-        scan = None
-        if not (self.faults and self._blackout(t)):
-            try:
-                scan = self.lidar.scan(state['p_W'], state['q_WB'])
-            except ValueError as exc:
-                self.get_logger().warn(f'ground truth not scanned: {exc}',
-                                       throttle_duration_sec=1.0)
+        if self.faults and self._blackout(t):
+            return  # a blacked-out lidar delivers no scan at all
+        try:
+            scan = self.lidar.scan(state['p_W'], state['q_WB'])
+        except ValueError as exc:
+            self.get_logger().warn(f'ground truth not scanned: {exc}', throttle_duration_sec=1.0)
+            scan = None
         self.scans += 1
         if scan is None:
-            self.pub_points.publish(cloud_msg(t, np.zeros((0, 3))))
+            self.pub_points.publish(serialize_message(cloud_msg(t, np.zeros((0, 3)))))
             return
-        self.pub_points.publish(cloud_msg(t, scan.points_W))
+        self.pub_points.publish(serialize_message(cloud_msg(t, scan.points_W)))
         new = self.memory.new_cells_of_scan(scan)  # face points nudged into their box
         if len(new):
             msg = cloud_msg(t, new)
