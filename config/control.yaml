@@ -110,3 +110,6 @@
       position_jump_sigmas: 3.0    # explains by this [m] + this many eph [1] jumped: land there
       arm_max_epv_m: 0.5           # preflight: arm once epv is within this (and eph within
                                    # eph_degraded_m) [m]: the ground height is the armed z
+      lidar_timeout_s: 0.5         # lidar lost: no scan for longer than this [s] (5 periods of
+                                   # the 10 Hz lidar) in flight: hold where it is ...
+      lidar_lost_timeout_s: 10.0   # ... then land where it holds after this long [s]

@@ -39,8 +39,9 @@ class Kinematic:
     (state, seconds in that state, action(sim)), each fired once; an action may return an
     event. The estimate given to the mission is the vehicle's position plus ``offset`` (None:
     exact), which grows at ``drift`` [m/s] (also in the velocity), with the sigma ``eph``; the
-    vehicle moves so that the estimate goes to the setpoint. ``events``: every event of the
-    inputs and steps, split at '; ', with the state after it."""
+    vehicle moves so that the estimate goes to the setpoint. While ``lidar`` is on, the lidar
+    scans at 10 Hz (``scans``: their times), each before that time's step. ``events``: every
+    event of the inputs and steps, split at '; ', with the state after it."""
 
     dt = 0.02
 
@@ -63,6 +64,8 @@ class Kinematic:
         self.eph: float | None = None
         self.offset: np.ndarray | None = None
         self.drift: np.ndarray | None = None
+        self.lidar = False
+        self.scans: list[float] = []
         self.events: list[tuple[MissionState, str]] = []
 
     def observe(self) -> None:
@@ -84,6 +87,10 @@ class Kinematic:
                     self.fired.add(k)
                     self.say(action(self))
                     self.observe()
+            if self.lidar and abs(self.t * 10 - round(self.t * 10)) < 1e-6:
+                self.scans.append(self.t)
+                self.say(self.mission.on_scan(self.t))
+                self.observe()
             if self.drift is not None:
                 self.offset = self.offset + self.drift * self.dt
             out = self.mission.step(self.t, *self.estimate(), 0.0, self.eph)
@@ -203,6 +210,16 @@ def fenced(sim: Kinematic) -> None:
     sim.mission.fence = FENCE
 
 
+def lidar_on(sim: Kinematic) -> None:
+    sim.lidar = True
+
+
+def blackout(sim: Kinematic) -> None:
+    """The lidar stops scanning (the hold begins 0.5 s after its last scan)."""
+    sim.lidar = False
+    sim.notes['blackout t'] = sim.t
+
+
 settled = sigma(0.1)
 position_lost = hold_begins(sigma(0.7))
 position_back = hold_ends(sigma(0.1))
@@ -210,6 +227,7 @@ planner_lost = hold_begins(lambda sim: sim.mission.on_planner_lost(sim.t))
 planner_back = hold_ends(lambda sim: sim.mission.on_planner_back(sim.t))
 overloaded = hold_begins(lambda sim: sim.mission.on_overloaded(sim.t, 'estimate stale: 42 ms old'))
 overload_cleared = hold_ends(lambda sim: sim.mission.on_overload_cleared(sim.t))
+lidar_back = hold_ends(lidar_on)
 
 
 def horizontal(a, b) -> float:
@@ -367,6 +385,29 @@ def holds_then_lands(state: MissionState, seconds: float) -> Callable[[Kinematic
     return check
 
 
+def note_lidar_hold(sim: Kinematic) -> None:
+    """Note when and where the lidar-lost hold began: on the first step more than
+    ``lidar_timeout_s`` (0.5 s) after the last scan before the blackout, where the vehicle
+    was on it."""
+    last = max(t for t in sim.scans if t <= sim.notes['blackout t'])
+    t, p, _ = next(entry for entry in sim.log if entry[0] - last > 0.5 + 1e-9)
+    sim.notes['hold t'], sim.notes['hold at'] = t, p.copy()
+
+
+def lidar_holds_then_resumes(sim: Kinematic) -> None:
+    note_lidar_hold(sim)
+    back = min(t for t in sim.scans if t >= sim.notes['end t'])  # the first scan again
+    assert len(held(sim, W)) == round((back - sim.notes['hold t']) / Kinematic.dt) > 0
+    assert horizontal(sim.p, GOAL) < 0.2
+
+
+def lidar_holds_then_lands(state: MissionState) -> Callable[[Kinematic], None]:
+    def check(sim: Kinematic) -> None:
+        note_lidar_hold(sim)
+        holds_then_lands(state, 10.0)(sim)
+    return check
+
+
 def check_lands_inside(sim: Kinematic) -> None:
     t_landing, _, out = sim.first(L)
     assert t_landing == sim.notes['jump t']
@@ -489,6 +530,15 @@ ROWS = [
     ('estimate jump while landing: land where it now is', 0.1,
      [(A, 0.0, settled), (P, 0.5, give()), (L, 0.5, jumped((0.0, 10.0, 0.0)))], NOMINAL, True,
      check_lands_where_it_now_is),
+    ('lidar lost in flight: hold, back, resume', 0.1,
+     [(A, 0.0, lidar_on), (P, 0.5, give()), (W, 2.0, blackout), (W, 4.0, lidar_back)], NOMINAL,
+     True, lidar_holds_then_resumes),
+    ('lidar lost in flight: hold, timeout, land', 0.1,
+     [(A, 0.0, lidar_on), (P, 0.5, give()), (W, 2.0, blackout)], NOMINAL, False,
+     lidar_holds_then_lands(W)),
+    ('lidar lost during takeoff: hold, timeout, land', 0.1,
+     [(A, 0.0, lidar_on), (P, 0.5, give()), (T, 0.0, blackout)], [M, A, P, T, L, D, M], False,
+     lidar_holds_then_lands(T)),
     ('landing with the position lost: down by the clock', 0.1,
      [(A, 0.0, settled), (P, 0.5, give()), (L, 0.5, drifting)], NOMINAL, True,
      check_down_by_the_clock),
@@ -879,6 +929,7 @@ def test_the_cruise_speed_is_capped_by_the_safety_distance():
     ('takeoff_fraction', 1.5), ('takeoff_fraction', 0.0), ('descent_speed_mps', 0.0),
     ('arm_timeout_s', 0.0), ('plan_timeout_s', -5.0), ('corner_speed_fraction_at_90deg', 1.2),
     ('planner_margin_m', 1.0), ('land_speed_max_mps', True), ('disarm_altitude_m', '0.1'),
+    ('lidar_timeout_s', 0.0), ('lidar_lost_timeout_s', -1.0),
 ])
 def test_the_configuration_is_validated(field, value):
     with pytest.raises(ValueError, match=field):
@@ -1003,6 +1054,33 @@ def test_a_plan_with_no_poses_holds_in_flight():
     out = mission.step(11.0, [10.0, 0.5, 5], np.zeros(3), 0.0)
     assert out.state is L and np.array_equal(out.setpoint.p_W, [10.1, 0.5, 5.0])
     assert np.array_equal(out.setpoint.v_W, [0, 0, -1.0])
+
+
+def test_the_lidar_hold_shares_its_rank_and_yields_to_a_lost_position():
+    mission = flying(PATH)
+    assert mission.step(30.0, [0.0, 0, 5], np.zeros(3), 0.0).event == ''  # no lidar: no watch
+    mission.on_scan(30.0)
+    assert mission.step(30.5, [2.5, 0, 5], [5.0, 0, 0], 0.0, 0.1).event == ''  # 0.5 s: not yet
+    out = mission.step(30.52, [2.6, 0, 5], [5.0, 0, 0], 0.0, 0.1)
+    assert out.event == ('failsafe: lidar lost (no scan for 0.52 s > 0.5 s): holding for up to '
+                         '10 s for it to come back, then landing')
+    assert np.array_equal(out.setpoint.p_W, [2.6, 0, 5]) and not out.setpoint.v_W.any()
+    assert mission.on_scan(30.01) == ''  # late news: 0.51 s old when the hold began
+    # the planner lost too: one rank, one hover point
+    mission.on_planner_lost(31.0)
+    out = mission.step(31.0, [4.0, 0, 5], np.zeros(3), 0.0, 0.1)  # braked past it
+    assert out.event == '' and np.array_equal(out.setpoint.p_W, [2.6, 0, 5])
+    # the position lost: its hold is in effect (where the estimate is) and lands first
+    out = mission.step(32.0, [4.0, 0.5, 5], np.zeros(3), 0.0, 0.7)
+    assert 'failsafe: position estimate lost' in out.event
+    assert np.array_equal(out.setpoint.p_W, [4.0, 0.5, 5])
+    out = mission.step(37.0, [4.0, 0.5, 5], np.zeros(3), 0.0, 0.7)
+    assert out.state is L and 'position estimate not back within 5 s' in out.event
+    # a hold for something outside outlasts that landing: its end is answered, nothing resumes
+    assert mission.on_scan(37.1) == 'failsafe: lidar back: resuming'
+    out = mission.step(37.12, [4.0, 0.5, 4.9], [0, 0, -1.0], 0.0, 0.7)
+    assert out.state is L and out.setpoint.v_W[2] == -1.0
+    assert np.array_equal(out.setpoint.p_W[:2], [4.0, 0.5])
 
 
 def test_bad_goals_and_states_raise():

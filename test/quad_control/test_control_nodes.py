@@ -26,11 +26,12 @@ from quad_common.ros.conversions import (
     pose_stamped_msg,
     time_ns,
 )
-from quad_common.ros.qos import LATCHED_QOS, SENSOR_QOS
+from quad_common.ros.qos import HISTORY_QOS, LATCHED_QOS, SENSOR_QOS
 from quad_control.cascade import Setpoint
 from quad_control.controller_node import ControllerNode
 from quad_control.conversions import setpoint_from_msg, setpoint_hold_ns, setpoint_msg
 from quad_control.mission_node import EXIT_MISSION_FAILED, MissionNode
+from quad_sim.scan_node import ScanNode
 from quad_sim.sim_node import SimNode
 
 TO_TRUTH = ['--ros-args', '-r', 'odom:=ground_truth/odom']
@@ -284,16 +285,18 @@ def test_the_controller_answers_no_estimate_at_once_with_idle_rotors(ros):
 
 
 def mission_graph(ros, start, goal, altitude=3.0, empty_plan=False, delay_s=0.0,
-                  **mission_params):
+                  sim_params=None, **mission_params):
     rec = Recorder(ros, {'ground_truth/odom': (Odometry, SENSOR_QOS),
                          'mission/state': (String, LATCHED_QOS),
+                         'mission/events': (String, HISTORY_QOS),
                          'setpoint': (MultiDOFJointTrajectory, SENSOR_QOS),
                          'goal_pose': (PoseStamped, LATCHED_QOS)})
     # the controller's rate loop takes the gyro: without its noise (FCND's 0.5 rad/s per
     # sample) the mission flies on perfect sensing, as on ground truth before (with it the
     # 3 m climb overshoots by 0.7 m; the flights with the EKF see it as they always did)
     ros.node('sim', SimNode, parameter_overrides=params(start_position_m=list(start),
-                                                        **{'imu.gyro_sigma': [0.0] * 3}))
+                                                        **{'imu.gyro_sigma': [0.0] * 3},
+                                                        **(sim_params or {})))
     ros.node('controller', ControllerNode, cli_args=TO_TRUTH)
     mission = ros.node('mission', MissionNode, cli_args=TO_TRUTH, parameter_overrides=params(
         goal=list(goal), exit_on_complete=True, goal_bounds=[-100.0, 100.0, -100.0, 100.0],
@@ -393,3 +396,28 @@ def test_an_empty_plan_in_flight_holds_then_lands_where_it_held(ros):
     assert held[:, 0].max() < 8.0 + 6.0  # it stopped instead of flying on to x = 30
     final = truth[-1]['p_W']
     assert final[2] < 0.05 and abs(final[0] - held[:, 0].max()) < 3.0
+
+
+def test_a_lidar_blackout_holds_the_mission_until_the_scans_are_back(ros):
+    # the scan node in lockstep, blacked out from 4 s for 2 s: its last scan is of 3.9 s, the
+    # mission holds on its first step more than 0.5 s later (4.42 s) and resumes on the scan of
+    # 6 s; simulated time, so the same on every run
+    start, goal = (0.0, 0.0, 0.0), (40.0, 0.0, 0.0)
+    rec, mission, _ = mission_graph(ros, start, goal, sim_params={
+        'lockstep_participants': ['scan']})
+    ros.node('scan', ScanNode, parameter_overrides=params(
+        lockstep_report=True, faults=['lidar-blackout@4:2']))
+    ros.spin_until(lambda: mission.finished.done(), 240.0, 'the end of the mission')
+    ros.spin_for(0.2)
+    assert mission.finished.result() == 0
+    events = [m.data for m in rec.got['mission/events']]
+    lidar = [e for e in events if 'lidar' in e]
+    assert lidar == ['failsafe: lidar lost (no scan for 0.52 s > 0.5 s): holding for up to 10 s '
+                     'for it to come back, then landing', 'failsafe: lidar back: resuming']
+    truth = {round(s['t'], 2): s['p_W'] for s in rec.truth()}
+    # at 5 m/s when the scans stop; stopped, back at the hover point before they come back,
+    # and never further from the last scan's position than docs/mission.md's 2.6 m + 4.2 m
+    assert truth[4.4][0] - truth[4.3][0] == pytest.approx(0.5, abs=0.05)
+    assert abs(truth[6.0][0] - truth[4.42][0]) < 0.2
+    farthest = max(truth[round(t, 2)][0] for t in np.arange(4.42, 6.0, 0.01))
+    assert 0.5 < farthest - truth[4.42][0] < 3.0 and farthest - truth[3.9][0] < 2.6 + 4.2

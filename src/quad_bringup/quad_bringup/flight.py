@@ -53,7 +53,8 @@ START_SUBSCRIBERS = {'imu/data': 3, 'gps/fix': 2, 'magnetic_field': 2,  # EKF, c
                      'ground_truth/odom': 2,  # scan
                      'odom': 4,  # controller, mission, planner
                      'setpoint': 2, 'plan': 2, 'goal_pose': 2, 'obstacles/detected': 2,
-                     'motor_commands': 2, 'lockstep/planner': 2, 'lockstep/scan': 2}
+                     'motor_commands': 2, 'lockstep/planner': 2, 'lockstep/scan': 2,
+                     'scan/points': 2}  # mission (its lidar failsafe, from the first scan)
 #: Simulated time between /clock messages in lockstep [s]: no node needs it per period.
 CLOCK_PERIOD_S = 0.01
 #: Topics whose publishers mean another simulation runs on this ROS domain: a flight there

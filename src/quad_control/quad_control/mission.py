@@ -2,13 +2,13 @@
 
 After the Udacity FCND mission (arm, plan, take off, fly the waypoints, land, disarm), with the
 thesis' waypoints passed inside dead-bands so that the vehicle does not stop at intermediate
-waypoints. The node feeds the inputs (``start``, ``on_armed``, ``on_plan``, ``abort``, and the
+waypoints. The node feeds the inputs (``start``, ``on_armed``, ``on_plan``, ``abort``, the
 holds for something outside the mission: ``on_planner_lost``, ``on_planner_back``,
-``on_overloaded``, ``on_overload_cleared``) and calls ``step`` with the state estimate at its
-control rate; ``step`` makes the transitions that depend on time or the vehicle's state and
-returns a :class:`MissionOutput` (setpoint for the cascade, arm or disarm request, goal for the
-planner, log line). Time is passed in as ``t_s`` [s]; nothing here reads a clock. Frames:
-``map`` ENU, SI units.
+``on_overloaded``, ``on_overload_cleared``, and the lidar's scans: ``on_scan``) and calls
+``step`` with the state estimate at its control rate; ``step`` makes the transitions that
+depend on time or the vehicle's state and returns a :class:`MissionOutput` (setpoint for the
+cascade, arm or disarm request, goal for the planner, log line). Time is passed in as ``t_s``
+[s]; nothing here reads a clock. Frames: ``map`` ENU, SI units.
 
 ``docs/mission.md`` is the specification: the states, every transition, the holds and the
 failsafes (trigger, response, event, threshold), the landing and the waypoint follower; the
@@ -30,15 +30,15 @@ REQUEST_PERIOD_S = 1.0
 #: Slack on time comparisons [s], so that sums of control periods meet their deadlines.
 _TIME_EPS_S = 1e-6
 #: Why the mission holds (``Hold.reason``): the position estimate lost, the planner lost, the
-#: graph overloaded, no path from the planner.
-POSITION_LOST, PLANNER_LOST, OVERLOADED, NO_PATH = ('position lost', 'planner lost',
-                                                   'graph overloaded', 'no path')
-#: The mission's own holds (on the estimate and the plan) and those for something outside it,
-#: reported by the node (``on_planner_lost``, ``on_overloaded``; their own input ends them).
-_OWN, _OUTSIDE = (POSITION_LOST, NO_PATH), (PLANNER_LOST, OVERLOADED)
+#: graph overloaded, the lidar lost (no scan), no path from the planner.
+POSITION_LOST, PLANNER_LOST, OVERLOADED, LIDAR_LOST, NO_PATH = (
+    'position lost', 'planner lost', 'graph overloaded', 'lidar lost', 'no path')
+#: The mission's own holds (on the estimate and the plan) and those for something outside it
+#: (``on_planner_lost``, ``on_overloaded``, the scans stopping; their own input ends them).
+_OWN, _OUTSIDE = (POSITION_LOST, NO_PATH), (PLANNER_LOST, OVERLOADED, LIDAR_LOST)
 #: Precedence of the holds: those of the lowest rank present are in effect, the others wait
 #: (their clocks running); holds of one rank share their hover point.
-_RANK = {POSITION_LOST: 0, PLANNER_LOST: 1, OVERLOADED: 1, NO_PATH: 2}
+_RANK = {POSITION_LOST: 0, PLANNER_LOST: 1, OVERLOADED: 1, LIDAR_LOST: 1, NO_PATH: 2}
 #: Consecutive poses closer than this are one waypoint [m].
 _DUPLICATE_M = 1e-6
 
@@ -137,6 +137,12 @@ class MissionConfig:
         0.5, 'm', 'preflight: arming waits until the vertical position sigma is within this (and '
         'eph within eph_degraded_m): the ground height is the estimate when it armed, and a '
         "fresh estimator's first fix is off by up to metres (GPS' vertical sigma is 2 m)", gt=0.0)
+    lidar_timeout_s: float = config_field(
+        0.5, 's', 'no lidar scan for longer than this (5 periods of the 10 Hz lidar), once scans '
+        'have come, in TAKEOFF or WAYPOINT: the lidar is lost, hold where it is', gt=0.0)
+    lidar_lost_timeout_s: float = config_field(
+        10.0, 's', 'longest hold for the lidar to come back before landing where it holds',
+        gt=0.0)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -233,7 +239,8 @@ class Hold:
     the hold has lasted ``timeout_s``; see ``docs/mission.md``."""
 
     reason: str
-    """Why: ``POSITION_LOST``, ``PLANNER_LOST``, ``OVERLOADED`` or ``NO_PATH``."""
+    """Why: ``POSITION_LOST``, ``PLANNER_LOST``, ``OVERLOADED``, ``LIDAR_LOST`` or
+    ``NO_PATH``."""
     since_s: float
     """When it began [s]."""
     where: np.ndarray | None
@@ -277,6 +284,7 @@ class Mission:
         self._landing_t0 = 0.0
         self._landing_blind = False
         self._touchdown_t: float | None = None  # since when the touchdown condition holds [s]
+        self._scan_t: float | None = None  # the latest lidar scan's stamp [s]; None: none yet
         self._set_path(np.zeros((0, 3)))
 
     # -- read-only views ------------------------------------------------------------------------
@@ -438,6 +446,19 @@ class Mission:
         _time(t_s)
         return 'failsafe: graph keeps up again: resuming' if self._resume(OVERLOADED) else ''
 
+    def on_scan(self, t_s: float) -> str:
+        """A lidar scan of time ``t_s`` [s] (its stamp). From the first one on, ``step`` holds
+        in TAKEOFF and WAYPOINT when none has come for ``lidar_timeout_s``; a scan no older
+        than that at the hold's beginning ends the hold and the path is flown on. Returns the
+        event ('' when nothing changes)."""
+        t_s = _time(t_s)
+        self._scan_t = t_s if self._scan_t is None else max(self._scan_t, t_s)
+        hold = self._hold_for(LIDAR_LOST)
+        if hold is None or hold.since_s - t_s > self.config.lidar_timeout_s + _TIME_EPS_S:
+            return ''
+        self._resume(LIDAR_LOST)
+        return 'failsafe: lidar back: resuming'
+
     # -- the step -------------------------------------------------------------------------------
     def step(self, t_s: float, p_W: np.ndarray, v_W: np.ndarray,
              yaw_rad: float, eph_m: float | None = None,
@@ -485,6 +506,7 @@ class Mission:
                     'inside it', _OWN))
             else:
                 events += self._watch_eph(t_s, p, eph)
+                events += self._watch_lidar(t_s)
         return events
 
     def _step_state(self, t_s: float, p: np.ndarray, v: np.ndarray, yaw_rad: float,
@@ -757,6 +779,22 @@ class Mission:
         elif lost.expired(t_s):
             out.append(self._land_from(lost, t_s))
         return out
+
+    def _watch_lidar(self, t_s: float) -> list[str]:
+        """The lidar failsafe of a step in TAKEOFF or WAYPOINT: no scan for longer than
+        ``lidar_timeout_s`` since the last (once one has come) holds where this step finds
+        the vehicle; what the last scan saw is the known-clear space, and braking from cruise
+        stays inside it (docs/mission.md). Returns the event."""
+        c = self.config
+        if self._scan_t is None or t_s - self._scan_t <= c.lidar_timeout_s + _TIME_EPS_S:
+            return []
+        limit = c.lidar_lost_timeout_s
+        if not self._hold_outside(LIDAR_LOST, t_s, limit, f'lidar not back within {limit:g} '
+                                  's, landing where it holds'):
+            return []
+        return [f'failsafe: lidar lost (no scan for {t_s - self._scan_t:.2f} s > '
+                f'{c.lidar_timeout_s:g} s): holding for up to {limit:g} s for it to come back, '
+                'then landing']
 
     # -- internals ------------------------------------------------------------------------------
     def _goto(self, state: MissionState, t_s: float, why: str, force: bool = False) -> str:

@@ -32,7 +32,10 @@ sigma (the larger of its east and north variances' roots) as ``eph_m``; a planne
 nothing) is a lost planner, one that is alive again is back; the geofence is
 ``goal_bounds`` (the map) with ``ceiling_m``; a ``controller/diagnostics`` status
 ``controller`` at WARN (the controller acting on a stale estimate: the graph fell behind) is an
-overload (hold, then land after ``mission.overload_timeout_s``), one back at OK its end.
+overload (hold, then land after ``mission.overload_timeout_s``), one back at OK its end; the
+arrival of each ``scan/points`` cloud (sensor_msgs/PointCloud2, taken raw: only its stamp is
+read) is a scan of the lidar, whose silence for ``mission.lidar_timeout_s`` of simulated time
+(stamps, never the wall clock: a lockstep flight stays deterministic) holds, then lands.
 Every event of the mission (transitions, holds, failsafe actions, whose text starts with
 ``failsafe:``) also goes out on ``mission/events`` (std_msgs/String, the whole history for
 late joiners), so the bag shows what it did and why.
@@ -52,6 +55,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from rclpy.task import Future
+from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -148,6 +152,8 @@ class MissionNode(Node):
                 Path, 'plan', lambda _: None, PLAN_WATCH_QOS, raw=True,
                 event_callbacks=SubscriptionEventCallbacks(
                     liveliness=self._on_planner_liveliness))
+        # the lidar's scans before the odometry too: only their stamps (the lidar failsafe)
+        stream_subscription(self, PointCloud2, 'scan/points', self._on_scan, SENSOR_QOS)
         stream_subscription(self, Odometry, 'odom', self._on_odom, SENSOR_QOS)  # bytes
         # the controller's word on the graph keeping up (the overload failsafe)
         self.create_subscription(DiagnosticArray, 'controller/diagnostics',
@@ -220,6 +226,15 @@ class MissionNode(Node):
                 self._log(self.mission.on_overloaded(t_s, status.message))
             elif status.level == DiagnosticStatus.OK:
                 self._log(self.mission.on_overload_cleared(t_s))
+
+    def _on_scan(self, data: bytes) -> None:
+        """A lidar scan: its stamp is the lidar alive at that simulated time."""
+        try:
+            t_ns = decode_stamp(data)
+        except ValueError as exc:
+            self.get_logger().warn(f'scan ignored: {exc}', throttle_duration_sec=WARN_PERIOD_S)
+            return
+        self._log(self.mission.on_scan(t_ns / NS_PER_S))
 
     def _on_odom(self, data: bytes) -> None:
         try:
