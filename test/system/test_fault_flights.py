@@ -21,6 +21,8 @@ import pytest
 from harness import PYTHON, run_quad
 from quad_bag.reader import bag_info, read_messages
 from quad_common.citygen import CityConfig, generate_city
+from quad_common.ros.conversions import cloud_points, time_ns
+from quad_common.world import World, box_signed_distance
 from quad_common.world_io import save_colliders
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
@@ -37,9 +39,9 @@ def city(tmp_path_factory):
     return {'world': world, 'file': str(path)}
 
 
-def _fly(city, bag, fault: str, composed: bool, *extra: str) -> dict:
+def _fly(city, bag, fault: str, composed: bool, *extra: str, hide: str = '') -> dict:
     done = run_quad('fly', '--world', city['file'], f'--start={START[0]:g},{START[1]:g},0',
-                    f'--goal={GOAL[0]:g},{GOAL[1]:g},0', '--hide-ids', '', '--seed', '3',
+                    f'--goal={GOAL[0]:g},{GOAL[1]:g},0', '--hide-ids', hide, '--seed', '3',
                     '--record', str(bag), '--json', '--timeout', f'{FLY_TIMEOUT_S:g}',
                     f'--fault={fault}', *(['--composed'] if composed else []), *extra,
                     timeout_s=FLY_TIMEOUT_S + 120.0)
@@ -67,7 +69,7 @@ CASES = {
     'gps-glitch': ('gps-glitch@8:3', True, True, ()),
     'imu-spike': ('imu-spike@8', True, True, ()),
     'mag-disturbance': ('mag-disturbance@6:6', True, True, ()),
-    'lidar-blackout': ('lidar-blackout@6:4', True, True, ()),
+    'lidar-blackout': ('lidar-blackout@6:4', True, True, ('lidar lost', 'lidar back: resuming')),
     'wind-gust': ('wind-gust@7:5', True, True, ()),
     'node-crash': ('node-crash:planner@7', False, True, ()),
     'motor-degraded': ('motor-degraded:1@5', True, True, ()),
@@ -112,6 +114,57 @@ def test_a_flight_with_a_fault_ends_as_the_failsafe_table_says(city, tmp_path, k
     assert 'required node mission finished' in log or 'required node composed' in log, \
         log[-2000:]
     np.testing.assert_equal(doc['exit_code'], run['code'])
+
+
+#: A building in the crossing ahead (the route runs north at x = -84.5 m there), missing from
+#: the planner's map: 32 m ahead at 5 s, when the lidar blacks out for 8 s; flown on blind, the
+#: vehicle hit it at 11.5 s (before the mission's lidar failsafe).
+HIDDEN_CENTER, HIDDEN_HALF = (-86.0, -7.0, 8.0), (3.0, 3.0, 8.0)
+BLACKOUT, BLACKOUT_START_S, BLACKOUT_END_S = 'lidar-blackout@5:8', 5.0, 13.0
+
+
+@pytest.fixture(scope='module')
+def hidden_city(city, tmp_path_factory):
+    world = city['world']
+    hidden_id = int(world.ids.max()) + 1
+    with_box = World(np.vstack([world.centers, HIDDEN_CENTER]),
+                     np.vstack([world.half_sizes, HIDDEN_HALF]), world.lat0_deg,
+                     world.lon0_deg, np.append(world.ids, hidden_id))
+    path = tmp_path_factory.mktemp('hiddencity') / 'city.csv'
+    save_colliders(with_box, path)
+    return {'world': with_box, 'file': str(path), 'hidden_id': hidden_id}
+
+
+def test_a_lidar_blackout_holds_short_of_a_hidden_building_and_finds_it_after(hidden_city,
+                                                                              tmp_path):
+    # the lidar goes dark with the hidden building beyond its 30 m: the mission holds where it
+    # is (within docs/mission.md's 2.6 m + 4.2 m of the last scan), resumes on the scans back,
+    # finds the building then and flies around it to the goal
+    bag = tmp_path / 'bag'
+    run = _fly(hidden_city, bag, BLACKOUT, True, hide=str(hidden_city['hidden_id']))
+    doc, log = run['doc'], run['log']
+    assert 'Traceback' not in log, log[log.index('Traceback') - 2000:][:5000]
+    assert not doc['collided'] and doc['min_clearance_m'] > 0, doc['reason']
+    assert doc['success'] and run['code'] == 0 and doc['final_error_m'] < 0.5, doc['reason']
+    events = [msg.data for _, _, msg in read_messages(bag, ['/mission/events'])]
+    lidar = [e for e in events if 'lidar' in e]
+    assert lidar == ['failsafe: lidar lost (no scan for 0.52 s > 0.5 s): holding for up to 10 s '
+                     'for it to come back, then landing', 'failsafe: lidar back: resuming']
+    assert [f['text'] for f in doc['failsafes']] == lidar
+    scans = [time_ns(msg.header.stamp) / 1e9 for _, _, msg in read_messages(bag, ['/scan/points'])]
+    assert not [t for t in scans if BLACKOUT_START_S <= t < BLACKOUT_END_S - 1e-9]
+    # it stopped short: never further from where the last scan was taken than the stop needs
+    truth = [(time_ns(msg.header.stamp) / 1e9, msg.pose.pose.position)
+             for _, _, msg in read_messages(bag, ['/ground_truth/odom'])]
+    last_scan = next(p for t, p in reversed(truth) if t <= BLACKOUT_START_S - 0.1 + 1e-9)
+    dark = [p for t, p in truth if BLACKOUT_START_S <= t < BLACKOUT_END_S]
+    assert max(np.hypot(p.x - last_scan.x, p.y - last_scan.y) for p in dark) < 2.6 + 4.2
+    # the building was found after the blackout, and only then
+    box = hidden_city['world'].only([hidden_city['hidden_id']])
+    found = [time_ns(msg.header.stamp) / 1e9 for _, _, msg in read_messages(
+        bag, ['/obstacles/detected'])
+        if (box_signed_distance(cloud_points(msg), box.lower, box.upper) <= 1.0).any()]
+    assert found and min(found) >= BLACKOUT_END_S and doc['hidden_detected'] == 1
 
 
 HOG = 'cpu-hog@8:1.5'
