@@ -91,9 +91,9 @@
       touchdown_speed_mps: 0.2     # touchdown: vertical speed below this [m/s] ...
       touchdown_stall_m: 0.5       # ... and the landing setpoint this far below the vehicle [m]
       touchdown_time_s: 0.5        # ... both for this long [s]: then disarm (PX4 land detector)
-      landing_grace_s: 3.0         # position lost: a landing longer than its ramp to the floor
-                                   # + this [s] is taken as down (a drifting estimate may not
-                                   # show the touchdown)
+      landing_grace_s: 3.0         # position and height lost: a landing longer than its ramp
+                                   # to the floor + this [s] is taken as down (a drifting
+                                   # estimate may not show the touchdown)
       arm_timeout_s: 5.0           # give up arming after this long [s]
       plan_timeout_s: 10.0         # longest wait for a valid plan [s]: on the ground disarm,
                                    # in flight hover, then land
@@ -103,6 +103,10 @@
       eph_degraded_m: 0.3          # estimator degraded above this [m]: slow down
       degraded_speed_mps: 2.0      # ... to this path speed [m/s]
       eph_lost_m: 0.6              # position lost above this [m]: hold on the inertial estimate
+      epv_lost_m: 0.4              # height lost too above this [m]: only then does a landing
+                                   # with the position lost go down by the clock (a barometer
+                                   # keeps epv about 0.2 m without GPS; without it 0.6 m when
+                                   # that landing begins)
       position_lost_timeout_s: 5.0  # ... then land where it holds after this long [s]
       overload_timeout_s: 5.0      # the graph overloaded (the controller acting on a stale
                                    # estimate): hold, then land after this long [s]

@@ -38,7 +38,8 @@ class Kinematic:
     ``arm_delay_s`` after an arm request (None: never) and disarms when asked. ``triggers``:
     (state, seconds in that state, action(sim)), each fired once; an action may return an
     event. The estimate given to the mission is the vehicle's position plus ``offset`` (None:
-    exact), which grows at ``drift`` [m/s] (also in the velocity), with the sigma ``eph``; the
+    exact), which grows at ``drift`` [m/s] (also in the velocity), with the sigmas ``eph`` and
+    ``epv``; the
     vehicle moves so that the estimate goes to the setpoint. While ``lidar`` is on, the lidar
     scans at 10 Hz (``scans``: their times), each before that time's step. ``events``: every
     event of the inputs and steps, split at '; ', with the state after it."""
@@ -62,6 +63,7 @@ class Kinematic:
         self.fired: set[int] = set()
         self.notes: dict[str, object] = {}
         self.eph: float | None = None
+        self.epv: float | None = None
         self.offset: np.ndarray | None = None
         self.drift: np.ndarray | None = None
         self.lidar = False
@@ -93,7 +95,7 @@ class Kinematic:
                 self.observe()
             if self.drift is not None:
                 self.offset = self.offset + self.drift * self.dt
-            out = self.mission.step(self.t, *self.estimate(), 0.0, self.eph)
+            out = self.mission.step(self.t, *self.estimate(), 0.0, self.eph, self.epv)
             self.log.append((self.t, self.p.copy(), out))
             self.say(out.event)
             self.observe()
@@ -197,9 +199,15 @@ def jumped(offset: tuple[float, float, float]) -> Action:
 
 
 def drifting(sim: Kinematic) -> None:
-    """The position lost (eph 1.5 m) and the estimate sinking at 1 m/s (it may never show a
-    touchdown)."""
-    sim.eph, sim.offset, sim.drift = 1.5, np.zeros(3), np.array([0.0, 0.0, -1.0])
+    """The position and the height lost (eph 1.5 m, epv 2 m) and the estimate sinking at 1 m/s
+    (it may never show a touchdown)."""
+    sim.eph, sim.epv = 1.5, 2.0
+    sim.offset, sim.drift = np.zeros(3), np.array([0.0, 0.0, -1.0])
+
+
+def height_kept(sim: Kinematic) -> None:
+    """The vertical sigma of an estimator with a barometer, GPS or not (0.2 m)."""
+    sim.epv = 0.2
 
 
 #: A geofence 10 m short of the goal (east): setpoints stay 2 m inside it.
@@ -434,6 +442,17 @@ def check_down_by_the_clock(sim: Kinematic) -> None:
     assert t_disarming - t_landing == pytest.approx(6.5 + 3.0, abs=0.03) and p[2] > 0.5
 
 
+def touched_down_after_the_hold(sim: Kinematic) -> None:
+    # the hold, its landing where it held, and the touchdown found on the estimate 1 s after
+    # contact (0.5 s until the setpoint is 0.5 m below, 0.5 s of touchdown), not by the clock
+    holds_then_lands(W, 5.0)(sim)
+    t_contact = next(t for t, p, out in sim.log if out.state is L and p[2] == 0.0)
+    t_disarming, p, out = sim.first(D)
+    assert t_disarming - t_contact == pytest.approx(1.0 + 2 * Kinematic.dt, abs=0.03)
+    assert out.event == 'LANDING -> DISARMING: touched down (height 0.00 m above home)'
+    assert sim.eph == 0.7 and p[2] == 0.0
+
+
 def check_degraded(sim: Kinematic) -> None:
     speed = {t: np.linalg.norm(out.setpoint.v_W) for t, _, out in sim.log if out.state is W}
     slow = [v for t, v in speed.items() if sim.notes['hold t'] <= t < sim.notes['end t']]
@@ -539,6 +558,9 @@ ROWS = [
     ('lidar lost during takeoff: hold, timeout, land', 0.1,
      [(A, 0.0, lidar_on), (P, 0.5, give()), (T, 0.0, blackout)], [M, A, P, T, L, D, M], False,
      lidar_holds_then_lands(T)),
+    ('position lost in flight, the height kept: hold, land, touched down', 0.1,
+     [(A, 0.0, settled), (P, 0.5, give()), (W, 2.0, height_kept), (W, 2.0, position_lost)],
+     NOMINAL, False, touched_down_after_the_hold),
     ('landing with the position lost: down by the clock', 0.1,
      [(A, 0.0, settled), (P, 0.5, give()), (L, 0.5, drifting)], NOMINAL, True,
      check_down_by_the_clock),
@@ -836,6 +858,26 @@ def test_no_touchdown_is_detected_in_the_air(name, z_of_t, contact_s, delay_s):
     contact, disarm = descend(z_of_t)
     assert contact == pytest.approx(contact_s, abs=1e-6)
     assert disarm - contact == pytest.approx(delay_s, abs=1e-6)
+
+
+@pytest.mark.parametrize('eph, epv, disarm_s', [
+    (1.5, 2.0, 9.5), (1.5, None, 9.5), (1.5, 0.41, 9.5),  # position and height lost: the clock
+    (1.5, 0.4, math.inf), (1.5, 0.2, math.inf),  # the height kept (a barometer): no clock
+    (0.5, 2.0, math.inf),  # the position kept: no clock either
+])
+def test_only_a_landing_with_the_position_and_the_height_lost_goes_by_the_clock(eph, epv,
+                                                                               disarm_s):
+    # the estimate sinks at 1 m/s from 5 m and never shows a touchdown: the clock takes the
+    # ramp from 5 m to 1.5 m below the ground (6.5 s) and 3 s of grace, or nothing ends it
+    mission = flying(PATH)
+    mission.abort(0.0)
+    for k in range(round(20.0 / Kinematic.dt) + 1):
+        t = k * Kinematic.dt
+        out = mission.step(t, [0.0, 0.0, 5.0 - t], [0.0, 0.0, -1.0], 0.0, eph, epv)
+        if out.state is not L:
+            break
+    assert (t if out.state is D else math.inf) == pytest.approx(disarm_s)
+    assert out.state is D or out.event == ''
 
 
 def test_the_landing_setpoint_goes_on_below_the_ground_to_the_floor():

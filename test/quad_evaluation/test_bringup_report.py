@@ -404,7 +404,26 @@ def test_faults_and_failsafes_are_summarized_from_their_topics(tmp_path):
 def test_an_old_bag_without_fault_topics_has_none(mission_bag):
     s = summarize(mission_bag, world=CITY)
     assert s.faults == [] and s.failsafes == [] and not s.bag_truncated
-    assert s.to_dict()['faults'] == []
+    assert s.to_dict()['faults'] == [] and s.touchdown is None  # no mission events either
+
+
+@pytest.mark.parametrize('events, touchdown', [
+    (['LANDING -> DISARMING: touched down (height 0.03 m above home)'], 'fused height'),
+    (['failsafe: position estimate lost (eph 0.62 m > 0.6 m): holding',
+      'failsafe: LANDING -> DISARMING: no touchdown seen within 9.5 s of landing: down by the '
+      'clock (the estimate may be off)'], 'clock'),
+    # an abort while landing begins it again: the last end counts
+    (['failsafe: LANDING -> DISARMING: no touchdown seen within 9.5 s of landing: down by the '
+      'clock (the estimate may be off)', 'DISARMING -> MANUAL: disarmed, mission failed',
+      'LANDING -> DISARMING: touched down (height 0.00 m above home)'], 'fused height'),
+    (['WAYPOINT -> LANDING: at the final waypoint'], None),
+])
+def test_the_summary_says_how_the_landing_found_its_touchdown(tmp_path, events, touchdown):
+    extra = [('/mission/events', T0_NS + ns(8.0 + 0.1 * k), String(data=text))
+             for k, text in enumerate(events)]
+    s = summarize(mission(tmp_path / 'bag', extra=extra), world=CITY)
+    assert s.touchdown == touchdown
+    assert json.loads(json.dumps(s.to_dict()))['touchdown'] == touchdown
 
 
 def test_the_report_shades_faults_and_lists_them_with_the_failsafes(tmp_path):

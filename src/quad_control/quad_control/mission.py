@@ -103,9 +103,10 @@ class MissionConfig:
     touchdown_time_s: float = config_field(
         0.5, 's', '... both for this long without a break; then LANDING -> DISARMING', gt=0.0)
     landing_grace_s: float = config_field(
-        3.0, 's', 'with the position lost (eph above eph_lost_m), a landing lasting longer than '
-        'its ramp to the floor plus this is taken as down (disarm): an estimate that drifts '
-        'without GPS may never show the touchdown', gt=0.0)
+        3.0, 's', 'with the position and the height lost (eph above eph_lost_m, epv above '
+        'epv_lost_m), a landing lasting longer than its ramp to the floor plus this is taken as '
+        'down (disarm): an estimate that drifts without GPS may never show the touchdown',
+        gt=0.0)
     arm_timeout_s: float = config_field(
         5.0, 's', 'ARMING gives up (MANUAL, failed) when not armed within this time', gt=0.0)
     plan_timeout_s: float = config_field(
@@ -121,6 +122,12 @@ class MissionConfig:
     eph_lost_m: float = config_field(
         0.6, 'm', 'horizontal position sigma above which the position counts as lost (about 4 s '
         'of GPS loss in flight): hold, then land', gt=0.0)
+    epv_lost_m: float = config_field(
+        0.4, 'm', 'vertical position sigma above which the height counts as lost too (without '
+        'GPS or a barometer it is 0.6 m when a landing after the position-lost hold begins; with '
+        'a barometer about 0.2 m): a landing with the position lost finds its touchdown on the '
+        'fused height while epv is within this, and goes down by the clock only beyond it',
+        gt=0.0)
     overload_timeout_s: float = config_field(
         5.0, 's', 'longest hold while the graph is overloaded before landing where it holds')
     position_lost_timeout_s: float = config_field(
@@ -479,7 +486,7 @@ class Mission:
         self._p, self._v = p, v
         before = self._state
         events = self._watch(t_s, p, v, eph_m)
-        events += self._step_state(t_s, p, v, yaw_rad, eph_m)
+        events += self._step_state(t_s, p, v, yaw_rad, eph_m, epv_m)
         entered = self._state if self._state is not before else None
         arm_request, preflight = self._arm_request(t_s, eph_m, epv_m)
         events.append(preflight)
@@ -510,7 +517,7 @@ class Mission:
         return events
 
     def _step_state(self, t_s: float, p: np.ndarray, v: np.ndarray, yaw_rad: float,
-                    eph: float | None) -> list[str]:
+                    eph: float | None, epv: float | None) -> list[str]:
         """The transitions of the current state that depend on time or the vehicle's state;
         returns the events."""
         S = MissionState
@@ -530,7 +537,7 @@ class Mission:
             case S.WAYPOINT:
                 return self._step_waypoint(t_s, p, v)
             case S.LANDING:
-                return self._step_landing(t_s, p, v, eph)
+                return self._step_landing(t_s, p, v, eph, epv)
             case S.DISARMING:
                 return self._step_disarming(t_s)
         return []  # MANUAL: nothing until start()
@@ -580,10 +587,11 @@ class Mission:
             return [self._goto(MissionState.LANDING, t_s, 'at the final waypoint')]
         return []
 
-    def _step_landing(self, t_s: float, p: np.ndarray, v: np.ndarray, eph: float | None
-                      ) -> list[str]:
-        """LANDING: disarm on touchdown, or, with the position lost during the landing, once
-        it has outlasted its ramp to the floor by ``landing_grace_s``."""
+    def _step_landing(self, t_s: float, p: np.ndarray, v: np.ndarray, eph: float | None,
+                      epv: float | None) -> list[str]:
+        """LANDING: disarm on touchdown (on the fused height: with the position lost too, as
+        long as the height is kept), or, with the position and the height lost during the
+        landing, once it has outlasted its ramp to the floor by ``landing_grace_s``."""
         c, S = self.config, MissionState
         if self._landing_xy is None:
             self._begin_landing(p[:2], t_s)
@@ -597,10 +605,11 @@ class Mission:
                                          f'{p[2] - self._home[2]:.2f} m above home)'))
         else:
             self._touchdown_t = None
-        # with the position lost, the ramp's whole time to its floor and a grace: taken as
-        # down (an estimate drifting without GPS may never show a touchdown; one that is
-        # good shows it, and a vehicle slow to come down is not disarmed in the air)
-        if eph is not None and eph > c.eph_lost_m:
+        # with the position and the height lost, the ramp's whole time to its floor and a
+        # grace: taken as down (a height drifting without GPS or a barometer may never show a
+        # touchdown; one that is kept shows it, and a vehicle slow to come down is not
+        # disarmed in the air)
+        if self._height_lost(eph, epv):
             self._landing_blind = True
         limit = (self._landing_z0 - float(self._home[2]) + c.landing_floor_m) \
             / c.descent_speed_mps + c.landing_grace_s
@@ -610,6 +619,14 @@ class Mission:
                 S.DISARMING, t_s, f'no touchdown seen within {limit:.1f} s of landing: '
                 'down by the clock (the estimate may be off)'))
         return events
+
+    def _height_lost(self, eph: float | None, epv: float | None) -> bool:
+        """Whether a landing cannot find its touchdown on the estimate: the position lost (eph
+        above ``eph_lost_m``) and the height not known to be kept (epv unknown, or above
+        ``epv_lost_m``). The channels are judged apart: a barometer keeps epv small while eph
+        grows without GPS."""
+        c = self.config
+        return eph is not None and eph > c.eph_lost_m and (epv is None or epv > c.epv_lost_m)
 
     def _step_disarming(self, t_s: float) -> list[str]:
         """DISARMING: disarmed after a request, back to MANUAL (the mission's success)."""
@@ -827,7 +844,7 @@ class Mission:
         self._landing_z0 = float(max(self._p[2], self._home[2]))
         self._landing_t0 = t_s
         self._touchdown_t = None
-        self._landing_blind = False  # the position was lost during this landing
+        self._landing_blind = False  # the position and the height lost during this landing
 
     def _landing_z(self, t_s: float) -> tuple[float, float]:
         """The landing ramp's height [m] and vertical velocity [m/s] at ``t_s``."""

@@ -65,6 +65,10 @@ Definitions (positions [m; map ENU], the ground at z = 0):
 - ``failsafes``: every ``/mission/events`` message (std_msgs/String) whose text starts with
   ``failsafe: ``, ``{'t_s', 'text'}``, its time the log time mapped through ``/clock`` (the
   messages have no stamp).
+- ``touchdown``: how the mission's last landing ended (its last ``LANDING -> DISARMING``
+  event): ``'fused height'``, touched down as the estimate showed it (with the position lost
+  too, while the height was kept), or ``'clock'``, taken as down by the clock with the position
+  and the height lost; None without such an event.
 - ``crashes``: what the ground truth (``/ground_truth/odom``: pose in ``map`` ENU, twist in
   ``base_link`` FLU, rotated here into ``map``) shows of a crash, each kind once at its first
   occurrence, in order of time (:func:`crash_events`); ``crash`` the first of them (None: no
@@ -132,6 +136,9 @@ TOPICS = (TRUTH, ODOM, CLOCK, PLAN, STATS, DETECTED, STATE, SETPOINT, GOAL, MARK
 DIAGNOSTIC_NAMES = {SIM_DIAGNOSTICS: 'sim', CONTROLLER_DIAGNOSTICS: 'controller'}
 #: A /mission/events text that reports a failsafe action starts with this.
 FAILSAFE_PREFIX = 'failsafe: '
+#: The mission's events that end a landing contain this; those of a landing taken as down by
+#: the clock (the position and the height lost) also the second.
+TOUCHDOWN_EVENT, CLOCK_TOUCHDOWN = 'LANDING -> DISARMING: ', 'down by the clock'
 #: /faults status messages: a fault began, a fault ended.
 FAULT_ACTIVE, FAULT_ENDED = 'active', 'ended'
 
@@ -602,6 +609,14 @@ def failsafe_events(flight: FlightData) -> list[dict[str, Any]]:
             if text.startswith(FAILSAFE_PREFIX)]
 
 
+def touchdown_method(flight: FlightData) -> str | None:
+    """How the last landing ended (``touchdown`` in the module docstring)."""
+    ends = [text for _, text in flight.mission_events if TOUCHDOWN_EVENT in text]
+    if not ends:
+        return None
+    return 'clock' if CLOCK_TOUCHDOWN in ends[-1] else 'fused height'
+
+
 # -- crashes and timing health --------------------------------------------------------------
 def tilt_deg(q_WB: np.ndarray) -> np.ndarray:
     """Tilt [deg] of attitudes ``q_WB`` (N, 4), x, y, z, w, body (FLU) to world (ENU), of any
@@ -868,6 +883,8 @@ class FlightSummary:
     (None: no end recorded), duration_s (planned; None: open-ended)."""
     failsafes: list[dict[str, Any]] = field(default_factory=list)
     """Failsafe actions of the mission (:func:`failsafe_events`): t_s, text."""
+    touchdown: str | None = None
+    """How the last landing ended (:func:`touchdown_method`): 'fused height' or 'clock'."""
     clock_rate: float | None = None
     """Simulated over wall time since time started [1] (the last /sim/diagnostics; in lockstep
     the real-time factor); None without that topic, as every timing field below."""
@@ -1043,4 +1060,5 @@ def summarize_flight(flight: FlightData, world: World | None = None,
         ekf_position_rmse_m=rmse, ekf_position_max_error_m=max_error, hidden_ids=hidden,
         hidden_detected=hidden_detected, detected_voxels=len(flight.detections_W),
         faults=fault_intervals(flight), failsafes=failsafe_events(flight),
-        **timing_health(flight), bag_truncated=flight.bag_truncated, notes=notes)
+        touchdown=touchdown_method(flight), **timing_health(flight),
+        bag_truncated=flight.bag_truncated, notes=notes)
