@@ -38,9 +38,11 @@ class Kinematic:
     ``arm_delay_s`` after an arm request (None: never) and disarms when asked. ``triggers``:
     (state, seconds in that state, action(sim)), each fired once; an action may return an
     event. The estimate given to the mission is the vehicle's position plus ``offset`` (None:
-    exact), which grows at ``drift`` [m/s] (also in the velocity), with the sigma ``eph``; the
-    vehicle moves so that the estimate goes to the setpoint. ``events``: every event of the
-    inputs and steps, split at '; ', with the state after it."""
+    exact), which grows at ``drift`` [m/s] (also in the velocity), with the sigmas ``eph`` and
+    ``epv``; the
+    vehicle moves so that the estimate goes to the setpoint. While ``lidar`` is on, the lidar
+    scans at 10 Hz (``scans``: their times), each before that time's step. ``events``: every
+    event of the inputs and steps, split at '; ', with the state after it."""
 
     dt = 0.02
 
@@ -61,8 +63,11 @@ class Kinematic:
         self.fired: set[int] = set()
         self.notes: dict[str, object] = {}
         self.eph: float | None = None
+        self.epv: float | None = None
         self.offset: np.ndarray | None = None
         self.drift: np.ndarray | None = None
+        self.lidar = False
+        self.scans: list[float] = []
         self.events: list[tuple[MissionState, str]] = []
 
     def observe(self) -> None:
@@ -84,9 +89,13 @@ class Kinematic:
                     self.fired.add(k)
                     self.say(action(self))
                     self.observe()
+            if self.lidar and abs(self.t * 10 - round(self.t * 10)) < 1e-6:
+                self.scans.append(self.t)
+                self.say(self.mission.on_scan(self.t))
+                self.observe()
             if self.drift is not None:
                 self.offset = self.offset + self.drift * self.dt
-            out = self.mission.step(self.t, *self.estimate(), 0.0, self.eph)
+            out = self.mission.step(self.t, *self.estimate(), 0.0, self.eph, self.epv)
             self.log.append((self.t, self.p.copy(), out))
             self.say(out.event)
             self.observe()
@@ -190,9 +199,15 @@ def jumped(offset: tuple[float, float, float]) -> Action:
 
 
 def drifting(sim: Kinematic) -> None:
-    """The position lost (eph 1.5 m) and the estimate sinking at 1 m/s (it may never show a
-    touchdown)."""
-    sim.eph, sim.offset, sim.drift = 1.5, np.zeros(3), np.array([0.0, 0.0, -1.0])
+    """The position and the height lost (eph 1.5 m, epv 2 m) and the estimate sinking at 1 m/s
+    (it may never show a touchdown)."""
+    sim.eph, sim.epv = 1.5, 2.0
+    sim.offset, sim.drift = np.zeros(3), np.array([0.0, 0.0, -1.0])
+
+
+def height_kept(sim: Kinematic) -> None:
+    """The vertical sigma of an estimator with a barometer, GPS or not (0.2 m)."""
+    sim.epv = 0.2
 
 
 #: A geofence 10 m short of the goal (east): setpoints stay 2 m inside it.
@@ -203,6 +218,16 @@ def fenced(sim: Kinematic) -> None:
     sim.mission.fence = FENCE
 
 
+def lidar_on(sim: Kinematic) -> None:
+    sim.lidar = True
+
+
+def blackout(sim: Kinematic) -> None:
+    """The lidar stops scanning (the hold begins 0.5 s after its last scan)."""
+    sim.lidar = False
+    sim.notes['blackout t'] = sim.t
+
+
 settled = sigma(0.1)
 position_lost = hold_begins(sigma(0.7))
 position_back = hold_ends(sigma(0.1))
@@ -210,6 +235,7 @@ planner_lost = hold_begins(lambda sim: sim.mission.on_planner_lost(sim.t))
 planner_back = hold_ends(lambda sim: sim.mission.on_planner_back(sim.t))
 overloaded = hold_begins(lambda sim: sim.mission.on_overloaded(sim.t, 'estimate stale: 42 ms old'))
 overload_cleared = hold_ends(lambda sim: sim.mission.on_overload_cleared(sim.t))
+lidar_back = hold_ends(lidar_on)
 
 
 def horizontal(a, b) -> float:
@@ -367,6 +393,29 @@ def holds_then_lands(state: MissionState, seconds: float) -> Callable[[Kinematic
     return check
 
 
+def note_lidar_hold(sim: Kinematic) -> None:
+    """Note when and where the lidar-lost hold began: on the first step more than
+    ``lidar_timeout_s`` (0.5 s) after the last scan before the blackout, where the vehicle
+    was on it."""
+    last = max(t for t in sim.scans if t <= sim.notes['blackout t'])
+    t, p, _ = next(entry for entry in sim.log if entry[0] - last > 0.5 + 1e-9)
+    sim.notes['hold t'], sim.notes['hold at'] = t, p.copy()
+
+
+def lidar_holds_then_resumes(sim: Kinematic) -> None:
+    note_lidar_hold(sim)
+    back = min(t for t in sim.scans if t >= sim.notes['end t'])  # the first scan again
+    assert len(held(sim, W)) == round((back - sim.notes['hold t']) / Kinematic.dt) > 0
+    assert horizontal(sim.p, GOAL) < 0.2
+
+
+def lidar_holds_then_lands(state: MissionState) -> Callable[[Kinematic], None]:
+    def check(sim: Kinematic) -> None:
+        note_lidar_hold(sim)
+        holds_then_lands(state, 10.0)(sim)
+    return check
+
+
 def check_lands_inside(sim: Kinematic) -> None:
     t_landing, _, out = sim.first(L)
     assert t_landing == sim.notes['jump t']
@@ -391,6 +440,17 @@ def check_down_by_the_clock(sim: Kinematic) -> None:
     t_landing, *_ = sim.first(L)
     t_disarming, p, _ = sim.first(D)
     assert t_disarming - t_landing == pytest.approx(6.5 + 3.0, abs=0.03) and p[2] > 0.5
+
+
+def touched_down_after_the_hold(sim: Kinematic) -> None:
+    # the hold, its landing where it held, and the touchdown found on the estimate 1 s after
+    # contact (0.5 s until the setpoint is 0.5 m below, 0.5 s of touchdown), not by the clock
+    holds_then_lands(W, 5.0)(sim)
+    t_contact = next(t for t, p, out in sim.log if out.state is L and p[2] == 0.0)
+    t_disarming, p, out = sim.first(D)
+    assert t_disarming - t_contact == pytest.approx(1.0 + 2 * Kinematic.dt, abs=0.03)
+    assert out.event == 'LANDING -> DISARMING: touched down (height 0.00 m above home)'
+    assert sim.eph == 0.7 and p[2] == 0.0
 
 
 def check_degraded(sim: Kinematic) -> None:
@@ -489,6 +549,18 @@ ROWS = [
     ('estimate jump while landing: land where it now is', 0.1,
      [(A, 0.0, settled), (P, 0.5, give()), (L, 0.5, jumped((0.0, 10.0, 0.0)))], NOMINAL, True,
      check_lands_where_it_now_is),
+    ('lidar lost in flight: hold, back, resume', 0.1,
+     [(A, 0.0, lidar_on), (P, 0.5, give()), (W, 2.0, blackout), (W, 4.0, lidar_back)], NOMINAL,
+     True, lidar_holds_then_resumes),
+    ('lidar lost in flight: hold, timeout, land', 0.1,
+     [(A, 0.0, lidar_on), (P, 0.5, give()), (W, 2.0, blackout)], NOMINAL, False,
+     lidar_holds_then_lands(W)),
+    ('lidar lost during takeoff: hold, timeout, land', 0.1,
+     [(A, 0.0, lidar_on), (P, 0.5, give()), (T, 0.0, blackout)], [M, A, P, T, L, D, M], False,
+     lidar_holds_then_lands(T)),
+    ('position lost in flight, the height kept: hold, land, touched down', 0.1,
+     [(A, 0.0, settled), (P, 0.5, give()), (W, 2.0, height_kept), (W, 2.0, position_lost)],
+     NOMINAL, False, touched_down_after_the_hold),
     ('landing with the position lost: down by the clock', 0.1,
      [(A, 0.0, settled), (P, 0.5, give()), (L, 0.5, drifting)], NOMINAL, True,
      check_down_by_the_clock),
@@ -788,6 +860,26 @@ def test_no_touchdown_is_detected_in_the_air(name, z_of_t, contact_s, delay_s):
     assert disarm - contact == pytest.approx(delay_s, abs=1e-6)
 
 
+@pytest.mark.parametrize('eph, epv, disarm_s', [
+    (1.5, 2.0, 9.5), (1.5, None, 9.5), (1.5, 0.41, 9.5),  # position and height lost: the clock
+    (1.5, 0.4, math.inf), (1.5, 0.2, math.inf),  # the height kept (a barometer): no clock
+    (0.5, 2.0, math.inf),  # the position kept: no clock either
+])
+def test_only_a_landing_with_the_position_and_the_height_lost_goes_by_the_clock(eph, epv,
+                                                                               disarm_s):
+    # the estimate sinks at 1 m/s from 5 m and never shows a touchdown: the clock takes the
+    # ramp from 5 m to 1.5 m below the ground (6.5 s) and 3 s of grace, or nothing ends it
+    mission = flying(PATH)
+    mission.abort(0.0)
+    for k in range(round(20.0 / Kinematic.dt) + 1):
+        t = k * Kinematic.dt
+        out = mission.step(t, [0.0, 0.0, 5.0 - t], [0.0, 0.0, -1.0], 0.0, eph, epv)
+        if out.state is not L:
+            break
+    assert (t if out.state is D else math.inf) == pytest.approx(disarm_s)
+    assert out.state is D or out.event == ''
+
+
 def test_the_landing_setpoint_goes_on_below_the_ground_to_the_floor():
     # from 5 m at 1 m/s past the home height (z 0) down to 1.5 m below it, then held there; a
     # vehicle still sinking at 1 m/s has not touched down however far the setpoint is below
@@ -879,6 +971,7 @@ def test_the_cruise_speed_is_capped_by_the_safety_distance():
     ('takeoff_fraction', 1.5), ('takeoff_fraction', 0.0), ('descent_speed_mps', 0.0),
     ('arm_timeout_s', 0.0), ('plan_timeout_s', -5.0), ('corner_speed_fraction_at_90deg', 1.2),
     ('planner_margin_m', 1.0), ('land_speed_max_mps', True), ('disarm_altitude_m', '0.1'),
+    ('lidar_timeout_s', 0.0), ('lidar_lost_timeout_s', -1.0),
 ])
 def test_the_configuration_is_validated(field, value):
     with pytest.raises(ValueError, match=field):
@@ -1003,6 +1096,33 @@ def test_a_plan_with_no_poses_holds_in_flight():
     out = mission.step(11.0, [10.0, 0.5, 5], np.zeros(3), 0.0)
     assert out.state is L and np.array_equal(out.setpoint.p_W, [10.1, 0.5, 5.0])
     assert np.array_equal(out.setpoint.v_W, [0, 0, -1.0])
+
+
+def test_the_lidar_hold_shares_its_rank_and_yields_to_a_lost_position():
+    mission = flying(PATH)
+    assert mission.step(30.0, [0.0, 0, 5], np.zeros(3), 0.0).event == ''  # no lidar: no watch
+    mission.on_scan(30.0)
+    assert mission.step(30.5, [2.5, 0, 5], [5.0, 0, 0], 0.0, 0.1).event == ''  # 0.5 s: not yet
+    out = mission.step(30.52, [2.6, 0, 5], [5.0, 0, 0], 0.0, 0.1)
+    assert out.event == ('failsafe: lidar lost (no scan for 0.52 s > 0.5 s): holding for up to '
+                         '10 s for it to come back, then landing')
+    assert np.array_equal(out.setpoint.p_W, [2.6, 0, 5]) and not out.setpoint.v_W.any()
+    assert mission.on_scan(30.01) == ''  # late news: 0.51 s old when the hold began
+    # the planner lost too: one rank, one hover point
+    mission.on_planner_lost(31.0)
+    out = mission.step(31.0, [4.0, 0, 5], np.zeros(3), 0.0, 0.1)  # braked past it
+    assert out.event == '' and np.array_equal(out.setpoint.p_W, [2.6, 0, 5])
+    # the position lost: its hold is in effect (where the estimate is) and lands first
+    out = mission.step(32.0, [4.0, 0.5, 5], np.zeros(3), 0.0, 0.7)
+    assert 'failsafe: position estimate lost' in out.event
+    assert np.array_equal(out.setpoint.p_W, [4.0, 0.5, 5])
+    out = mission.step(37.0, [4.0, 0.5, 5], np.zeros(3), 0.0, 0.7)
+    assert out.state is L and 'position estimate not back within 5 s' in out.event
+    # a hold for something outside outlasts that landing: its end is answered, nothing resumes
+    assert mission.on_scan(37.1) == 'failsafe: lidar back: resuming'
+    out = mission.step(37.12, [4.0, 0.5, 4.9], [0, 0, -1.0], 0.0, 0.7)
+    assert out.state is L and out.setpoint.v_W[2] == -1.0
+    assert np.array_equal(out.setpoint.p_W[:2], [4.0, 0.5])
 
 
 def test_bad_goals_and_states_raise():

@@ -2,13 +2,13 @@
 
 After the Udacity FCND mission (arm, plan, take off, fly the waypoints, land, disarm), with the
 thesis' waypoints passed inside dead-bands so that the vehicle does not stop at intermediate
-waypoints. The node feeds the inputs (``start``, ``on_armed``, ``on_plan``, ``abort``, and the
+waypoints. The node feeds the inputs (``start``, ``on_armed``, ``on_plan``, ``abort``, the
 holds for something outside the mission: ``on_planner_lost``, ``on_planner_back``,
-``on_overloaded``, ``on_overload_cleared``) and calls ``step`` with the state estimate at its
-control rate; ``step`` makes the transitions that depend on time or the vehicle's state and
-returns a :class:`MissionOutput` (setpoint for the cascade, arm or disarm request, goal for the
-planner, log line). Time is passed in as ``t_s`` [s]; nothing here reads a clock. Frames:
-``map`` ENU, SI units.
+``on_overloaded``, ``on_overload_cleared``, and the lidar's scans: ``on_scan``) and calls
+``step`` with the state estimate at its control rate; ``step`` makes the transitions that
+depend on time or the vehicle's state and returns a :class:`MissionOutput` (setpoint for the
+cascade, arm or disarm request, goal for the planner, log line). Time is passed in as ``t_s``
+[s]; nothing here reads a clock. Frames: ``map`` ENU, SI units.
 
 ``docs/mission.md`` is the specification: the states, every transition, the holds and the
 failsafes (trigger, response, event, threshold), the landing and the waypoint follower; the
@@ -30,15 +30,15 @@ REQUEST_PERIOD_S = 1.0
 #: Slack on time comparisons [s], so that sums of control periods meet their deadlines.
 _TIME_EPS_S = 1e-6
 #: Why the mission holds (``Hold.reason``): the position estimate lost, the planner lost, the
-#: graph overloaded, no path from the planner.
-POSITION_LOST, PLANNER_LOST, OVERLOADED, NO_PATH = ('position lost', 'planner lost',
-                                                   'graph overloaded', 'no path')
-#: The mission's own holds (on the estimate and the plan) and those for something outside it,
-#: reported by the node (``on_planner_lost``, ``on_overloaded``; their own input ends them).
-_OWN, _OUTSIDE = (POSITION_LOST, NO_PATH), (PLANNER_LOST, OVERLOADED)
+#: graph overloaded, the lidar lost (no scan), no path from the planner.
+POSITION_LOST, PLANNER_LOST, OVERLOADED, LIDAR_LOST, NO_PATH = (
+    'position lost', 'planner lost', 'graph overloaded', 'lidar lost', 'no path')
+#: The mission's own holds (on the estimate and the plan) and those for something outside it
+#: (``on_planner_lost``, ``on_overloaded``, the scans stopping; their own input ends them).
+_OWN, _OUTSIDE = (POSITION_LOST, NO_PATH), (PLANNER_LOST, OVERLOADED, LIDAR_LOST)
 #: Precedence of the holds: those of the lowest rank present are in effect, the others wait
 #: (their clocks running); holds of one rank share their hover point.
-_RANK = {POSITION_LOST: 0, PLANNER_LOST: 1, OVERLOADED: 1, NO_PATH: 2}
+_RANK = {POSITION_LOST: 0, PLANNER_LOST: 1, OVERLOADED: 1, LIDAR_LOST: 1, NO_PATH: 2}
 #: Consecutive poses closer than this are one waypoint [m].
 _DUPLICATE_M = 1e-6
 
@@ -103,9 +103,10 @@ class MissionConfig:
     touchdown_time_s: float = config_field(
         0.5, 's', '... both for this long without a break; then LANDING -> DISARMING', gt=0.0)
     landing_grace_s: float = config_field(
-        3.0, 's', 'with the position lost (eph above eph_lost_m), a landing lasting longer than '
-        'its ramp to the floor plus this is taken as down (disarm): an estimate that drifts '
-        'without GPS may never show the touchdown', gt=0.0)
+        3.0, 's', 'with the position and the height lost (eph above eph_lost_m, epv above '
+        'epv_lost_m), a landing lasting longer than its ramp to the floor plus this is taken as '
+        'down (disarm): an estimate that drifts without GPS may never show the touchdown',
+        gt=0.0)
     arm_timeout_s: float = config_field(
         5.0, 's', 'ARMING gives up (MANUAL, failed) when not armed within this time', gt=0.0)
     plan_timeout_s: float = config_field(
@@ -121,6 +122,12 @@ class MissionConfig:
     eph_lost_m: float = config_field(
         0.6, 'm', 'horizontal position sigma above which the position counts as lost (about 4 s '
         'of GPS loss in flight): hold, then land', gt=0.0)
+    epv_lost_m: float = config_field(
+        0.4, 'm', 'vertical position sigma above which the height counts as lost too (without '
+        'GPS or a barometer it is 0.6 m when a landing after the position-lost hold begins; with '
+        'a barometer about 0.2 m): a landing with the position lost finds its touchdown on the '
+        'fused height while epv is within this, and goes down by the clock only beyond it',
+        gt=0.0)
     overload_timeout_s: float = config_field(
         5.0, 's', 'longest hold while the graph is overloaded before landing where it holds')
     position_lost_timeout_s: float = config_field(
@@ -137,6 +144,12 @@ class MissionConfig:
         0.5, 'm', 'preflight: arming waits until the vertical position sigma is within this (and '
         'eph within eph_degraded_m): the ground height is the estimate when it armed, and a '
         "fresh estimator's first fix is off by up to metres (GPS' vertical sigma is 2 m)", gt=0.0)
+    lidar_timeout_s: float = config_field(
+        0.5, 's', 'no lidar scan for longer than this (5 periods of the 10 Hz lidar), once scans '
+        'have come, in TAKEOFF or WAYPOINT: the lidar is lost, hold where it is', gt=0.0)
+    lidar_lost_timeout_s: float = config_field(
+        10.0, 's', 'longest hold for the lidar to come back before landing where it holds',
+        gt=0.0)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -233,7 +246,8 @@ class Hold:
     the hold has lasted ``timeout_s``; see ``docs/mission.md``."""
 
     reason: str
-    """Why: ``POSITION_LOST``, ``PLANNER_LOST``, ``OVERLOADED`` or ``NO_PATH``."""
+    """Why: ``POSITION_LOST``, ``PLANNER_LOST``, ``OVERLOADED``, ``LIDAR_LOST`` or
+    ``NO_PATH``."""
     since_s: float
     """When it began [s]."""
     where: np.ndarray | None
@@ -277,6 +291,7 @@ class Mission:
         self._landing_t0 = 0.0
         self._landing_blind = False
         self._touchdown_t: float | None = None  # since when the touchdown condition holds [s]
+        self._scan_t: float | None = None  # the latest lidar scan's stamp [s]; None: none yet
         self._set_path(np.zeros((0, 3)))
 
     # -- read-only views ------------------------------------------------------------------------
@@ -438,6 +453,19 @@ class Mission:
         _time(t_s)
         return 'failsafe: graph keeps up again: resuming' if self._resume(OVERLOADED) else ''
 
+    def on_scan(self, t_s: float) -> str:
+        """A lidar scan of time ``t_s`` [s] (its stamp). From the first one on, ``step`` holds
+        in TAKEOFF and WAYPOINT when none has come for ``lidar_timeout_s``; a scan no older
+        than that at the hold's beginning ends the hold and the path is flown on. Returns the
+        event ('' when nothing changes)."""
+        t_s = _time(t_s)
+        self._scan_t = t_s if self._scan_t is None else max(self._scan_t, t_s)
+        hold = self._hold_for(LIDAR_LOST)
+        if hold is None or hold.since_s - t_s > self.config.lidar_timeout_s + _TIME_EPS_S:
+            return ''
+        self._resume(LIDAR_LOST)
+        return 'failsafe: lidar back: resuming'
+
     # -- the step -------------------------------------------------------------------------------
     def step(self, t_s: float, p_W: np.ndarray, v_W: np.ndarray,
              yaw_rad: float, eph_m: float | None = None,
@@ -458,7 +486,7 @@ class Mission:
         self._p, self._v = p, v
         before = self._state
         events = self._watch(t_s, p, v, eph_m)
-        events += self._step_state(t_s, p, v, yaw_rad, eph_m)
+        events += self._step_state(t_s, p, v, yaw_rad, eph_m, epv_m)
         entered = self._state if self._state is not before else None
         arm_request, preflight = self._arm_request(t_s, eph_m, epv_m)
         events.append(preflight)
@@ -485,10 +513,11 @@ class Mission:
                     'inside it', _OWN))
             else:
                 events += self._watch_eph(t_s, p, eph)
+                events += self._watch_lidar(t_s)
         return events
 
     def _step_state(self, t_s: float, p: np.ndarray, v: np.ndarray, yaw_rad: float,
-                    eph: float | None) -> list[str]:
+                    eph: float | None, epv: float | None) -> list[str]:
         """The transitions of the current state that depend on time or the vehicle's state;
         returns the events."""
         S = MissionState
@@ -508,7 +537,7 @@ class Mission:
             case S.WAYPOINT:
                 return self._step_waypoint(t_s, p, v)
             case S.LANDING:
-                return self._step_landing(t_s, p, v, eph)
+                return self._step_landing(t_s, p, v, eph, epv)
             case S.DISARMING:
                 return self._step_disarming(t_s)
         return []  # MANUAL: nothing until start()
@@ -558,10 +587,11 @@ class Mission:
             return [self._goto(MissionState.LANDING, t_s, 'at the final waypoint')]
         return []
 
-    def _step_landing(self, t_s: float, p: np.ndarray, v: np.ndarray, eph: float | None
-                      ) -> list[str]:
-        """LANDING: disarm on touchdown, or, with the position lost during the landing, once
-        it has outlasted its ramp to the floor by ``landing_grace_s``."""
+    def _step_landing(self, t_s: float, p: np.ndarray, v: np.ndarray, eph: float | None,
+                      epv: float | None) -> list[str]:
+        """LANDING: disarm on touchdown (on the fused height: with the position lost too, as
+        long as the height is kept), or, with the position and the height lost during the
+        landing, once it has outlasted its ramp to the floor by ``landing_grace_s``."""
         c, S = self.config, MissionState
         if self._landing_xy is None:
             self._begin_landing(p[:2], t_s)
@@ -575,10 +605,11 @@ class Mission:
                                          f'{p[2] - self._home[2]:.2f} m above home)'))
         else:
             self._touchdown_t = None
-        # with the position lost, the ramp's whole time to its floor and a grace: taken as
-        # down (an estimate drifting without GPS may never show a touchdown; one that is
-        # good shows it, and a vehicle slow to come down is not disarmed in the air)
-        if eph is not None and eph > c.eph_lost_m:
+        # with the position and the height lost, the ramp's whole time to its floor and a
+        # grace: taken as down (a height drifting without GPS or a barometer may never show a
+        # touchdown; one that is kept shows it, and a vehicle slow to come down is not
+        # disarmed in the air)
+        if self._height_lost(eph, epv):
             self._landing_blind = True
         limit = (self._landing_z0 - float(self._home[2]) + c.landing_floor_m) \
             / c.descent_speed_mps + c.landing_grace_s
@@ -588,6 +619,14 @@ class Mission:
                 S.DISARMING, t_s, f'no touchdown seen within {limit:.1f} s of landing: '
                 'down by the clock (the estimate may be off)'))
         return events
+
+    def _height_lost(self, eph: float | None, epv: float | None) -> bool:
+        """Whether a landing cannot find its touchdown on the estimate: the position lost (eph
+        above ``eph_lost_m``) and the height not known to be kept (epv unknown, or above
+        ``epv_lost_m``). The channels are judged apart: a barometer keeps epv small while eph
+        grows without GPS."""
+        c = self.config
+        return eph is not None and eph > c.eph_lost_m and (epv is None or epv > c.epv_lost_m)
 
     def _step_disarming(self, t_s: float) -> list[str]:
         """DISARMING: disarmed after a request, back to MANUAL (the mission's success)."""
@@ -758,6 +797,22 @@ class Mission:
             out.append(self._land_from(lost, t_s))
         return out
 
+    def _watch_lidar(self, t_s: float) -> list[str]:
+        """The lidar failsafe of a step in TAKEOFF or WAYPOINT: no scan for longer than
+        ``lidar_timeout_s`` since the last (once one has come) holds where this step finds
+        the vehicle; what the last scan saw is the known-clear space, and braking from cruise
+        stays inside it (docs/mission.md). Returns the event."""
+        c = self.config
+        if self._scan_t is None or t_s - self._scan_t <= c.lidar_timeout_s + _TIME_EPS_S:
+            return []
+        limit = c.lidar_lost_timeout_s
+        if not self._hold_outside(LIDAR_LOST, t_s, limit, f'lidar not back within {limit:g} '
+                                  's, landing where it holds'):
+            return []
+        return [f'failsafe: lidar lost (no scan for {t_s - self._scan_t:.2f} s > '
+                f'{c.lidar_timeout_s:g} s): holding for up to {limit:g} s for it to come back, '
+                'then landing']
+
     # -- internals ------------------------------------------------------------------------------
     def _goto(self, state: MissionState, t_s: float, why: str, force: bool = False) -> str:
         old = self._state
@@ -789,7 +844,7 @@ class Mission:
         self._landing_z0 = float(max(self._p[2], self._home[2]))
         self._landing_t0 = t_s
         self._touchdown_t = None
-        self._landing_blind = False  # the position was lost during this landing
+        self._landing_blind = False  # the position and the height lost during this landing
 
     def _landing_z(self, t_s: float) -> tuple[float, float]:
         """The landing ramp's height [m] and vertical velocity [m/s] at ``t_s``."""
