@@ -23,7 +23,7 @@ from hypothesis import assume, event, given
 from hypothesis import strategies as st
 from nav_msgs.msg import Odometry, Path
 from rclpy.serialization import deserialize_message, serialize_message
-from sensor_msgs.msg import Imu, JointState, PointCloud2, PointField
+from sensor_msgs.msg import FluidPressure, Imu, JointState, PointCloud2, PointField
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visualization_msgs.msg import MarkerArray
 
@@ -56,6 +56,8 @@ from quad_common.world import World
 from quad_control.cascade import Setpoint
 from quad_control.conversions import setpoint_from_msg, setpoint_hold_ns, setpoint_msg
 from quad_sim.conversions import (
+    fluid_pressure_bytes,
+    fluid_pressure_msg,
     gps_velocity_msg,
     magnetic_field_msg,
     navsatfix_msg,
@@ -264,13 +266,15 @@ def valid_messages() -> dict[str, bytes]:
         'JointState': motor_command_bytes(9, [1, 2, 3, 4]),
         'JointStateOther': cdr.joint_state_cdr(11, ['a', 'bb'], [1.0], [], [2.0, 3.0], 'f'),
         'Clock': cdr.clock_cdr(13),
+        'FluidPressure': fluid_pressure_bytes(15, 101_325.0, 1.44),
     }
 
 
 DECODERS = {'Odometry': (cdr.decode_odometry, Odometry), 'Imu': (cdr.decode_imu, Imu),
             'JointState': (cdr.decode_joint_state, JointState),
             'JointStateOther': (cdr.decode_joint_state, JointState),
-            'Clock': (cdr.decode_stamp, None)}
+            'Clock': (cdr.decode_stamp, None),
+            'FluidPressure': (cdr.decode_fluid_pressure, FluidPressure)}
 
 
 @FUZZ
@@ -295,6 +299,8 @@ def test_mutated_bytes_decode_as_rclpy_reads_them_or_raise_value_error(kind, dat
         has_estimate(raw)
     elif kind == 'Imu':
         assert same(fields.linear_acceleration_covariance, msg.linear_acceleration_covariance)
+    elif kind == 'FluidPressure':
+        assert same([fields.fluid_pressure, fields.variance], [msg.fluid_pressure, msg.variance])
     else:
         assert same(fields.effort, msg.effort) and same(fields.position, msg.position)
         assert len(fields.name) == len(msg.name)
@@ -307,7 +313,8 @@ def test_random_bytes_into_every_reader_are_fields_or_a_value_error(raw):
     for what, decode in (('decode_odometry', decode_odometry), ('has_estimate', has_estimate),
                          ('odometry_arrays', odometry_arrays), ('decode_imu', cdr.decode_imu),
                          ('motor_command_arrays', motor_command_arrays),
-                         ('decode_stamp', cdr.decode_stamp)):
+                         ('decode_stamp', cdr.decode_stamp),
+                         ('decode_fluid_pressure', cdr.decode_fluid_pressure)):
         expect(what, decode, raw)
 
 
@@ -643,6 +650,11 @@ def test_sensor_messages_carry_hostile_values_or_are_refused_naming_why(t_ns, la
     if field is not None:
         f = field.magnetic_field
         assert same([f.x, f.y, f.z], v) and field.header.frame_id == frame
+    pressure = refused_for('fluid_pressure_msg', bad(pressure_pa=lat, variance_pa2=alt),
+                           fluid_pressure_msg, t_ns, lat, alt, frame)
+    if pressure is not None:
+        assert same([pressure.fluid_pressure, pressure.variance], [lat, alt])
+        assert pressure.header.frame_id == frame
 
 
 @FUZZ
@@ -688,6 +700,9 @@ BUILDERS = {
     'magnetic_field_msg': (magnetic_field_msg, dict(t_ns=NS, field_B=[2e-5, 0.0, -4e-5],
                                                     variance=[1e-14] * 3,
                                                     frame_id='base_link')),
+    'fluid_pressure_bytes': (fluid_pressure_bytes, dict(t_ns=NS, pressure_pa=101_325.0,
+                                                        variance_pa2=1.44,
+                                                        frame_id='base_link')),
     'world_markers': (world_markers, dict(
         world=World([[0.0, 0.0, 5.0]], [[5.0, 5.0, 5.0]]), frame_id='map', t_ns=NS,
         color=(0.6, 0.6, 0.65, 0.8))),

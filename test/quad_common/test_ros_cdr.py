@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu, JointState
+from sensor_msgs.msg import FluidPressure, Imu, JointState
 
 from quad_common.ros import cdr
 from quad_common.ros.conversions import (
@@ -101,6 +101,19 @@ def test_joint_state_both_ways(stamp, frame, names, position, velocity, effort):
 
 
 @PROPERTY
+@given(STAMPS, TEXT, DOUBLES, DOUBLES)
+def test_fluid_pressure_both_ways(stamp, frame, pressure, variance):
+    data = cdr.fluid_pressure_cdr(stamp, pressure, variance, frame)
+    msg = deserialize_message(data, FluidPressure)
+    assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == stamp
+    assert msg.header.frame_id == frame
+    assert same((msg.fluid_pressure, msg.variance), (pressure, variance))
+    back = cdr.decode_fluid_pressure(serialize_message(msg))
+    assert (back.stamp_ns, back.frame_id) == (stamp, frame)
+    assert same((back.fluid_pressure, back.variance), (pressure, variance))
+
+
+@PROPERTY
 @given(STAMPS)
 def test_clock_both_ways(stamp):
     assert cdr.decode_stamp(serialize_message(Clock(clock=time_msg(stamp)))) == stamp
@@ -113,10 +126,12 @@ def test_clock_both_ways(stamp):
     (cdr.decode_imu, imu_bytes(5, [1, 2, 3], [4, 5, 6])),
     (cdr.decode_joint_state, motor_command_bytes(5, [1, 2, 3, 4])),
     (cdr.decode_stamp, cdr.clock_cdr(5)),
+    (cdr.decode_fluid_pressure, cdr.fluid_pressure_cdr(5, 101_325.0, 1.44)),
 ])
 def test_every_truncation_is_a_value_error_naming_the_type(decode, data):
     name = {cdr.decode_odometry: 'Odometry', cdr.decode_imu: 'Imu',
-            cdr.decode_joint_state: 'JointState', cdr.decode_stamp: 'stamp'}[decode]
+            cdr.decode_joint_state: 'JointState', cdr.decode_stamp: 'stamp',
+            cdr.decode_fluid_pressure: 'FluidPressure'}[decode]
     decode(data)
     for n in range(len(data)):  # none of these ends in padding: every cut loses a field
         with pytest.raises(ValueError, match=name):
@@ -127,7 +142,7 @@ def test_every_truncation_is_a_value_error_naming_the_type(decode, data):
 @given(st.binary(max_size=300))
 def test_random_bytes_decode_or_raise_value_error(data):
     for decode in (cdr.decode_odometry, cdr.decode_imu, cdr.decode_joint_state,
-                   cdr.decode_stamp):
+                   cdr.decode_stamp, cdr.decode_fluid_pressure):
         try:
             decode(data)
         except ValueError:

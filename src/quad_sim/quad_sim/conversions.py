@@ -1,5 +1,7 @@
 """Messages of the simulator and the scanner, built from the cores' numpy outputs (motor
-commands, shared with the controller, are in ``quad_common.ros.conversions``).
+commands, shared with the controller, are in ``quad_common.ros.conversions``). The 100 Hz
+barometer's sensor_msgs/FluidPressure is built as serialized bytes (``quad_common.ros.cdr``,
+like the IMU's), ``fluid_pressure_msg`` gives the same message as an object.
 
 As those of ``quad_common.ros.conversions``, every builder carries NaN and the infinities as
 they are and raises ValueError naming the argument for anything a message cannot carry: an
@@ -12,9 +14,11 @@ import math
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistWithCovarianceStamped
-from sensor_msgs.msg import MagneticField, NavSatFix, NavSatStatus
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import FluidPressure, MagneticField, NavSatFix, NavSatStatus
 from visualization_msgs.msg import Marker, MarkerArray
 
+from quad_common.ros import cdr
 from quad_common.ros.conversions import checked_float, checked_floats, checked_frame, time_msg
 from quad_common.world import World
 from quad_sim.faults import FaultChange
@@ -57,6 +61,22 @@ def magnetic_field_msg(t_ns: int, field_B: np.ndarray, variance: np.ndarray,
     f.x, f.y, f.z = checked_floats(field_B, 3, 'field_B')
     msg.magnetic_field_covariance = _diagonal(variance, 3, 'variance')
     return msg
+
+
+def fluid_pressure_bytes(t_ns: int, pressure_pa: float, variance_pa2: float,
+                         frame_id: str = 'base_link') -> bytes:
+    """sensor_msgs/FluidPressure, serialized: the static pressure [Pa] and its variance
+    [Pa^2] (0 says unknown), at the sensor's frame."""
+    return cdr.fluid_pressure_cdr(t_ns, checked_float(pressure_pa, 'pressure_pa'),
+                                  checked_float(variance_pa2, 'variance_pa2'),
+                                  checked_frame(frame_id))
+
+
+def fluid_pressure_msg(t_ns: int, pressure_pa: float, variance_pa2: float,
+                       frame_id: str = 'base_link') -> FluidPressure:
+    """``fluid_pressure_bytes`` as a sensor_msgs/FluidPressure object."""
+    return deserialize_message(fluid_pressure_bytes(t_ns, pressure_pa, variance_pa2, frame_id),
+                               FluidPressure)
 
 
 def _diagonal(variances: np.ndarray, size: int, name: str) -> list[float]:

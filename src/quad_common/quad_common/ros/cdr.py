@@ -5,8 +5,9 @@ for the streams the lockstep loop exchanges every control period (``/imu/data``,
 ``/ground_truth/odom``, ``/motor_commands``, ``/clock``) building and decoding rosidl
 message objects cost more than the simulation, the filter and the controller together
 (``scripts/period_cost.py``). These functions write and read the same bytes with one
-``struct`` call each: ``sensor_msgs/Imu``, ``nav_msgs/Odometry``, ``sensor_msgs/JointState``
-and ``rosgraph_msgs/Clock`` (``builtin_interfaces/Time`` first).
+``struct`` call each: ``sensor_msgs/Imu``, ``nav_msgs/Odometry``, ``sensor_msgs/JointState``,
+``rosgraph_msgs/Clock`` (``builtin_interfaces/Time`` first) and the 100 Hz barometer's
+``sensor_msgs/FluidPressure``.
 
 The format is what rmw_fastrtps sends: a 4-byte encapsulation header (``00 01 00 00``: CDR,
 little endian; ``00 00`` big endian is read too), then the fields in order, each aligned to
@@ -38,6 +39,8 @@ IMU_DOUBLES = 37
 #: Doubles in an Odometry after its header and child frame: pose (3 + 4), covariance 36,
 #: twist (3 + 3), covariance 36.
 ODOMETRY_DOUBLES = 85
+#: Doubles in a FluidPressure after its header: fluid_pressure, variance.
+FLUID_PRESSURE_DOUBLES = 2
 
 
 class ImuData(NamedTuple):
@@ -65,6 +68,17 @@ class OdometryData(NamedTuple):
     linear: tuple[float, ...]
     angular: tuple[float, ...]
     twist_covariance: tuple[float, ...]
+
+
+class FluidPressureData(NamedTuple):
+    """The fields of a sensor_msgs/FluidPressure."""
+
+    stamp_ns: int
+    frame_id: str
+    fluid_pressure: float
+    """Absolute pressure [Pa]."""
+    variance: float
+    """Its variance [Pa^2] (0: unknown)."""
 
 
 class JointStateData(NamedTuple):
@@ -145,6 +159,12 @@ def _odometry_struct(frame_id: str, child_frame_id: str) -> tuple[struct.Struct,
             text, child)
 
 
+@lru_cache(maxsize=64)
+def _fluid_pressure_struct(frame_id: str) -> tuple[struct.Struct, bytes]:
+    fmt, end, text = _header_format(frame_id)
+    return struct.Struct(f'<4s{fmt}{_pad(end, 8)}x{FLUID_PRESSURE_DOUBLES}d'), text
+
+
 def clock_cdr(t_ns: int) -> bytes:
     """A rosgraph_msgs/Clock (or a bare builtin_interfaces/Time) of ``t_ns``."""
     return _packed('<4siI', 'Clock', HEADER_LE, *_stamp(t_ns))
@@ -173,6 +193,14 @@ def odometry_cdr(t_ns: int, position: Sequence[float], orientation: Sequence[flo
     return _packed(layout, 'Odometry', HEADER_LE, *_stamp(t_ns), len(text), text, len(child),
                    child, *position, *orientation, *pose_covariance, *linear, *angular,
                    *twist_covariance)
+
+
+def fluid_pressure_cdr(t_ns: int, fluid_pressure: float, variance: float,
+                       frame_id: str = 'base_link') -> bytes:
+    """A sensor_msgs/FluidPressure: the pressure [Pa] and its variance [Pa^2]."""
+    layout, text = _fluid_pressure_struct(frame_id)
+    return _packed(layout, 'FluidPressure', HEADER_LE, *_stamp(t_ns), len(text), text,
+                   fluid_pressure, variance)
 
 
 def joint_state_cdr(t_ns: int, name: Sequence[str], position: Sequence[float] = (),
@@ -304,6 +332,12 @@ def decode_odometry(data: bytes) -> OdometryData:
     stamp, (frame, child), v = _fixed_tail(data, 'Odometry', 1, ODOMETRY_DOUBLES)
     return OdometryData(stamp, frame, child, v[0:3], v[3:7], v[7:43], v[43:46], v[46:49],
                         v[49:85])
+
+
+def decode_fluid_pressure(data: bytes) -> FluidPressureData:
+    """The fields of a serialized sensor_msgs/FluidPressure."""
+    stamp, (frame,), v = _fixed_tail(data, 'FluidPressure', 0, FLUID_PRESSURE_DOUBLES)
+    return FluidPressureData(stamp, frame, v[0], v[1])
 
 
 #: The frame and names of the last JointState layout read, with the bytes they came from:
