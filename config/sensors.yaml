@@ -30,8 +30,14 @@ sim:
       field_enu_tesla: [5.1626e-06, 2.23769e-05, -4.16127e-05]  # Earth field E, N, U [T]
       noise_sigma_tesla: [2.3e-06, 2.3e-06, 2.3e-06]  # white noise per body axis [T]; 2.3 uT
       # over the 22.96 uT horizontal field gives FCND's level yaw sigma of 0.1 rad.
-    barometer:
+    barometer:                              # published as air_pressure: the ISA pressure
+                                            # (quad_common.atmosphere) of the map origin's
+                                            # altitude + z + these errors, as altitude
       rate_hz: 100.0                        # sample rate [Hz] (FCND SimBaro dt 0.01 s)
       altitude_sigma_m: 0.1                 # white altitude noise [m] (FCND SimBaro Std 0.1)
       drift_rw: 0.01                        # altitude offset random walk [m/sqrt(s)]: 0.6 m/1 h
       drift_init_m: 0.0                     # altitude offset at the first sample [m]
+      # near the ground rotor wash raises the pressure: the reading is low by ground_effect_m
+      # x thrust / hover thrust x (1 - h / ground_effect_height_m)^2 below that height
+      ground_effect_m: 0.5                  # on the ground at hover thrust [m]
+      ground_effect_height_m: 1.0           # height where it has faded out [m]

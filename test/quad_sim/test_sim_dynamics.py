@@ -719,6 +719,8 @@ def _reference_flight(noise_n: float, faults: tuple[str, ...], periods: int
         if k % 7 == 0:
             sim.set_command([math.nan] * 4)  # rejected: the last valid command is kept
         for out in sim.advance():
+            if out.kind == 'barometer':  # newer than the recording, on its own random
+                continue  # stream: everything else must fly as recorded beside it
             rec['events'].append((kinds.index(out.kind), out.t_ns))
             d = out.data
             if out.kind == 'ground_truth':

@@ -9,9 +9,10 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu, JointState, MagneticField, NavSatFix, PointCloud2
+from sensor_msgs.msg import FluidPressure, Imu, JointState, MagneticField, NavSatFix, PointCloud2
 
 from harness import PYTHON
+from quad_common import atmosphere
 from quad_common.ros.conversions import cloud_points, motor_command_msg, odometry_arrays, time_ns
 from quad_common.ros.qos import SENSOR_QOS
 from quad_common.vehicle import VehicleParams
@@ -55,7 +56,7 @@ def sim_node(ros, **params):
 
 def test_rates_in_simulated_time(ros):
     got = listen(ros, {'imu/data': Imu, 'gps/fix': NavSatFix, 'magnetic_field': MagneticField,
-                       'ground_truth/odom': Odometry})
+                       'air_pressure': FluidPressure, 'ground_truth/odom': Odometry})
     sim_node(ros, start_position_m=[0.0, 0.0, 10.0])
     pilot = Pilot(ros, [HOVER_N] * 4, stop_ns=1_000_000_000)
     ros.spin_until(lambda: pilot.clock_ns >= 1_000_000_000 and
@@ -75,6 +76,7 @@ def test_rates_in_simulated_time(ros):
 
     assert after_start('imu/data') == [2_000_000 * k for k in range(1, 501)]  # 500 Hz
     assert after_start('magnetic_field') == [10_000_000 * k for k in range(1, 101)]  # 100 Hz
+    assert after_start('air_pressure') == [10_000_000 * k for k in range(1, 101)]  # 100 Hz
     assert after_start('gps/fix') == [100_000_000 * k for k in range(1, 11)]  # 10 Hz
     assert after_start('ground_truth/odom') == [10_000_000 * k for k in range(1, 101)]  # 100 Hz
     truth = got['ground_truth/odom'][-1]
@@ -83,6 +85,13 @@ def test_rates_in_simulated_time(ros):
     assert imu.header.frame_id == 'base_link'
     assert abs(imu.linear_acceleration.z - 9.80665) < 5 * np.sqrt(
         imu.linear_acceleration_covariance[8])  # hovering: +g on z, within noise
+    # the barometer in pascals with its variance (0.1 m: 1.44 Pa^2), at 10 m above the
+    # origin (0 m: the ISA's sea level), from base_link
+    baro = got['air_pressure'][-1]
+    assert baro.header.frame_id == 'base_link'
+    assert baro.variance == pytest.approx(1.44, abs=0.01)
+    height = [atmosphere.altitude_m(m.fluid_pressure) for m in got['air_pressure']]
+    assert abs(np.mean(height) - 10.0) < 0.1 and 0.07 < np.std(height) < 0.13
 
 
 def test_lockstep_waits_for_commands(ros):

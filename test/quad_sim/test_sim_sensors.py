@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from quad_common import atmosphere
 from quad_common.geodesy import LocalFrame
 from quad_common.rotations import euler_zyx_from_quat
 from quad_common.world import DEFAULT_LAT0_DEG, DEFAULT_LON0_DEG
@@ -405,21 +406,61 @@ def test_mag_rejects_a_bad_quaternion():
 
 # --- barometer --------------------------------------------------------------------------------
 
-def test_baro_noise_and_drift():
+def _altitude_errors(samples, z, origin_m: float = 0.0) -> np.ndarray:
+    """The readings' pressure altitudes less the true altitudes [m]."""
+    return np.array([atmosphere.altitude_m(b.pressure_pa) for b in samples]) - origin_m - z
+
+
+def test_baro_reads_the_isa_pressure_with_its_noise_and_offset():
+    """The pressure of the ISA at the origin's altitude + z, 0.1 m of white noise (1.2 Pa at
+    sea level: the variance it reports), the initial offset; error_m says what it was."""
     model = BarometerModel(BarometerConfig(drift_rw=0.0, drift_init_m=0.3),
-                           np.random.default_rng(19))
+                           np.random.default_rng(19), origin_alt_m=250.0)
     z = np.linspace(0.0, 100.0, N)
-    out = np.array([model.sample(k / 100.0, zk) for k, zk in enumerate(z)])
-    assert_std_within((out - z)[:, None], [0.1])
-    assert float((out - z).mean()) == pytest.approx(0.3, abs=4 * 0.1 / math.sqrt(N))
+    out = [model.sample(k / 100.0, zk) for k, zk in enumerate(z)]
+    errors = _altitude_errors(out, z, 250.0)
+    np.testing.assert_allclose(errors, [b.error_m for b in out], atol=1e-6)
+    assert_std_within(errors[:, None], [0.1])
+    assert float(errors.mean()) == pytest.approx(0.3, abs=4 * 0.1 / math.sqrt(N))
+    gradient = atmosphere.pressure_gradient_pa_per_m(250.0 + z[-1])
+    assert out[-1].variance_pa2 == pytest.approx((0.1 * gradient) ** 2, rel=1e-12)
+    assert out[0].pressure_pa == pytest.approx(atmosphere.pressure_pa(250.3), abs=4 * 1.2)
+    at_sea = BarometerModel(BarometerConfig(), np.random.default_rng(1)).sample(0.0, 0.0)
+    assert at_sea.variance_pa2 == pytest.approx(1.443, abs=1e-3)
+
+
+def test_baro_offset_drifts_as_a_random_walk():
     drifting = BarometerModel(BarometerConfig(altitude_sigma_m=0.0, drift_rw=0.05),
                               np.random.default_rng(20))
     dts = np.random.default_rng(21).uniform(0.001, 0.1, N)
     times = np.concatenate([[0.0], np.cumsum(dts)])
-    drift = np.array([drifting.sample(t, 10.0) - 10.0 for t in times])
-    assert drift[0] == 0.0
+    samples = [drifting.sample(t, 10.0) for t in times]
+    drift = _altitude_errors(samples, 10.0)
+    assert abs(drift[0]) < 1e-9
     assert_std_within((np.diff(drift) / np.sqrt(dts))[:, None], [0.05])
-    assert drifting.drift_m == pytest.approx(drift[-1])
+    assert drifting.drift_m == pytest.approx(drift[-1], abs=1e-9)
+    with pytest.raises(ValueError, match='finite'):
+        drifting.sample(times[-1] + 1.0, math.nan)
+
+
+def test_baro_reads_low_near_the_ground_while_the_rotors_thrust():
+    """Rotor wash: 0.5 m low on the ground at hover thrust (6 Pa at sea level), in proportion
+    to the thrust, fading as (1 - h / 1 m)^2; nothing with the rotors stopped or from 1 m up.
+    It draws no random numbers: the noise is the same with and without it."""
+    model = BarometerModel(BarometerConfig(), np.random.default_rng(0))
+    expected = {(0.0, 1.0): -0.5, (0.0, 2.0): -1.0, (0.5, 1.0): -0.125, (0.9, 1.2): -0.006,
+                (1.0, 1.0): 0.0, (5.0, 1.0): 0.0, (0.0, 0.0): 0.0, (0.2, 0.0): 0.0}
+    for (z, thrust), error in expected.items():
+        assert model.ground_effect_m(z, thrust) == pytest.approx(error, abs=1e-12), (z, thrust)
+    quiet = BarometerConfig(altitude_sigma_m=0.0, drift_rw=0.0)
+    on_ground = BarometerModel(quiet, np.random.default_rng(0)).sample(0.0, 0.0, 1.0)
+    assert on_ground.pressure_pa - atmosphere.pressure_pa(0.0) == pytest.approx(6.0, abs=0.01)
+    off = dataclasses.replace(BarometerConfig(), ground_effect_m=0.0)
+    with_effect = BarometerModel(BarometerConfig(), np.random.default_rng(3))
+    without = BarometerModel(off, np.random.default_rng(3))
+    for k in range(100):
+        a, b = with_effect.sample(k * 0.01, 0.2, 1.0), without.sample(k * 0.01, 0.2, 1.0)
+        assert a.error_m - b.error_m == pytest.approx(-0.5 * 0.8 ** 2, abs=1e-12)
 
 
 # --- schedule ---------------------------------------------------------------------------------
@@ -517,7 +558,7 @@ def _drive(models, steps: int = 200):
             fix = models.gps.sample(t, [t, 2 * t, 5.0], [1.0, 2.0, 0.0])
             out.extend([[fix.lat_deg, fix.lon_deg, fix.alt_m], fix.v_enu])
         out.append(models.magnetometer.sample(t, q).field_B)
-        out.append([models.barometer.sample(t, 5.0)])
+        out.append([models.barometer.sample(t, 5.0).pressure_pa])
     return np.concatenate([np.ravel(a) for a in out])
 
 

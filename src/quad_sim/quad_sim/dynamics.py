@@ -363,6 +363,11 @@ class Quadrotor:
         return np.array(self._thrust)
 
     @property
+    def collective_thrust_n(self) -> float:
+        """Sum of the four rotors' actual thrusts [N]."""
+        return self._wrench_now[0]
+
+    @property
     def thrust_cmd_n(self) -> np.ndarray:
         """Thrust command in effect (after clipping, or zeros when disarmed) [N], shape (4,)."""
         return np.array(self._cmd)

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from quad_common import atmosphere
 from quad_common.config_field import (
     ConfigError,
     config_field,
@@ -162,16 +163,25 @@ class MagnetometerConfig:
 
 @dataclass(frozen=True)
 class BarometerConfig:
-    """Barometric altimeter model: altitude relative to the ``map`` origin, noise and drift."""
+    """Barometer model: the ISA pressure of the true altitude plus errors given as altitude
+    (white noise, a drifting offset, rotor wash near the ground); see :class:`BarometerModel`."""
 
     rate_hz: float = _rate_field(100.0, 'sample rate (FCND SimBaro dt 0.01 s)')
     altitude_sigma_m: float = _param(
-        0.1, 'm', 'white altitude noise, standard deviation per sample (FCND SimBaro Std 0.1)')
+        0.1, 'm', 'white altitude noise, standard deviation per sample (FCND SimBaro Std 0.1; '
+        '1.2 Pa near sea level)')
     drift_rw: float = _param(
         0.01, 'm/sqrt(s)',
         'random walk of the altitude offset: 0.6 m (1 sigma) after an hour, the order of the '
         'pressure change of settled weather (0.1 hPa/h, about 0.8 m/h)')
     drift_init_m: float = _param(0.0, 'm', 'altitude offset at the first sample', lower=None)
+    ground_effect_m: float = _param(
+        0.5, 'm', 'rotor wash under the vehicle on the ground: the pressure rise, as altitude, '
+        'read at the ground with the rotors at hover thrust (the reading is that much low); it '
+        'grows with the thrust and fades with height (0: off)')
+    ground_effect_height_m: float = _param(
+        1.0, 'm', 'height above the ground (z = 0) at which the ground effect has faded out',
+        strict=True)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -668,20 +678,43 @@ class MagnetometerModel:
                          field_covariance=np.array((s0 * s0, s1 * s1, s2 * s2)))
 
 
-class BarometerModel:
-    """Barometric altimeter: altitude [m above the map origin] with white noise and a drift.
+@dataclass(frozen=True)
+class BaroSample:
+    """One barometer reading (sensor_msgs/FluidPressure)."""
 
-    The drift starts at ``drift_init_m`` and walks by ``drift_rw * sqrt(dt) * N(0, 1)`` over the
-    time since the previous sample. Each sample draws 2 standard normals.
+    pressure_pa: float
+    """Measured static pressure [Pa]."""
+    variance_pa2: float
+    """Variance of its white noise [Pa^2]."""
+    error_m: float
+    """The reading's altitude error [m]: drift + ground effect + noise (negative: reads low)."""
+
+
+class BarometerModel:
+    """Barometer: the ISA pressure (:mod:`quad_common.atmosphere`) of the true altitude plus an
+    altitude error, ``p = pressure_pa(origin_alt_m + z + e)``.
+
+    ``e`` is the drift, white noise and the ground effect. The drift starts at ``drift_init_m``
+    and walks by ``drift_rw * sqrt(dt) * N(0, 1)`` over the time since the previous sample;
+    each sample draws 2 standard normals (walk, white). The ground effect is deterministic:
+    rotor wash striking the ground raises the static pressure under the vehicle, so the
+    barometer reads low near the ground while the rotors thrust (PX4 and ArduPilot compensate
+    for it; docs/references.md, "Barometer"). Modelled as ``-ground_effect_m * r * (1 -
+    h / H)^2`` for a height ``0 <= h < H = ground_effect_height_m`` above the ground plane z = 0
+    and the thrust ``r`` in units of the hover thrust (linear in thrust, as ArduPilot's
+    compensation); 0 above H and without thrust. The variance is the white noise's, through
+    ``dp/dh`` at the altitude.
     """
 
-    def __init__(self, config: BarometerConfig, rng: np.random.Generator) -> None:
+    def __init__(self, config: BarometerConfig, rng: np.random.Generator,
+                 origin_alt_m: float = 0.0) -> None:
         if not isinstance(config, BarometerConfig):
             raise TypeError(f'config must be a BarometerConfig, got {type(config).__name__}')
         self._config = config
         self._rng = rng
         self._clock = _Clock('BarometerModel')
         self._drift_m = config.drift_init_m
+        self._origin_alt_m = float(origin_alt_m)
 
     @property
     def config(self) -> BarometerConfig:
@@ -698,15 +731,33 @@ class BarometerModel:
         """The current altitude offset [m]."""
         return self._drift_m
 
-    def sample(self, t_s: float, z_m: float) -> float:
-        """Measured altitude [m; map z] at simulated time ``t_s`` [s] of the true height z_m."""
+    def ground_effect_m(self, z_m: float, thrust_ratio: float) -> float:
+        """The ground effect's altitude error [m] (<= 0) at height z_m [m] above the ground
+        with the total thrust ``thrust_ratio`` times the hover thrust."""
+        c = self._config
+        fade = 1.0 - max(float(z_m), 0.0) / c.ground_effect_height_m
+        if fade <= 0.0 or thrust_ratio <= 0.0:
+            return 0.0
+        return -c.ground_effect_m * float(thrust_ratio) * fade * fade
+
+    def sample(self, t_s: float, z_m: float, thrust_ratio: float = 0.0) -> BaroSample:
+        """Read the pressure at simulated time ``t_s`` [s] at the true height z_m [m; map z,
+        above the origin] with the rotors' total thrust ``thrust_ratio`` times the hover
+        thrust (0: stopped)."""
         z = float(z_m)
-        if not math.isfinite(z):
-            raise ValueError(f'BarometerModel.sample: z_m must be finite, got {z_m!r}')
+        if not math.isfinite(z) or not math.isfinite(float(thrust_ratio)):
+            raise ValueError(f'BarometerModel.sample: z_m and thrust_ratio must be finite, got '
+                             f'{z_m!r}, {thrust_ratio!r}')
         dt = self._clock.advance(t_s)
         walk, white = self._rng.standard_normal(2)
-        self._drift_m += self._config.drift_rw * math.sqrt(dt) * float(walk)
-        return z + self._drift_m + self._config.altitude_sigma_m * float(white)
+        c = self._config
+        self._drift_m += c.drift_rw * math.sqrt(dt) * float(walk)
+        error = (self._drift_m + self.ground_effect_m(z, thrust_ratio)
+                 + c.altitude_sigma_m * float(white))
+        altitude = self._origin_alt_m + z
+        gradient = atmosphere.pressure_gradient_pa_per_m(altitude)
+        return BaroSample(pressure_pa=atmosphere.pressure_pa(altitude + error),
+                          variance_pa2=(gradient * c.altitude_sigma_m) ** 2, error_m=error)
 
 
 @dataclass(frozen=True)
@@ -723,7 +774,9 @@ def make_sensor_models(config: SensorConfig, frame: LocalFrame, seed: int) -> Se
     """Build the four models with independent generators spawned from one seed.
 
     ``np.random.SeedSequence(seed).spawn(4)`` gives the IMU, GPS, magnetometer and barometer
-    streams, so a model's output does not depend on how often the others are sampled.
+    streams, so a model's output does not depend on how often the others are sampled. The
+    barometer's altitudes are the frame origin's (``frame.alt0_m``, taken as above mean sea
+    level) plus the map z.
     """
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
         raise ValueError(f'seed must be an integer >= 0, got {seed!r}')
@@ -732,7 +785,8 @@ def make_sensor_models(config: SensorConfig, frame: LocalFrame, seed: int) -> Se
         imu=ImuModel(config.imu, np.random.default_rng(imu_seq)),
         gps=GpsModel(config.gps, frame, np.random.default_rng(gps_seq)),
         magnetometer=MagnetometerModel(config.magnetometer, np.random.default_rng(mag_seq)),
-        barometer=BarometerModel(config.barometer, np.random.default_rng(baro_seq)))
+        barometer=BarometerModel(config.barometer, np.random.default_rng(baro_seq),
+                                 frame.alt0_m))
 
 
 # --- schedule ---------------------------------------------------------------------------------

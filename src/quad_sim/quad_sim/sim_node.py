@@ -56,7 +56,7 @@ from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu, JointState, MagneticField, NavSatFix
+from sensor_msgs.msg import FluidPressure, Imu, JointState, MagneticField, NavSatFix
 from std_srvs.srv import SetBool
 from visualization_msgs.msg import MarkerArray
 
@@ -77,6 +77,7 @@ from quad_common.world_io import WorldFormatError
 from quad_common.world_io import load_world as load_named_world
 from quad_sim.conversions import (
     fault_status_msgs,
+    fluid_pressure_bytes,
     gps_velocity_msg,
     magnetic_field_msg,
     navsatfix_msg,
@@ -196,6 +197,7 @@ class SimNode(Node):
         self.pub_fix = StreamPublisher(self, NavSatFix, 'gps/fix', SENSOR_QOS)
         self.pub_vel = StreamPublisher(self, TwistWithCovarianceStamped, 'gps/vel', SENSOR_QOS)
         self.pub_mag = StreamPublisher(self, MagneticField, 'magnetic_field', SENSOR_QOS)
+        self.pub_baro = StreamPublisher(self, FluidPressure, 'air_pressure', SENSOR_QOS)
         self.pub_truth = StreamPublisher(self, Odometry, 'ground_truth/odom', SENSOR_QOS)
         self.pub_markers = self.create_publisher(MarkerArray, 'world/markers', LATCHED_QOS)
         self.pub_faults = self.create_publisher(DiagnosticArray, 'faults', HISTORY_QOS)
@@ -379,6 +381,9 @@ class SimNode(Node):
             elif out.kind == 'magnetometer':
                 self.pub_mag.publish(serialize_message(magnetic_field_msg(
                     out.t_ns, data.field_B, data.field_covariance)))
+            elif out.kind == 'barometer':
+                self.pub_baro.publish(fluid_pressure_bytes(out.t_ns, data.pressure_pa,
+                                                           data.variance_pa2))
             elif out.kind == 'ground_truth' and (truth or on_period(out.t_ns,
                                                                    self.truth_period_ns)):
                 self.pub_truth.publish(odometry_bytes(out.t_ns, data['p_W'], data['q_WB'],

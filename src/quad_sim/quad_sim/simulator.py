@@ -80,7 +80,7 @@ class Output:
     """A sensor sample (or ground truth) due at ``t_ns``."""
 
     kind: str
-    """'imu', 'gps', 'magnetometer' or 'ground_truth'."""
+    """'imu', 'gps', 'magnetometer', 'barometer' or 'ground_truth'."""
     t_ns: int
     data: Any
 
@@ -111,10 +111,10 @@ class Simulator:
                                                              self.world.lon0_deg),
                                     int(sensor_seed))
         self.imu, self.gps, self.mag = models.imu, models.gps, models.magnetometer
+        self.baro = models.barometer
+        self._weight_n = self.vehicle.weight_n  # the hover thrust, all four rotors
         self.wind_model = WindModel(self.wind, np.random.default_rng(int(wind_seed)))
-        # the barometer is not published: the EKF does not use it yet
-        rates = {k: v for k, v in self.sensors.rates_hz().items() if k != 'barometer'}
-        self.schedule = SensorSchedule(rates)
+        self.schedule = SensorSchedule.from_config(self.sensors)
         self.t_ns = 0
         self.command = np.zeros(4)
         self.rejected_commands = 0
@@ -185,6 +185,9 @@ class Simulator:
                 data = self.gps.sample(t_s, quad.p_W, quad.v_W)
             elif kind == 'magnetometer':
                 data = self.mag.sample(t_s, quad.q_WB)
+            elif kind == 'barometer':
+                data = self.baro.sample(t_s, quad.p_W[2],
+                                        quad.collective_thrust_n / self._weight_n)
             else:
                 continue
             if faults:
