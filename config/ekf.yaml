@@ -34,11 +34,19 @@
                                             # unknown [T] (0.1 rad of yaw, FCND)
       mag_field_tolerance: 0.3              # readings whose magnitude is off the reference by
                                             # more than this fraction are rejected [1]
-      # barometer (optional: the simulator does not publish one); its offset is a state
-      baro_enabled: false                   # fuse barometric altitude [bool]
+      # barometer (sim's air_pressure, sensor_msgs/FluidPressure): the ISA pressure altitude
+      # (quad_common.atmosphere) less the map origin's is the height plus an offset, a state
+      # the GPS height pins down (PX4 EKF2's baro bias against GNSS height)
+      baro_enabled: true                    # fuse the barometer [bool]
       baro_sigma_m: 0.1                     # white noise when a reading's variance is unknown
-                                            # [m] (FCND SimBaro)
+                                            # (0) [m] (FCND SimBaro)
       baro_bias_rw: 0.01                    # random walk of the baro offset [m/sqrt(s)]
+      baro_reset_after_s: 5.0               # rejected readings for this long without a break
+                                            # fix the offset anew (a pressure step) [s]
+      baro_ground_effect_height_m: 1.5      # not fused while the estimated height is below
+                                            # this [m]: rotor wash makes a barometer read low
+                                            # near the ground (the sim's effect fades at 1 m);
+                                            # 0: at any height
       # drag model: thrust is along body z, so the body x, y specific force is the drag of the
       # air-relative velocity (mass and drag from config/vehicle.yaml); adds 2 wind states
       drag_fusion: true                     # fuse it [bool]; without it there is no bound on

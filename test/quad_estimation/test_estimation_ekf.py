@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 
+from quad_common import atmosphere
 from quad_common.geodesy import LocalFrame
 from quad_common.rotations import (
     euler_zyx_from_quat,
@@ -45,6 +46,9 @@ GYRO_SIGMA = 0.5
 GPS_SIGMA = np.array([0.7, 0.7, 2.0])
 GPS_VEL_SIGMA = np.array([0.1, 0.1, 0.3])
 MAG_SIGMA = 2.3e-6
+BARO_SIGMA = 0.1
+#: The barometer's variance [Pa^2] near sea level: 0.1 m through dp/dh = -12.01 Pa/m.
+BARO_VAR_PA2 = (atmosphere.pressure_gradient_pa_per_m(10.0) * BARO_SIGMA) ** 2
 
 
 class Still:
@@ -70,13 +74,22 @@ class Still:
         lat, lon, alt = FRAME.enu_to_geodetic(p)
         return float(lat), float(lon), float(alt), GPS_VEL_SIGMA * self.rng.standard_normal(3)
 
-    def step(self, ekf: Ekf, gps: bool = True, offset_W=(0.0, 0.0, 0.0)) -> list:
-        """One IMU period; the magnetometer and the GPS when due. Returns the results."""
+    def baro(self, offset_m: float = 0.0) -> float:
+        """A static pressure [Pa] at the height, read ``offset_m`` high, with 0.1 m noise."""
+        return atmosphere.pressure_pa(FRAME.alt0_m + self.p_W[2] + offset_m
+                                      + BARO_SIGMA * self.rng.standard_normal())
+
+    def step(self, ekf: Ekf, gps: bool = True, offset_W=(0.0, 0.0, 0.0),
+             baro: float | None = None) -> list:
+        """One IMU period; the magnetometer, the GPS and (``baro``: a reading that much high)
+        the barometer when due. Returns the results."""
         self.t_ns += IMU_NS
         k = self.t_ns // IMU_NS
         out = [ekf.predict_imu(self.t_ns, *self.imu())]
         if k % 5 == 0:
             out.append(ekf.update_mag(self.t_ns, self.mag(), (MAG_SIGMA ** 2,) * 3))
+            if baro is not None:
+                out.append(ekf.update_baro(self.t_ns, self.baro(baro), BARO_VAR_PA2))
         if gps and k % 50 == 0:
             lat, lon, alt, v = self.gps(offset_W)
             out.append(ekf.update_gps(self.t_ns, lat, lon, alt, v, GPS_SIGMA ** 2,
@@ -171,8 +184,8 @@ def test_transition_matrix_propagates_small_errors():
     """Two filters a small error apart, fed the same IMU sample, stay F * error apart."""
     rng = np.random.default_rng(3)
     q = quat_from_euler_zyx(0.3, -0.2, 1.0)
-    a = Ekf(EkfConfig(drag_fusion=False), FRAME)
-    b = Ekf(EkfConfig(drag_fusion=False), FRAME)
+    a = Ekf(EkfConfig(drag_fusion=False, baro_enabled=False), FRAME)
+    b = Ekf(EkfConfig(drag_fusion=False, baro_enabled=False), FRAME)
     a.initialize(0, (1.0, 2.0, 3.0), (2.0, -1.0, 0.5), q, accel_bias=(0.1, 0.0, -0.1),
                  gyro_bias=(0.01, -0.02, 0.0))
     e0 = 1e-5 * rng.standard_normal(15)
@@ -211,13 +224,14 @@ def test_error_state_stays_a_zero_1d_vector():
     still.run(ekf, 1.0)
     assert ekf._kf.x.shape == (ekf.dim,)  # noqa: SLF001
     assert not ekf._kf.x.any()  # noqa: SLF001
-    assert ekf.dim == 17  # 15 + 2 wind states with the drag model
+    assert ekf.dim == 18  # 15 + 2 wind states with the drag model + the barometer's offset
 
 
 def test_state_sizes_follow_the_options():
-    assert Ekf(EkfConfig(drag_fusion=False), FRAME).dim == 15
-    assert Ekf(EkfConfig(drag_fusion=True), FRAME).dim == 17
-    assert Ekf(EkfConfig(drag_fusion=True, baro_enabled=True), FRAME).dim == 18
+    assert Ekf(EkfConfig(drag_fusion=False, baro_enabled=False), FRAME).dim == 15
+    assert Ekf(EkfConfig(drag_fusion=True, baro_enabled=False), FRAME).dim == 17
+    assert Ekf(EkfConfig(drag_fusion=False), FRAME).dim == 16
+    assert Ekf(EkfConfig(), FRAME).dim == 18 and EkfConfig().baro_enabled
 
 
 # -- initialization -------------------------------------------------------------------------
@@ -459,24 +473,116 @@ def test_bad_magnetometer_and_barometer_readings_are_rejected():
     unknown = ekf.update_mag(t + 3, still.mag(), [-1.0, 0, 0, 0, 0, 0, 0, 0, 0])
     assert unknown.accepted and 'configured noise' in unknown.reason
     assert not ekf.update_mag(t + 2, still.mag()).accepted  # backwards
-    assert 'disabled' in ekf.update_baro(t + 4, 10.0).reason
+    for pressure in (math.nan, math.inf, -5.0, 0.0, 10.0, 2e5, 'high'):  # 10 Pa: 36 km up
+        result = ekf.update_baro(t + 4, pressure)
+        assert not result.accepted and 'pressure' in result.reason, (pressure, result)
+    assert 'not initialized' in Ekf(EkfConfig(), FRAME).update_baro(t, still.baro()).reason
+    off = started(still, EkfConfig(baro_enabled=False))
+    assert 'disabled' in off.update_baro(t + 4, still.baro()).reason
     assert_healthy(ekf)
 
 
-def test_barometer_offset_is_estimated_when_enabled():
+def test_barometer_offset_is_estimated():
+    """A barometer reading 37 m high (a QNH altimeter, not the height above the map origin):
+    its offset is found, and the GPS keeps the height."""
     still = Still(13)
-    ekf = started(still, EkfConfig(baro_enabled=True))
-    offset = 37.0  # QNH altimeter reading, not height above the map origin
-    rng = np.random.default_rng(0)
-    for k in range(2500):
-        still.step(ekf)
-        if k % 5 == 0:
-            ekf.update_baro(still.t_ns, still.p_W[2] + offset + 0.1 * rng.standard_normal(),
-                            0.01)
-    assert abs(ekf.state.baro_bias - offset) < 3 * math.sqrt(ekf.covariance[-1, -1]) + 0.5
-    assert math.sqrt(ekf.covariance[IDX_P + 2, IDX_P + 2]) < 1.0
+    ekf = started(still)
+    offset = 37.0
+    still.run(ekf, 5.0, baro=offset)
+    sigma = math.sqrt(ekf.covariance[-1, -1])
+    assert abs(ekf.state.baro_bias - offset) < 3 * sigma and sigma < 0.6
+    assert abs(ekf.state.p_W[2] - still.p_W[2]) < 3 * math.sqrt(ekf.covariance[2, 2])
+    assert ekf.stats['barometer'].accepted > 0.99 * 5.0 * 100
     assert not ekf.update_baro(still.t_ns + 1, math.nan).accepted
     assert_healthy(ekf)
+
+
+def test_the_first_reading_fixes_the_offset_with_the_heights_uncertainty():
+    """offset = reading - height, its error the height's and the reading's: var(b) = P_zz +
+    R, cov(b, z) = -P_zz, and with every other state as the height's, negatively."""
+    still = Still(21)
+    ekf = started(still)
+    still.run(ekf, 1.0)
+    P = ekf.covariance
+    reading = still.baro(2.5)
+    z = atmosphere.altitude_m(reading) - FRAME.alt0_m
+    var = BARO_VAR_PA2 / atmosphere.pressure_gradient_pa_per_m(z + FRAME.alt0_m) ** 2
+    assert var == pytest.approx(BARO_SIGMA ** 2, rel=1e-3)
+    result = ekf.update_baro(still.t_ns + 1, reading, BARO_VAR_PA2)
+    assert result.accepted and 'initialized' in result.reason
+    after = ekf.covariance
+    assert ekf.state.baro_bias == pytest.approx(z - ekf.state.p_W[2])
+    assert ekf.state.p_W[2] == pytest.approx(still.p_W[2], abs=3 * math.sqrt(P[2, 2]))
+    np.testing.assert_allclose(after[-1, -1], P[2, 2] + var, rtol=1e-12)
+    np.testing.assert_allclose(after[-1, :-1], -P[2, :-1], rtol=1e-12)
+    np.testing.assert_array_equal(after[:-1, :-1], P[:-1, :-1])  # nothing else moved
+    assert_healthy(ekf)
+
+
+def test_the_barometer_holds_the_height_without_gps():
+    """20 s of hover without GPS: with the barometer the height stays within 0.3 m and its
+    sigma under 0.5 m; without, the height is the accelerometer's double integral (FCND's
+    1.5 m/s^2 vertical noise) and its sigma passes 2 m."""
+    runs = {}
+    for baro in (True, False):
+        still = Still(22)
+        ekf = started(still, EkfConfig(baro_enabled=baro))
+        still.run(ekf, 5.0, baro=0.0)  # GPS and barometer: the offset is learnt
+        still.run(ekf, 20.0, gps=False, baro=0.0)
+        runs[baro] = (abs(ekf.state.p_W[2] - still.p_W[2]), math.sqrt(ekf.covariance[2, 2]))
+        assert_healthy(ekf)
+    (error, sigma), (error_off, sigma_off) = runs[True], runs[False]
+    assert error < 0.3 and sigma < 0.5
+    assert sigma_off > 2.0 and error_off < 3 * sigma_off
+
+
+def test_a_pressure_step_is_gated_then_taken_as_a_new_offset():
+    """A reading 5 m low (60 Pa: a sensor fault or a pressure step) is rejected at the
+    chi-square gate, every reading of it, until the run of rejections has lasted
+    baro_reset_after_s: then the offset is fixed anew and the readings are taken again; the
+    height stays the GPS's throughout."""
+    still = Still(23)
+    ekf = started(still)
+    still.run(ekf, 3.0, baro=0.0)
+    stats = ekf.stats['barometer']
+    accepted, rejected = stats.accepted, stats.rejected
+    still.run(ekf, 4.0, baro=-5.0)
+    assert (stats.accepted, stats.rejected) == (accepted, rejected + 400)  # 100 Hz for 4 s
+    assert 'gated' in stats.last_reason and stats.last_nis > 100 and stats.resets == 0
+    still.run(ekf, 1.5, baro=-5.0)  # 5 s of rejections: reset
+    assert stats.resets == 1 and 'reset after 5.0 s' in stats.last_reason
+    assert ekf.state.baro_bias == pytest.approx(-5.0, abs=0.6)
+    before = stats.accepted
+    still.run(ekf, 1.0, baro=-5.0)
+    assert stats.accepted - before >= 95  # 100 readings, the gate's 0.1 % aside
+    assert abs(ekf.state.p_W[2] - still.p_W[2]) < 1.0
+    assert_healthy(ekf)
+
+
+@pytest.mark.parametrize('height, fused', [(0.5, False), (3.0, True)])
+def test_readings_near_the_ground_are_not_fused(height, fused):
+    """Below baro_ground_effect_height_m (1.5 m) readings 0.25 m low (rotor wash) change
+    nothing, bit for bit, and are not counted as rejected; higher up the same readings pull
+    the height down by 0.25 m."""
+    finals = []
+    for offset in (0.0, -0.25):
+        still = Still(24, p_W=(0.0, 0.0, height))
+        ekf = started(still)
+        still.run(ekf, 3.0, baro=0.0)
+        z0 = float(ekf.state.p_W[2] + ekf.state.baro_bias)
+        still.run(ekf, 2.0, baro=offset)
+        finals.append(float(ekf.state.p_W[2] + ekf.state.baro_bias) - z0)
+        stats, diag = ekf.stats['barometer'], ekf.diagnostics['barometer']
+        assert diag['ground_effect'] is not fused
+        assert stats.rejected < 3  # the gate's 0.1 % (500 readings)
+        assert_healthy(ekf)
+    if fused:
+        assert finals[1] - finals[0] == pytest.approx(-0.25, abs=0.05)
+        assert stats.accepted >= 497 and diag['not_fused_near_ground'] == 0
+    else:
+        assert finals[1] == finals[0]
+        assert stats.accepted == 1 and diag['not_fused_near_ground'] == 499  # 1: the offset
+        assert 'not fused below 1.5 m' in stats.last_reason and diag['last_innovation_m'] < 0
 
 
 def test_a_barrage_of_bad_input_never_gives_nan():
@@ -499,7 +605,7 @@ def test_a_barrage_of_bad_input_never_gives_nan():
         elif choice == 9:
             ekf.update_gps_velocity(t, rng.choice(junk, 3))
         elif choice == 10:
-            ekf.update_baro(t, float(rng.choice(junk)))
+            ekf.update_baro(t, float(rng.choice(junk)), float(rng.choice(junk)))
         else:
             lat, lon, alt, v = still.gps()
             ekf.update_gps(t, lat, lon, alt, v, -np.ones(9), -np.ones(9))
@@ -510,13 +616,12 @@ def test_a_barrage_of_bad_input_never_gives_nan():
 
 def test_covariance_is_symmetric_positive_definite_after_every_call():
     still = Still(15, rpy=(0.1, 0.1, 3.0))
-    ekf = Ekf(EkfConfig(baro_enabled=True), FRAME)
+    ekf = Ekf(EkfConfig(), FRAME)
     for k in range(round(12.0 * 500)):
         offset = (10.0, 0.0, 0.0) if 3000 <= k < 4500 else (0.0, 0.0, 0.0)
-        for _ in still.step(ekf, gps=not 1500 <= k < 2500, offset_W=offset):
+        for _ in still.step(ekf, gps=not 1500 <= k < 2500, offset_W=offset,
+                            baro=-5.0 if 5000 <= k < 5500 else 0.0):
             pass
-        if k % 5 == 0:
-            ekf.update_baro(still.t_ns, still.p_W[2] + 0.1 * still.rng.standard_normal())
         if ekf.initialized:
             P = ekf._kf.P  # noqa: SLF001 (checked in place: no copy per step)
             assert (P == P.T).all()
@@ -563,10 +668,12 @@ def test_the_step_benchmark_times_every_kind_of_step():
     a timed test: on a loaded CI machine the times say more about the load than the code."""
     bench = ekf_benchmarks(duration_s=2.0)
     assert bench['target_predict_us'] == 100.0
-    assert {k: bench[k]['count'] for k in ('predict', 'predict_with_drag', 'gps_update',
-                                           'mag_update')} == {
-        'predict': 900, 'predict_with_drag': 100, 'gps_update': 20, 'mag_update': 200}
-    for kind in ('predict', 'predict_with_drag', 'gps_update', 'mag_update'):
+    kinds = ('predict', 'predict_with_drag', 'gps_update', 'mag_update', 'baro_update')
+    assert {k: bench[k]['count'] for k in kinds} == {
+        'predict': 900, 'predict_with_drag': 100, 'gps_update': 20, 'mag_update': 200,
+        'baro_update': 200}
+    assert bench['config']['states'] == 18 and bench['config']['baro']
+    for kind in kinds:
         assert 0 < bench[kind]['median_us'] <= bench[kind]['p95_us'], kind
     # amortized over the IMU samples: the plain and the drag-fused predictions, weighted
     mean = (900 * bench['predict']['mean_us'] + 100 * bench['predict_with_drag']['mean_us']) \

@@ -2,7 +2,8 @@
 
 :func:`ekf_benchmarks` flies a synthetic hover (level, at rest, FCND sensor noise drawn from a
 seeded generator) through a freshly initialized :class:`quad_estimation.ekf.Ekf` at the
-simulator's rates, IMU 500 Hz, magnetometer 100 Hz, GPS 10 Hz, and times every public call
+simulator's rates, IMU 500 Hz, magnetometer and barometer 100 Hz, GPS 10 Hz, and times every
+public call
 with ``time.perf_counter_ns``. An IMU step that also ran a drag update (every
 ``drag_window_samples``-th) is reported apart, and the amortized cost per IMU sample with it.
 Wall-clock times: the numbers depend on the machine and drift by about 10 % between runs.
@@ -16,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from quad_common import atmosphere
 from quad_common.geodesy import LocalFrame
 from quad_common.world import DEFAULT_LAT0_DEG, DEFAULT_LON0_DEG
 from quad_estimation.config import EkfConfig
@@ -28,6 +30,7 @@ _GYRO_SIGMA = 0.5
 _GPS_SIGMA = np.array([0.7, 0.7, 2.0])
 _GPS_VEL_SIGMA = np.array([0.1, 0.1, 0.3])
 _MAG_SIGMA = 2.3e-6
+_BARO_SIGMA_M = 0.1
 _IMU_PERIOD_NS = 2_000_000
 
 
@@ -47,8 +50,9 @@ def ekf_benchmarks(duration_s: float = 10.0, seed: int = 0,
 
     Keys: ``predict`` (IMU steps without a drag update), ``predict_with_drag``,
     ``imu_amortized_us`` (mean cost per IMU sample, drag updates included), ``gps_update``
-    (position and velocity of one fix), ``mag_update``, each with count, median_us, p95_us and
-    mean_us; ``config`` notes the state size and rates. Target (issue 6): predict <= 100 us.
+    (position and velocity of one fix), ``mag_update``, ``baro_update``, each with count,
+    median_us, p95_us and mean_us; ``config`` notes the state size and rates. Target (issue
+    6): predict <= 100 us.
     """
     if not duration_s > 0:
         raise ValueError(f'duration_s must be > 0, got {duration_s!r}')
@@ -64,6 +68,8 @@ def ekf_benchmarks(duration_s: float = 10.0, seed: int = 0,
     predict_drag: list[int] = []
     gps: list[int] = []
     mag: list[int] = []
+    baro: list[int] = []
+    baro_var = (atmosphere.pressure_gradient_pa_per_m(p_true[2]) * _BARO_SIGMA_M) ** 2
     clock = time.perf_counter_ns
     steps = round(duration_s * 1e9 / _IMU_PERIOD_NS)
     # draw the noise up front: the loop times the filter, not the generator
@@ -85,6 +91,10 @@ def ekf_benchmarks(duration_s: float = 10.0, seed: int = 0,
             begin = clock()
             ekf.update_mag(t, field_B, (_MAG_SIGMA ** 2,) * 3)
             mag.append(clock() - begin)
+            pressure = atmosphere.pressure_pa(p_true[2] + _BARO_SIGMA_M * rng.standard_normal())
+            begin = clock()
+            ekf.update_baro(t, pressure, baro_var)
+            baro.append(clock() - begin)
         if k % 50 == 0:
             p = p_true + _GPS_SIGMA * rng.standard_normal(3)
             v = _GPS_VEL_SIGMA * rng.standard_normal(3)
@@ -101,8 +111,10 @@ def ekf_benchmarks(duration_s: float = 10.0, seed: int = 0,
                                   2),
         'gps_update': _summary(gps),
         'mag_update': _summary(mag),
+        'baro_update': _summary(baro),
         'target_predict_us': 100.0,
         'config': {'states': ekf.dim, 'drag_fusion': config.drag_fusion,
-                   'imu_rate_hz': 500.0, 'mag_rate_hz': 100.0, 'gps_rate_hz': 10.0,
+                   'baro': config.baro_enabled, 'imu_rate_hz': 500.0, 'mag_rate_hz': 100.0,
+                   'baro_rate_hz': 100.0, 'gps_rate_hz': 10.0,
                    'duration_s': duration_s, 'seed': seed},
     }

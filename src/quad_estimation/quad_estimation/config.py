@@ -86,14 +86,29 @@ class EkfConfig:
         0.3, '1', "readings whose magnitude differs from the reference field's by more than this "
         'fraction are rejected as magnetic disturbances', gt=0.0, lt=1.0)
     baro_enabled: bool = config_field(
-        False, doc='fuse a barometric altitude (with a bias state); the simulator does not '
-        'publish one')
+        True, doc='fuse the barometer (sensor_msgs/FluidPressure): its ISA pressure altitude is '
+        "the height plus an offset, a state that the GPS height pins down (PX4's EKF2 estimates "
+        'its baro bias against GNSS height the same way); without GPS it holds the height')
     baro_sigma_m: float = config_field(
-        0.1, 'm', "barometer white noise (FCND SimBaro), used when a reading's variance is "
-        'unknown', gt=0.0)
+        0.1, 'm', "barometer white noise as altitude (FCND SimBaro), used when a reading's "
+        'variance is unknown (0)', gt=0.0)
     baro_bias_rw: float = config_field(
         0.01, 'm/sqrt(s)', "random walk of the barometer's offset (the simulator's drift_rw)",
         ge=0.0)
+    baro_reset_after_s: float = config_field(
+        5.0, 's', 'after barometer readings have been rejected for this long without a break, '
+        'the offset is fixed anew from the reading (a step in the pressure), as a lasting run '
+        'of rejected GPS fixes resets the position', gt=0.0)
+    baro_ground_effect_height_m: float = config_field(
+        1.5, 'm', "readings are not fused while the estimated height above the map's ground "
+        'plane (z = 0) is below this: rotor wash striking the ground raises the pressure under '
+        "the vehicle, so near the ground a thrusting vehicle's barometer reads low (the "
+        "simulator's effect fades out at 1 m; 0.5 m more for the estimate's own error). PX4's "
+        'EKF2 ignores negative innovations up to EKF2_GND_EFF_DZ there, but only while its '
+        'land detector says a thrusting vehicle is taking off or landing; this filter knows '
+        'neither the thrust nor the phase, and a one-sided dead zone applied whenever low lets '
+        'the noise push a resting estimate up (docs/benchmarks.md, "Barometer"). 0: fused at '
+        'any height', ge=0.0)
     drag_fusion: bool = config_field(
         True, doc='fuse the multicopter drag model: with thrust along body z, the body x and y '
         'specific force is the linear drag of the air-relative velocity, so the accelerometer '

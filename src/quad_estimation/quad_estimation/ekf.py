@@ -40,7 +40,12 @@ Updates, each a linearized measurement of the error state, gated by its NIS agai
   the simulator flies; the wind is estimated (a random walk). The same samples also drive the
   prediction; the correlation this ignores is ``dt * drag / mass`` (below 0.1 %) of the
   measurement noise.
-- Barometer (1 dof, optional): altitude = ``p_z`` + an offset that is a state.
+- Barometer (1 dof): the static pressure's ISA pressure altitude (:mod:`quad_common.atmosphere`)
+  less the map origin's is ``p_z`` + an offset that is a state, fixed by the first reading
+  (its error the height's, so the GPS height keeps pinning it down: PX4's baro bias against
+  GNSS height). Without GPS it holds the height to the offset's drift. Near the ground the
+  rotor wash makes a barometer read low: below ``baro_ground_effect_height_m`` it is not
+  fused. Gated like the GPS; a lasting run of rejections fixes the offset anew.
 
 What filterpy does and what this module does. A ``filterpy.kalman.KalmanFilter`` (2.0.0) holds
 the error state ``x`` (always 1-D, shape (n,), and zero between steps) and its covariance ``P``.
@@ -75,6 +80,7 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 from scipy.stats import chi2
 
+from quad_common import atmosphere
 from quad_common.geodesy import LocalFrame
 from quad_common.rotations import (
     quat_exp_scalars,
@@ -131,6 +137,9 @@ class UpdateResult:
     """Why it was rejected, or a note on an accepted one ('' for a clean update)."""
     dof: int = 0
     """Degrees of freedom of the measurement (0 when not computed)."""
+    by_design: bool = False
+    """Not used by design, not for a fault (a barometer reading near the ground): nothing to
+    warn about."""
 
 
 @dataclass(frozen=True)
@@ -255,6 +264,9 @@ class Ekf:
         self._H_pos[:, IDX_P:IDX_P + 3] = np.eye(3)
         self._H_vel = np.zeros((3, n))
         self._H_vel[:, IDX_V:IDX_V + 3] = np.eye(3)
+        self._H_baro = np.zeros((1, n))
+        if self.idx_baro >= 0:
+            self._H_baro[0, IDX_P + 2] = self._H_baro[0, self.idx_baro] = 1.0
         m = np.array(c.mag_field_enu_tesla)
         self._mag_ref = m
         self._mag_norm = float(np.linalg.norm(m))
@@ -279,6 +291,10 @@ class Ekf:
         self._wind = [0.0, 0.0]
         self._baro_bias = 0.0
         self._baro_bias_known = False
+        self._baro_reject_since: int | None = None
+        self._baro_innovation = math.nan  # the last raw innovation [m]
+        self._baro_ground_effect = False  # the last reading came below the ground-effect height
+        self._baro_near_ground = 0  # readings not fused for it
         self._omega = [0.0, 0.0, 0.0]
         # before initialization: recent samples for the initial attitude
         self._init_accel: deque[tuple[float, float, float]] = deque(maxlen=c.init_imu_samples)
@@ -352,6 +368,15 @@ class Ekf:
         out['restarts'] = self._restarts
         out['accel_clipped'] = self._clipped
         out['gates'] = {str(dof): gate for dof, gate in self._gates.items()}
+        if self.idx_baro >= 0:
+            known = self._initialized and self._baro_bias_known
+            out['barometer'].update(
+                last_innovation_m=_json_float(self._baro_innovation),
+                bias_m=self._baro_bias if known else None,
+                bias_sigma_m=(math.sqrt(float(self._kf.P[self.idx_baro, self.idx_baro]))
+                              if known else None),
+                ground_effect=self._baro_ground_effect,
+                not_fused_near_ground=self._baro_near_ground)
         return out
 
     def sigma_yaw(self) -> float:
@@ -442,6 +467,7 @@ class Ekf:
         self._p, self._v, self._q = p, v, [float(e) for e in q]
         self._ba, self._bg, self._wind, self._baro_bias = ba, bg, wind, bb
         self._baro_bias_known = baro_bias is not None
+        self._baro_reject_since = None
         self._kf.P = P
         self._kf.x = np.zeros(self.dim)
         self._t_ns = t
@@ -853,39 +879,93 @@ class Ekf:
         return self._gated_update('magnetometer', np.array([y]), self._H_mag,
                                   np.array([[max(var, MIN_VARIANCE)]]), note)
 
-    def update_baro(self, t_ns: int, altitude_m: float,
-                    variance: float | None = None) -> UpdateResult:
-        """Fuse a barometric altitude [m; map z, up] whose offset is a state (the first reading
-        after initialization fixes it). ``variance`` [m^2], None or <= 0 for the configured
-        noise. Rejected when ``baro_enabled`` is false."""
+    def update_baro(self, t_ns: int, pressure_pa: float,
+                    variance_pa2: float | None = None) -> UpdateResult:
+        """Fuse a barometer's static pressure [Pa] (sensor_msgs/FluidPressure).
+
+        Its ISA pressure altitude (:mod:`quad_common.atmosphere`) less the map origin's
+        (``frame.alt0_m``) measures the height plus the barometer's offset, a state: the first
+        reading after initialization fixes the offset (the height stays the GPS's), and the
+        GPS height keeps it known. ``variance_pa2`` [Pa^2], None or 0 (unknown) for the
+        configured ``baro_sigma_m``. Not fused while the estimated height is below
+        ``baro_ground_effect_height_m`` (rotor wash: see the config). Gated at the chi-square
+        gate; a run of rejections lasting ``baro_reset_after_s`` fixes the offset anew.
+        Rejected when ``baro_enabled`` is false."""
         if self.idx_baro < 0:
             return self._reject('barometer', 'barometer disabled (ekf.baro_enabled: false)')
         try:
             t = _ns('t_ns', t_ns)
-            z = _floats('altitude_m', (altitude_m,), 1)[0]
+            z, var, note = self._baro_height(pressure_pa, variance_pa2)
         except ValueError as exc:
             return self._reject('barometer', str(exc))
-        if abs(z) > MAX_GPS_ALTITUDE_M:
-            return self._reject('barometer', f'implausible altitude {z} m')
         if not self._initialized:
             return self._reject('barometer', 'not initialized')
         timed = self._timed('barometer', t)
         if timed is not None:
             return timed
-        note = ''
-        var = variance
+        if not self._baro_bias_known:
+            return self._fix_baro_bias(z, var, 'offset initialized from this reading')
+        y = z - self._p[2] - self._baro_bias
+        self._baro_innovation = y
+        floor = self.config.baro_ground_effect_height_m
+        self._baro_ground_effect = floor > 0.0 and self._p[2] < floor
+        if self._baro_ground_effect:  # not counted as rejected (like the drag's floor)
+            self._baro_near_ground += 1
+            reason = f'not fused below {floor:g} m (ground effect: rotor wash reads low)'
+            self.stats['barometer'].last_reason = reason
+            return UpdateResult(False, math.nan, reason, 1, by_design=True)
+        result = self._gated_update('barometer', np.array([y]), self._H_baro, np.array([[var]]),
+                                    note)
+        if result.accepted:
+            self._baro_reject_since = None
+            return result
+        since = self._baro_reject_since
+        if since is None:
+            self._baro_reject_since = t
+        elif t - since >= self.config.baro_reset_after_s * NS_PER_S:  # a step: take it
+            stats = self.stats['barometer']
+            stats.rejected -= 1
+            stats.resets += 1
+            return self._fix_baro_bias(z, var, f'offset reset after {(t - since) / NS_PER_S:.1f}'
+                                       f' s of rejections ({result.reason})')
+        return result
+
+    def _baro_height(self, pressure_pa: Any, variance_pa2: Any) -> tuple[float, float, str]:
+        """(height [m; map z] + offset, its variance [m^2], a note) of a pressure reading;
+        ValueError for a pressure no barometer on Earth reads."""
+        p = _floats('pressure_pa', (pressure_pa,), 1)[0]
+        try:
+            altitude = atmosphere.altitude_m(p)
+        except ValueError as exc:
+            raise ValueError(f'implausible pressure: {exc}') from None
+        var = variance_pa2
         if var is None or not isinstance(var, numbers.Real) or not math.isfinite(var) \
                 or var <= 0:
-            var, note = self.config.baro_sigma_m ** 2, 'variance unknown: configured noise used'
-        var = max(float(var), MIN_VARIANCE)
-        if not self._baro_bias_known:  # the offset's first estimate: this reading
-            self._baro_bias = z - self._p[2]
-            self._baro_bias_known = True
-        H = np.zeros((1, self.dim))
-        H[0, IDX_P + 2] = 1.0
-        H[0, self.idx_baro] = 1.0
-        y = np.array([z - self._p[2] - self._baro_bias])
-        return self._gated_update('barometer', y, H, np.array([[var]]), note)
+            return (altitude - self.frame.alt0_m, self.config.baro_sigma_m ** 2,
+                    'variance unknown: configured noise used')
+        gradient = atmosphere.pressure_gradient_pa_per_m(altitude)
+        return (altitude - self.frame.alt0_m, max(float(var) / gradient ** 2, MIN_VARIANCE),
+                '')
+
+    def _fix_baro_bias(self, z: float, var: float, reason: str) -> UpdateResult:
+        """Set the offset from a reading ``z`` [m] of variance ``var`` [m^2]: ``z - p_z``, its
+        error the height's and the reading's (``e_b = -e_z - noise``), correlated with every
+        state as the height is, negatively."""
+        self._baro_bias = z - self._p[2]
+        self._baro_bias_known = True
+        self._baro_reject_since = None
+        self._baro_innovation = 0.0
+        i, iz = self.idx_baro, IDX_P + 2
+        P = self._kf.P.copy()
+        row = -P[iz]
+        row[i] = P[iz, iz] + var
+        P[i, :] = row
+        P[:, i] = row
+        self._kf.P = P
+        stats = self.stats['barometer']
+        stats.accepted += 1
+        stats.last_reason = reason
+        return UpdateResult(True, math.nan, reason, 1)
 
     def _update_drag(self) -> None:
         """The averaged body x, y specific force against the drag model."""

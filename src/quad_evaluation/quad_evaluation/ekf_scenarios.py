@@ -107,6 +107,9 @@ class Flight:
     """What an ideal accelerometer reads [m/s^2; base_link], (K, 3)."""
     omega_B: np.ndarray
     """Body rates [rad/s; base_link], (K, 3)."""
+    thrust_ratio: np.ndarray
+    """The rotors' total thrust over the hover thrust [1], (K,) (the barometer's ground
+    effect)."""
 
     def truth(self, k: int) -> dict[str, np.ndarray]:
         """Tick ``k``'s state as a mapping (evaluation.error_state's ``truth``)."""
@@ -161,7 +164,7 @@ def flight(duration_s: float = FLIGHT_S, path: str = 'lap') -> Flight:
     rows = []
     for k in range(steps + 1):
         rows.append((k * TICK_NS, quad.p_W, quad.v_W, quad.q_WB, quad.mean_specific_force_B(),
-                     quad.omega_B))
+                     quad.omega_B, quad.collective_thrust_n / vehicle.weight_n))
         if k == steps:
             break
         t = k * dt
@@ -204,6 +207,11 @@ class SensorLog:
     """Magnetic field [T; base_link]."""
     mag_variance: list[np.ndarray] = field(default_factory=list)
     """Field noise variances per axis [T^2]."""
+    baro_t_ns: list[int] = field(default_factory=list)
+    baro_pressure_pa: list[float] = field(default_factory=list)
+    """Static pressure [Pa]."""
+    baro_variance_pa2: list[float] = field(default_factory=list)
+    """Its noise variance [Pa^2]."""
 
 
 @dataclass
@@ -249,6 +257,8 @@ class Run:
     """(t [s], NIS, accepted) of each GPS position update."""
     gps_vel_nis: list[tuple[float, float, bool]] = field(default_factory=list)
     mag_nis: list[float] = field(default_factory=list)
+    baro_nis: list[tuple[float, float, bool]] = field(default_factory=list)
+    """(t [s], NIS, accepted) of each barometer update (the offset's first reading aside)."""
     drag_nis: list[float] = field(default_factory=list)
     diagnostics: dict = field(default_factory=dict)
     dim: int = 0
@@ -267,11 +277,13 @@ class Run:
 def perturbed_start(ekf: Ekf, fl: Flight, rng: np.random.Generator,
                     accel_bias: np.ndarray, gyro_bias: np.ndarray,
                     unknown_accel_bias: bool = False) -> None:
-    """Initialize ``ekf`` at tick 0 with truth minus a draw from its initial covariance;
-    ``unknown_accel_bias``: the accelerometer bias estimate starts at 0 instead (an injected
-    bias the filter must find)."""
+    """Initialize ``ekf`` at tick 0 with truth minus a draw from its initial covariance (the
+    barometer's offset aside: unknown, its first reading fixes it); ``unknown_accel_bias``: the
+    accelerometer bias estimate starts at 0 instead (an injected bias the filter must find)."""
     P0 = ekf.initial_covariance()
-    e = rng.multivariate_normal(np.zeros(ekf.dim), P0)
+    drawn = [i for i in range(ekf.dim) if i != ekf.idx_baro]  # the barometer's first reading
+    e = np.zeros(ekf.dim)  # fixes its offset (Ekf.update_baro): not drawn
+    e[drawn] = rng.multivariate_normal(np.zeros(len(drawn)), P0[np.ix_(drawn, drawn)])
     if unknown_accel_bias:
         e[9:12] = accel_bias
     q_est = quat_multiply(quat_from_rotation_vector(-e[6:9]), fl.q_WB[0])
@@ -288,7 +300,7 @@ INITS = ('perturbed', 'unknown_accel_bias', 'sensors')
 def run_seed(seed: int, duration_s: float = 20.0, *, path: str = 'lap',
              flight_s: float | None = None, sensors: SensorConfig | None = None,
              config: EkfConfig | None = None, gps_fault: GpsFault | None = None,
-             init: str = 'perturbed', record_every: int = 10, baro: bool = False,
+             init: str = 'perturbed', record_every: int = 10,
              check: Callable[[Ekf], None] | None = None,
              keep_covariances: bool = False, keep_trace: bool = False,
              faults: Sequence[Fault] = ()) -> Run:
@@ -314,14 +326,11 @@ def run_seed(seed: int, duration_s: float = 20.0, *, path: str = 'lap',
     fl = flight(flight_s, path)
     sensors = sensors or SensorConfig()
     config = config or EkfConfig()
-    if baro and not config.baro_enabled:
-        config = dataclasses.replace(config, baro_enabled=True)
     injector = injector_for(faults, SENSOR_KINDS, 'the estimator scenarios fly their path '
                             'beforehand (faults of the dynamics: the control scenarios, quad '
                             'fly)')
     models = make_sensor_models(sensors, FRAME, seed)
-    rates = {k: v for k, v in sensors.rates_hz().items() if baro or k != 'barometer'}
-    schedule = SensorSchedule(rates)
+    schedule = SensorSchedule.from_config(sensors)
     ekf = Ekf(config, FRAME)
     rng = np.random.default_rng([seed, 7])
     truth_accel_bias = np.array(sensors.imu.accel_bias_init)
@@ -392,8 +401,14 @@ def run_seed(seed: int, duration_s: float = 20.0, *, path: str = 'lap',
                 if result.accepted:
                     run.mag_nis.append(result.nis)
             elif kind == 'barometer':
-                z = models.barometer.sample(t_s, fl.p_W[k][2])
-                ekf.update_baro(t_ns, z, sensors.barometer.altitude_sigma_m ** 2)
+                baro = models.barometer.sample(t_s, fl.p_W[k][2], fl.thrust_ratio[k])
+                if samples is not None:
+                    samples.baro_t_ns.append(t_ns)
+                    samples.baro_pressure_pa.append(baro.pressure_pa)
+                    samples.baro_variance_pa2.append(baro.variance_pa2)
+                result = ekf.update_baro(t_ns, baro.pressure_pa, baro.variance_pa2)
+                if math.isfinite(result.nis):
+                    run.baro_nis.append((t_s, result.nis, result.accepted))
             if check is not None:
                 check(ekf)
         if trace is not None and ekf.initialized:
@@ -411,8 +426,7 @@ def run_seed(seed: int, duration_s: float = 20.0, *, path: str = 'lap',
         truth = fl.truth(k)
         truth['accel_bias'] = last_imu.accel_bias
         truth['gyro_bias'] = last_imu.gyro_bias
-        if baro:
-            truth['baro_bias'] = models.barometer.drift_m
+        truth['baro_bias'] = models.barometer.drift_m  # at 10 m: no ground effect
         s = ekf.state
         P = ekf.covariance
         e = error_state(ekf, truth, s)
@@ -459,7 +473,8 @@ def noise_free_sensors(sensors: SensorConfig | None = None) -> SensorConfig:
                                    accel_bias_rw=zero, gyro_bias_rw=zero),
         gps=dataclasses.replace(s.gps, position_sigma_enu=zero, velocity_sigma_enu=zero,
                                 correlated_sigma_enu=zero),
-        magnetometer=dataclasses.replace(s.magnetometer, noise_sigma_tesla=zero))
+        magnetometer=dataclasses.replace(s.magnetometer, noise_sigma_tesla=zero),
+        barometer=dataclasses.replace(s.barometer, altitude_sigma_m=0.0, drift_rw=0.0))
 
 
 # -- grading ------------------------------------------------------------------------------------
