@@ -183,8 +183,9 @@ def replay_ekf_inputs(ros: RosHarness, ekf: Any, inputs: Sequence[tuple[str, Any
     """Feed a bag's EKF inputs into an EKF node in ``ros`` and return its ``odom`` messages by
     stamp [ns].
 
-    ``inputs`` are (bag topic, message) of ``/imu/data``, ``/gps/fix``, ``/gps/vel`` and
-    ``/magnetic_field`` (``/clock`` entries are ignored: the node orders its inputs by the IMU
+    ``inputs`` are (bag topic, message) of ``/imu/data``, ``/gps/fix``, ``/gps/vel``,
+    ``/magnetic_field`` and ``/air_pressure`` (``/clock`` entries are ignored: the node orders
+    its inputs by the IMU
     samples). They go out in stamp order (IMU first within a stamp), and before each IMU
     sample that follows another sensor's message the test spins until the node has taken
     everything sent, as the simulator's lockstep guarantees in flight: so the node applies
@@ -194,14 +195,15 @@ def replay_ekf_inputs(ros: RosHarness, ekf: Any, inputs: Sequence[tuple[str, Any
     """
     from geometry_msgs.msg import TwistWithCovarianceStamped
     from nav_msgs.msg import Odometry
-    from sensor_msgs.msg import Imu, MagneticField, NavSatFix
+    from sensor_msgs.msg import FluidPressure, Imu, MagneticField, NavSatFix
 
     from quad_common.ros.conversions import time_ns
     from quad_common.ros.qos import SENSOR_QOS
 
     topics = {'/imu/data': ('imu/data', Imu), '/gps/fix': ('gps/fix', NavSatFix),
               '/gps/vel': ('gps/vel', TwistWithCovarianceStamped),
-              '/magnetic_field': ('magnetic_field', MagneticField)}
+              '/magnetic_field': ('magnetic_field', MagneticField),
+              '/air_pressure': ('air_pressure', FluidPressure)}
     probe = ros.node('ekf_replay_probe')
     estimates: dict[int, Any] = {}
     probe.create_subscription(

@@ -9,7 +9,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu, MagneticField, NavSatFix, NavSatStatus
+from sensor_msgs.msg import FluidPressure, Imu, MagneticField, NavSatFix, NavSatStatus
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_common.ros.conversions import (
@@ -73,6 +73,14 @@ def test_the_ekf_follows_the_truth_and_the_controller_flies_on_it(ros):
     status = got['ekf/diagnostics'][-1].status[0]
     values = {kv.key: kv.value for kv in status.values}
     assert values['degraded'] == 'False' and int(values['gps_position.accepted']) > 50
+    # the barometer (sim's air_pressure, 100 Hz) is fused, its offset known to decimetres;
+    # the diagnostics come every 0.1 s of the filter's time, stamped with its multiples
+    assert int(values['barometer.accepted']) > 900 and values['barometer.ground_effect'] == 'False'
+    assert abs(float(values['barometer.bias_m'])) < 1.0
+    assert 0.0 < float(values['barometer.bias_sigma_m']) < 0.5
+    stamps = [time_ns(m.header.stamp) for m in got['ekf/diagnostics']]
+    assert all(t % 100_000_000 == 0 for t in stamps) and len(set(stamps)) == len(stamps)
+    assert len(stamps) >= 95  # 10 s at 10 Hz
 
 
 def test_bad_messages_are_rejected_and_the_estimate_stays_finite(ros):
@@ -83,6 +91,7 @@ def test_bad_messages_are_rejected_and_the_estimate_stays_finite(ros):
     imu = probe.create_publisher(Imu, 'imu/data', SENSOR_QOS)
     fix = probe.create_publisher(NavSatFix, 'gps/fix', SENSOR_QOS)
     mag = probe.create_publisher(MagneticField, 'magnetic_field', SENSOR_QOS)
+    baro = probe.create_publisher(FluidPressure, 'air_pressure', SENSOR_QOS)
     clock = probe.create_publisher(Clock, '/clock', SENSOR_QOS)
     ros.spin_until(lambda: imu.get_subscription_count() > 0, 10.0, 'the ekf')
     g = 9.80665
@@ -132,6 +141,10 @@ def test_bad_messages_are_rejected_and_the_estimate_stays_finite(ros):
     m.header.stamp = time_msg(500_000_000)
     m.magnetic_field.x = math.nan
     mag.publish(m)
+    for pressure in (math.nan, -3.0, 10.0):  # NaN, negative, 36 km up
+        p = FluidPressure(fluid_pressure=pressure, variance=0.0)
+        p.header.stamp = time_msg(500_000_000)
+        baro.publish(p)
     clock.publish(Clock(clock=time_msg(500_000_000)))
     for k in range(1, 20):
         t = 500_000_000 + k * 2_000_000
@@ -151,4 +164,5 @@ def test_bad_messages_are_rejected_and_the_estimate_stays_finite(ros):
     assert stats['imu']['rejected'] >= 2
     assert stats['gps_position']['rejected'] >= 2
     assert stats['magnetometer']['rejected'] >= 1
+    assert stats['barometer']['rejected'] == 3 and 'pressure' in stats['barometer']['last_reason']
     assert np.linalg.norm(odometry_arrays(out[-1])['p_W']) < 1.0  # not pulled to latitude 10

@@ -77,11 +77,12 @@ FLY_TIMEOUT_S = 300.0
 #: The nodes of ``quad fly``'s graph: docs/topics.md's topics they publish must all be in the bag.
 FLIGHT_NODES = ('sim', 'scan', 'ekf', 'controller', 'mission', 'planner')
 README_TOPICS = ('/clock', '/imu/data', '/gps/fix', '/gps/vel', '/magnetic_field',
-                 '/ground_truth/odom', '/world/markers', '/odom', '/scan/points',
+                 '/air_pressure', '/ground_truth/odom', '/world/markers', '/odom', '/scan/points',
                  '/obstacles/detected', '/goal_pose', '/plan', '/planner/stats', '/setpoint',
                  '/mission/state', '/motor_commands', '/ekf/diagnostics')
 #: The EKF node's inputs in a bag.
-EKF_INPUTS = ('/imu/data', '/gps/fix', '/gps/vel', '/magnetic_field', '/clock')
+EKF_INPUTS = ('/imu/data', '/gps/fix', '/gps/vel', '/magnetic_field', '/air_pressure',
+              '/clock')
 #: Odometry messages sent between waits in the planner replay (its queue keeps 100).
 ODOM_BATCH = 50
 
@@ -375,7 +376,7 @@ def test_c_the_ekf_replayed_from_the_bag_gives_the_recorded_odometry(ros, city, 
     for topic, msg in inputs:
         if topic != '/clock':
             first.setdefault(topic, time_ns(msg.header.stamp))
-    for topic in ('/imu/data', '/gps/fix', '/gps/vel', '/magnetic_field'):
+    for topic in ('/imu/data', '/gps/fix', '/gps/vel', '/magnetic_field', '/air_pressure'):
         if first.get(topic, -1) != 0:  # the sim publishes time 0's sensors once all listen
             pytest.fail(f'the bag begins {topic} at {first.get(topic, -1) / 1e9:.3f} s, not at '
                         '0: the recorder subscribed after the simulator had started, so a '
@@ -423,9 +424,9 @@ def test_c_the_ekf_replayed_from_the_bag_gives_the_recorded_odometry(ros, city, 
 #: Topics compared message by message when two runs differ (/planner/stats separately: its
 #: time_ms is wall time).
 DIVERGENCE_TOPICS = ('/clock', '/imu/data', '/gps/fix', '/gps/vel', '/magnetic_field',
-                     '/ground_truth/odom', '/odom', '/ekf/diagnostics', '/setpoint',
-                     '/motor_commands', '/scan/points', '/obstacles/detected', '/goal_pose',
-                     '/plan', '/lockstep/scan', '/lockstep/planner')
+                     '/air_pressure', '/ground_truth/odom', '/odom', '/ekf/diagnostics',
+                     '/setpoint', '/motor_commands', '/scan/points', '/obstacles/detected',
+                     '/goal_pose', '/plan', '/lockstep/scan', '/lockstep/planner')
 
 
 def _stamped(bag: FilePath) -> dict[str, dict[int, set[str]]]:

@@ -22,7 +22,14 @@ from hypothesis import strategies as st
 from nav_msgs.msg import Odometry, Path
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
-from sensor_msgs.msg import Imu, MagneticField, NavSatFix, NavSatStatus, PointCloud2
+from sensor_msgs.msg import (
+    FluidPressure,
+    Imu,
+    MagneticField,
+    NavSatFix,
+    NavSatStatus,
+    PointCloud2,
+)
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from fuzzing import (
@@ -55,6 +62,7 @@ from quad_control.controller_node import ControllerNode
 from quad_control.conversions import setpoint_msg
 from quad_estimation.ekf_node import EkfNode
 from quad_planning.planner_node import PlannerNode
+from quad_sim.conversions import fluid_pressure_bytes
 
 MS = 1_000_000
 G = 9.80665
@@ -180,6 +188,11 @@ def mag_msg(t_ns: int) -> MagneticField:
     return m
 
 
+def baro_msg(t_ns: int) -> FluidPressure:
+    """A reading at the map origin (ISA sea level), 0.1 m of noise as its variance."""
+    return deserialize_message(fluid_pressure_bytes(t_ns, 101_325.0, 1.44), FluidPressure)
+
+
 def gps_velocity_msg(t_ns: int) -> TwistWithCovarianceStamped:
     v = TwistWithCovarianceStamped()
     v.header.stamp, v.header.frame_id = time_msg(t_ns), 'map'
@@ -188,13 +201,14 @@ def gps_velocity_msg(t_ns: int) -> TwistWithCovarianceStamped:
 
 
 def still(ekf, on, t0_ns: int, samples: int) -> None:
-    """Level and still at the map origin: IMU at 500 Hz, the magnetometer at 100 Hz, GPS at
-    10 Hz (each stamped with an IMU sample, sent before it)."""
+    """Level and still at the map origin: IMU at 500 Hz, the magnetometer and the barometer at
+    100 Hz, GPS at 10 Hz (each stamped with an IMU sample, sent before it)."""
     frame = ekf.ekf.frame
     for k in range(1, samples + 1):
         t = t0_ns + 2 * MS * k
         if k % 5 == 0:
             on['magnetic_field'](serialize_message(mag_msg(t)))
+            on['air_pressure'](serialize_message(baro_msg(t)))
         if k % 50 == 0:
             on['gps/fix'](serialize_message(fix_msg(t, frame.lat0_deg, frame.lon0_deg)))
             on['gps/vel'](serialize_message(gps_velocity_msg(t)))
@@ -205,20 +219,21 @@ def still(ekf, on, t0_ns: int, samples: int) -> None:
 def ekf(ros):
     node = ros.node('ekf', EkfNode)
     bench = Bench(node, 800 * MS, odom=recording(node.pub_odom))
-    assert set(bench.on) == {'imu/data', 'gps/fix', 'gps/vel', 'magnetic_field'}
+    assert set(bench.on) == {'imu/data', 'gps/fix', 'gps/vel', 'magnetic_field', 'air_pressure'}
     still(node, bench.on, 0, 400)  # 0.8 s: initialized
     assert node.ekf.initialized
     return bench
 
 
 def ekf_inputs(t_ns: int) -> st.SearchStrategy:
-    """(topic, bytes) of the EKF's four inputs, hostile, stamped around ``t_ns`` when they
+    """(topic, bytes) of the EKF's five inputs, hostile, stamped around ``t_ns`` when they
     are well-formed."""
     return st.one_of(
         st.tuples(st.just('imu/data'), hostile_bytes(wire_imu(t_ns))),
         st.tuples(st.just('gps/fix'), hostile_bytes(fix_msg(t_ns, 37.79, -122.39))),
         st.tuples(st.just('gps/vel'), hostile_bytes(gps_velocity_msg(t_ns))),
-        st.tuples(st.just('magnetic_field'), hostile_bytes(mag_msg(t_ns))))
+        st.tuples(st.just('magnetic_field'), hostile_bytes(mag_msg(t_ns))),
+        st.tuples(st.just('air_pressure'), hostile_bytes(baro_msg(t_ns))))
 
 
 def wire_imu(t_ns: int) -> Imu:

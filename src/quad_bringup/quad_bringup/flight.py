@@ -50,6 +50,7 @@ PLANNERS = ALGORITHMS  # the planning core's names: dstar_lite, astar
 FLY_MODES = ('grid2d', 'grid3d', 'prm')
 #: Subscribers each topic must have before the sim starts the clock (the recorder is one).
 START_SUBSCRIBERS = {'imu/data': 3, 'gps/fix': 2, 'magnetic_field': 2,  # EKF, controller
+                     'air_pressure': 2,  # EKF
                      'ground_truth/odom': 2,  # scan
                      'odom': 4,  # controller, mission, planner
                      'setpoint': 2, 'plan': 2, 'goal_pose': 2, 'obstacles/detected': 2,

@@ -1,8 +1,9 @@
-"""EKF node: IMU, GPS and magnetometer in, the state estimate as nav_msgs/Odometry out.
+"""EKF node: IMU, GPS, magnetometer and barometer in, the estimate as nav_msgs/Odometry out.
 
 Inputs: ``imu/data`` (sensor_msgs/Imu: specific force and rates in ``base_link``), ``gps/fix``
 (sensor_msgs/NavSatFix), ``gps/vel`` (geometry_msgs/TwistWithCovarianceStamped, ENU),
-``magnetic_field`` (sensor_msgs/MagneticField). They drive ``quad_estimation.ekf.Ekf`` with
+``magnetic_field`` (sensor_msgs/MagneticField), ``air_pressure`` (sensor_msgs/FluidPressure
+[Pa], its variance [Pa^2], 0 unknown). They drive ``quad_estimation.ekf.Ekf`` with
 their own stamps (every IMU sample is applied). Output at the navigation rate: after each IMU
 sample whose stamp is a multiple of ``odom_period_s`` (10 ms, ``quad_common.rates``; 0: after
 every sample), stamped with it, ``odom`` (nav_msgs/Odometry, ``map`` -> ``base_link``, twist in
@@ -13,9 +14,13 @@ lockstep controller answering with idle rotors) hear of every navigation period 
 ordered stream; a sample the filter rejects is answered with the latest estimate, and an IMU
 sample repeated with the same stamp (a lockstep simulator's heartbeat for a late joiner) is
 answered with the last odometry again, without being applied again.
-On every GPS fix: ``ekf/diagnostics`` (diagnostic_msgs/DiagnosticArray, status ``ekf``:
-innovations' NIS, gating decisions and reasons per sensor, resets, the ``degraded`` flag after
-5 s without GPS; level WARN while degraded or not initialized).
+Every ``DIAGNOSTICS_PERIOD_S`` (0.1 s) of the filter's time, GPS or not, stamped with the
+multiple (published when the IMU sample after it comes, so a fix of that time has been
+applied): ``ekf/diagnostics``
+(diagnostic_msgs/DiagnosticArray, status ``ekf``: innovations' NIS, gating decisions and
+reasons per sensor, resets, the ``degraded`` flag after 5 s without GPS, the barometer's last
+innovation, offset and its sigma, whether its last reading came below the ground-effect height
+and how many did (not fused); level WARN while degraded or not initialized).
 
 Ordering (``imu_ordered``, the default): messages are buffered and applied in stamp order
 when the IMU sample of their time or a later one arrives (IMU before the other sensors of
@@ -41,11 +46,11 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import Imu, MagneticField, NavSatFix, NavSatStatus
+from sensor_msgs.msg import FluidPressure, Imu, MagneticField, NavSatFix, NavSatStatus
 
 from quad_common.geodesy import LocalFrame
 from quad_common.rates import NAV_PERIOD_S, on_period, period_ns
-from quad_common.ros.cdr import decode_imu
+from quad_common.ros.cdr import decode_fluid_pressure, decode_imu
 from quad_common.ros.conversions import no_estimate_bytes, odometry_bytes, time_msg, time_ns
 from quad_common.ros.intra import StreamPublisher, stream_subscription
 from quad_common.ros.node_main import run_node
@@ -58,7 +63,11 @@ from quad_estimation.config import EkfConfig
 WARN_PERIOD_S = 1.0
 NS_PER_S = 1_000_000_000
 #: Order of sensors with the same stamp: the IMU first (it moves the filter to that time).
-_ORDER = {'imu': 0, 'gps': 1, 'gps_vel': 2, 'mag': 3}
+_ORDER = {'imu': 0, 'gps': 1, 'gps_vel': 2, 'mag': 3, 'baro': 4}
+#: Filter time between two ekf/diagnostics [s] (10 Hz: the GPS rate).
+DIAGNOSTICS_PERIOD_S = 0.1
+#: The sensors whose counters ekf/diagnostics carries.
+DIAGNOSED = ('gps_position', 'gps_velocity', 'magnetometer', 'barometer', 'drag', 'imu')
 
 
 def _covariance(values: Any) -> Any:
@@ -102,6 +111,7 @@ class EkfNode(Node):
         # straight from and to its nodes (quad_common.ros.intra)
         # (the slower sensors too: in a composed process every sensor in publish order)
         stream_subscription(self, Imu, 'imu/data', self._on_imu, SENSOR_QOS)
+        stream_subscription(self, FluidPressure, 'air_pressure', self._on_baro, SENSOR_QOS)
         for topic, cls, kind in (('gps/fix', NavSatFix, 'gps'),
                                  ('gps/vel', TwistWithCovarianceStamped, 'gps_vel'),
                                  ('magnetic_field', MagneticField, 'mag')):
@@ -112,6 +122,8 @@ class EkfNode(Node):
         self.last_imu_ns = -1  # the stamp of the latest IMU sample taken
         self.last_odom: bytes | None = None  # the odometry answering it (repeated as is)
         self.last_gps: Any = None
+        self.diag_period_ns = round(DIAGNOSTICS_PERIOD_S * NS_PER_S)
+        self.last_diag_slot = -1  # the multiple of the period last reported
         self.get_logger().info(f'{self.ekf.dim} error states, map origin '
                                f'{world.lat0_deg:.6f}, {world.lon0_deg:.6f}, '
                                f'{"IMU-ordered" if self.sync else "as received"}')
@@ -128,6 +140,15 @@ class EkfNode(Node):
             self._warn(f'IMU sample unreadable, ignored: {exc}')
             return
         self._on_message('imu', imu, imu.stamp_ns)
+
+    def _on_baro(self, data: bytes) -> None:
+        try:
+            baro = decode_fluid_pressure(data)
+        except ValueError as exc:
+            self.received += 1
+            self._warn(f'barometer reading unreadable, ignored: {exc}')
+            return
+        self._on_message('baro', baro, baro.stamp_ns)
 
     def _on_serialized(self, kind: str, cls: Any, data: bytes) -> None:
         try:
@@ -171,6 +192,7 @@ class EkfNode(Node):
                     self._publish_odom(t_ns)
                 return
             self.last_imu_ns = t_ns
+            self._diagnose(t_ns)  # what came up to this sample: a fix of the period's start
             reason = ekf.predict_imu(t_ns, msg.linear_acceleration, msg.angular_velocity)
             if reason:
                 self._warn(f'IMU sample at {t_ns / 1e9:.3f} s: {reason}')
@@ -185,7 +207,6 @@ class EkfNode(Node):
             if not result.position.accepted:
                 self._warn(f'GPS fix at {t_ns / 1e9:.3f} s: {result.reason}')
             self.last_gps = result
-            self._publish_diagnostics(t_ns)
         elif kind == 'gps_vel':
             v = msg.twist.twist.linear
             cov = np.asarray(msg.twist.covariance, dtype=float).reshape(6, 6)[:3, :3]
@@ -193,6 +214,10 @@ class EkfNode(Node):
                                              None if cov[0, 0] == -1 or not cov.any() else cov)
             if not result.accepted and ekf.initialized:
                 self._warn(f'GPS velocity at {t_ns / 1e9:.3f} s: {result.reason}')
+        elif kind == 'baro':
+            result = ekf.update_baro(t_ns, msg.fluid_pressure, msg.variance or None)
+            if not result.accepted and not result.by_design and ekf.initialized:
+                self._warn(f'barometer at {t_ns / 1e9:.3f} s: {result.reason}')
         else:
             f = msg.magnetic_field
             result = ekf.update_mag(t_ns, [f.x, f.y, f.z],
@@ -214,17 +239,30 @@ class EkfNode(Node):
                                             state.omega_B, pose_cov, twist_cov)
         self.pub_odom.publish(self.last_odom)
 
+    def _diagnose(self, t_ns: int) -> None:
+        """Before the IMU sample of ``t_ns`` [ns]: ekf/diagnostics once per multiple of the
+        period, at the first sample past it, stamped with the filter's time (the sample
+        before: the multiple itself at a steady rate)."""
+        slot = (t_ns - 1) // self.diag_period_ns
+        if slot > self.last_diag_slot:
+            self.last_diag_slot = slot
+            self._publish_diagnostics(self.ekf.t_ns if self.ekf.t_ns is not None else t_ns)
+
     def _publish_diagnostics(self, t_ns: int) -> None:
         ekf = self.ekf
         diag = ekf.diagnostics
         values = {'initialized': diag['initialized'], 'degraded': diag['degraded'],
                   'gps_drift_alarm': diag['gps_drift_alarm'],
                   'accel_clipped': diag['accel_clipped']}
-        for sensor in ('gps_position', 'gps_velocity', 'magnetometer', 'drag', 'imu'):
+        for sensor in DIAGNOSED:
             stats = diag[sensor]
             for key in ('accepted', 'rejected', 'last_nis', 'resets'):
                 values[f'{sensor}.{key}'] = stats[key]
             values[f'{sensor}.last_reason'] = stats['last_reason']
+        for key in ('last_innovation_m', 'bias_m', 'bias_sigma_m', 'ground_effect',
+                    'not_fused_near_ground'):
+            if key in diag['barometer']:
+                values[f'barometer.{key}'] = diag['barometer'][key]
         if self.last_gps is not None:
             values['gps.accepted'] = self.last_gps.position.accepted
             values['gps.nis'] = self.last_gps.position.nis
