@@ -1,16 +1,17 @@
-"""Bag replay (issue 6): the IMU, GPS and magnetometer messages of a recorded EKF scenario are
-fed to a real EKF node, and its /odom is compared with the ground truth in the same bag.
+"""Bag replay (issue 6): the IMU, GPS, magnetometer and barometer messages of a recorded EKF
+scenario are fed to a real EKF node, and its /odom is compared with the ground truth in the
+same bag.
 
 ``quad scenario ... --record`` writes the sensor samples the scenario's EKF was fed, as the sim
 node publishes them, with ``/clock`` and ``/ground_truth/odom`` at every tick. Here
-``harness.replay_ekf_inputs`` publishes the bag's ``/imu/data``, ``/gps/fix``, ``/gps/vel`` and
-``/magnetic_field`` in stamp order into :class:`quad_estimation.ekf_node.EkfNode`, which
-starts from nothing (it initializes from the sensors, unlike the scenario's filter, which
-started from a perturbed truth) and applies its inputs in stamp order as the IMU samples
-arrive; the replay waits for the node to take each sensor message before the next IMU
-sample, as the lockstep simulator does, so no queue (keep last 100) ever overflows. About
-25 s: 10 s to fly and record the 30 s scenario, 15 s to read 63,000 messages and replay
-48,000 of them.
+``harness.replay_ekf_inputs`` publishes the bag's ``/imu/data``, ``/gps/fix``, ``/gps/vel``,
+``/magnetic_field`` and ``/air_pressure`` in stamp order into
+:class:`quad_estimation.ekf_node.EkfNode`, which starts from nothing (it initializes from the
+sensors, unlike the scenario's filter, which started from a perturbed truth) and applies its
+inputs in stamp order as the IMU samples arrive; the replay waits for the node to take each
+sensor message before the next IMU sample, as the lockstep simulator does, so no queue (keep
+last 100) ever overflows. About 25 s: 10 s to fly and record the 30 s scenario, 15 s to read
+66,000 messages and replay 51,000 of them.
 """
 from __future__ import annotations
 
@@ -30,7 +31,7 @@ from quad_estimation.evaluation import attitude_error
 #: The recorded flight: the figure eight, heading through +-pi (``quad scenario ekf-circle``).
 SCENARIO, SEED = 'ekf-circle', 1
 #: The node's inputs (bag topics).
-INPUTS = ('/imu/data', '/gps/fix', '/gps/vel', '/magnetic_field')
+INPUTS = ('/imu/data', '/gps/fix', '/gps/vel', '/magnetic_field', '/air_pressure')
 #: Graded after this [s]: the node initializes from the sensors and converges first.
 SETTLE_S = 5.0
 
@@ -75,9 +76,16 @@ def test_a_recorded_bag_replayed_into_the_ekf_node_follows_its_ground_truth(ros,
     print(f'\n[replay] {SCENARIO} seed {SEED}: {len(estimates)} estimates for '
           f'{len(imu_stamps)} IMU samples; from {SETTLE_S:g} s: position error max '
           f'{pos.max():.3f} m, rms {math.sqrt(np.mean(pos ** 2)):.3f} m; attitude error max '
-          f'{att.max():.4f} rad')
+          f'{att.max():.4f} rad; barometer {ekf.ekf.stats["barometer"]}')
     assert pos.max() < 1.0
     assert att.max() < 0.1
+    # the barometer came through and holds the height: every reading of the bag fused but
+    # the gate's 0.1 %, the vertical error decimetres (GPS alone: its 2 m sigma)
+    baro = ekf.ekf.stats['barometer']
+    readings = sum(topic == '/air_pressure' for topic, _ in inputs)
+    assert readings == round(30.0 * 100) + 1 and baro.accepted >= 0.99 * readings
+    vertical = np.array([abs(estimates[t]['p_W'][2] - truth[t]['p_W'][2]) for t in late])
+    assert vertical.max() < 0.6
     # the node's covariance is the filter's: 3 sigma covers the position error
     sigma = np.array([np.sqrt(np.diag(estimates[t]['pose_cov'])[:3]) for t in late])
     errors = np.array([estimates[t]['p_W'] - truth[t]['p_W'] for t in late])

@@ -10,13 +10,15 @@ test prints what it measured (``pytest -s``).
 Bars (issue 6): FCND's attitude (< 0.1 rad), yaw (< 0.12 rad, 55-85 % of samples within one
 sigma) and position (< 1 m for 20 s) bars; average NEES and GPS NIS inside their two-sided
 95 % chi-square bands; a 10 m GPS jump for 3 s (>= 99 % of its fixes rejected, peak error
-< 1 m); a 10 s GPS outage (drift <= 2 m, error within 3 sigma); a 0.05 m/s^2 accelerometer
-bias estimated to 0.01 m/s^2 in 30 s; the covariance symmetric positive definite throughout.
-Two are graded on the seeds' average, not on every seed: the outage drift (mean 1.55 m
-horizontal; the worst seed drifts 3.3 m horizontally, 4.2 m in 3-D: FCND's accelerometer noise
-and the simulator's bias walk leave 1.2 m per axis (1 sigma) after 10 s, and nothing aids the
-vertical without GPS) and the bias to 0.01 m/s^2 (mean error within 0.01; per seed the rms is
-0.012, 0.014, 0.029 m/s^2: the Cramer-Rao bound of 30 s of FCND's vertical noise alone is
+< 1 m); a 10 s GPS outage (issue 19: the vertical error at most 1 m and the horizontal within 3
+of the filter's own sigma on every seed, the horizontal peaks' mean at most 2 m; the error
+within 3 sigma per axis); a 0.05 m/s^2 accelerometer bias estimated to 0.01 m/s^2 in 30 s; the
+covariance symmetric positive definite throughout. Two are graded on the seeds' average, not
+on every seed: the outage's horizontal peak (measured: mean 1.52 m, the worst seed 3.4 m:
+FCND's accelerometer noise and the simulator's bias walk leave about 1.2 m per axis (1 sigma)
+after 10 s without GPS; the barometer holds the vertical, worst 0.38 m, where without it the
+worst seed's was 4.1 m) and the bias to 0.01 m/s^2 (mean error within 0.01; per seed the rms
+is 0.012, 0.014, 0.029 m/s^2: the Cramer-Rao bound of 30 s of FCND's vertical noise alone is
 0.012). Per seed the filter knows it: each error is within 3 of its own sigma.
 """
 from __future__ import annotations
@@ -36,10 +38,14 @@ from quad_estimation.evaluation import chi2_band, fraction_inside
 from quad_evaluation.ekf_scenarios import (
     JUMP_S,
     JUMP_START_S,
+    OUTAGE_HORIZONTAL_MEAN_M,
     OUTAGE_S,
     OUTAGE_START_S,
+    OUTAGE_VERTICAL_M,
     jump_fault,
+    outage_aggregate,
     outage_fault,
+    outage_figures,
 )
 from quad_sim.sensors import ImuConfig, SensorConfig
 from quad_sim.simulator import SimConfig, Simulator
@@ -133,8 +139,8 @@ def test_fcnd_position_bar(nominal):
 # -- consistency ------------------------------------------------------------------------------
 def test_average_nees_is_inside_its_chi2_band(nominal):
     """Bar-Shalom's test: the NEES averaged over the 20 runs, at each sample time, against
-    chi2(n N) / N; n = 17 (15 + 2 wind states). Its time average must be inside, and so must
-    most samples (95 % if they were independent)."""
+    chi2(n N) / N; n = 18 (15 + 2 wind states + the barometer's offset). Its time average
+    must be inside, and so must most samples (95 % if they were independent)."""
     dim, runs = nominal[0].dim, len(nominal)
     anees = np.mean([r.nees for r in nominal], axis=0)
     low, high = chi2_band(dim, runs)
@@ -168,6 +174,25 @@ def test_average_gps_nis_is_inside_its_chi2_band(nominal, kind):
     # all fixes of all runs together: chi2(3 K N) / (K N), a band 20 times narrower
     assert pooled_low <= nis.mean() <= pooled_high
     assert inside >= 0.85  # 0.95 for independent chi2 samples; measured 0.91 and 0.93
+
+
+def test_average_baro_nis_is_inside_its_chi2_band(nominal):
+    """The barometer's NIS (1 dof, 100 Hz), averaged over the runs at each reading: inside
+    the band of 20 runs on average, all readings together inside their own (20 x 2,500)."""
+    nis = np.array([[n for _, n, _ in r.baro_nis] for r in nominal])
+    anis = nis.mean(axis=0)
+    low, high = chi2_band(1, len(nominal))
+    pooled_low, pooled_high = chi2_band(1, nis.size)
+    rejected = float(np.mean([[not a for _, _, a in r.baro_nis] for r in nominal]))
+    _report('baro_nis', readings_per_seed=nis.shape[1], band=(round(low, 3), round(high, 3)),
+            anis_mean=round(float(anis.mean()), 4), pooled_band=(round(pooled_low, 4), round(
+                pooled_high, 4)), samples_inside=round(fraction_inside(anis, low, high), 3),
+            rejected_fraction=round(rejected, 5))
+    assert nis.shape[1] == round(NOMINAL_S * 100)  # every reading but the offset's first
+    assert low <= anis.mean() <= high
+    assert pooled_low <= nis.mean() <= pooled_high
+    assert rejected < 0.003  # the gate's 0.1 %
+    assert all(r.diagnostics['barometer']['resets'] == 0 for r in nominal)
 
 
 def test_covariance_stays_symmetric_positive_definite(nominal, jumps, outages, biased):
@@ -204,35 +229,19 @@ def _outage_window(run) -> np.ndarray:
     return (run.t_s >= OUTAGE_START_S) & (run.t_s < OUTAGE_START_S + OUTAGE_S)
 
 
-def _drifts(outages) -> tuple[list[float], list[float]]:
-    """Per seed, the largest growth of the horizontal and 3-D position error in the outage."""
-    horizontal, full = [], []
-    for r in outages:
-        w = _outage_window(r)
-        e = r.pos_err[w] - r.pos_err[w][0]
-        horizontal.append(float(np.linalg.norm(e[:, :2], axis=1).max()))
-        full.append(float(np.linalg.norm(e, axis=1).max()))
-    return horizontal, full
-
-
 def test_gps_outage_error_stays_within_3_sigma_and_is_flagged(outages):
     """10 s without GPS in flight: the error stays within 3 sigma per axis (all but a
     fraction as small as a Gaussian's 0.27 %), the horizontal solution is flagged degraded
-    after 5 s, the covariance grows honestly, GPS is taken back afterwards (no reset needed),
-    and the drift stays bounded."""
+    after 5 s, the horizontal covariance grows honestly, GPS is taken back afterwards (no reset
+    needed)."""
     z = np.concatenate([np.abs(r.pos_err[_outage_window(r)]) / r.pos_sigma[_outage_window(r)]
                         for r in outages])
     beyond = float(np.mean(z > 3.0))
     per_seed_worst = [float((np.abs(r.pos_err[_outage_window(r)])
                              / r.pos_sigma[_outage_window(r)]).max()) for r in outages]
-    horizontal, full = _drifts(outages)
     sigma_end = np.mean([r.pos_sigma[_outage_window(r)][-1] for r in outages], axis=0)
     _report('gps_outage', beyond_3sigma=round(beyond, 5), worst_normalized=round(
-        max(per_seed_worst), 2), drift_horizontal_worst_m=round(max(horizontal), 3),
-        drift_horizontal_mean_m=round(float(np.mean(horizontal)), 3),
-        drift_horizontal_median_m=round(float(np.median(horizontal)), 3),
-        drift_3d_worst_m=round(max(full), 3), drift_3d_mean_m=round(float(np.mean(full)), 3),
-        sigma_at_end_m=np.round(sigma_end, 2).tolist())
+        max(per_seed_worst), 2), sigma_at_end_m=np.round(sigma_end, 2).tolist())
     assert beyond <= 0.005
     assert max(per_seed_worst) < 4.0
     for r in outages:
@@ -243,9 +252,29 @@ def test_gps_outage_error_stays_within_3_sigma_and_is_flagged(outages):
         sigma_h = np.linalg.norm(r.pos_sigma[w][:, :2], axis=1)
         assert (np.diff(sigma_h) >= 0).all()
         assert r.diagnostics['gps_position']['resets'] == 0
-    # the bar on average: the drag model is what bounds the drift (measured: mean 1.55 m,
-    # worst 3.3 m; without it, drag_fusion: false, mean 21 m, worst 52 m)
-    assert float(np.mean(horizontal)) <= 2.0
+    # the barometer holds the vertical: its sigma stays decimetres (GPS alone: 2 m)
+    assert sigma_end[2] < 0.3
+
+
+def test_gps_outage_meets_issue_19s_bars(outages):
+    """Issue 19: through the 10 s outage the vertical error is at most 1 m and the horizontal
+    within 3 of the filter's horizontal sigma sqrt(P_EE + P_NN) on every seed, and the
+    horizontal peaks' mean is at most 2 m (graded as quad scenario gps-outage grades them:
+    outage_figures, outage_aggregate). Measured over the 20 seeds: vertical worst 0.38 m,
+    horizontal / 3 sigma worst 0.81, mean peak 1.52 m (worst 3.4 m); without the barometer
+    the vertical reached 4.1 m (docs/benchmarks.md, "Barometer")."""
+    figures = [outage_figures(r.t_s, r.pos_err, r.pos_sigma) for r in outages]
+    vertical = [f['vertical_error_max_m'] for f in figures]
+    ratio = [f['horizontal_error_over_3sigma_max'] for f in figures]
+    (mean,) = outage_aggregate(figures)
+    _report('gps_outage_issue_19', vertical_worst_m=round(max(vertical), 3),
+            vertical_mean_m=round(float(np.mean(vertical)), 3),
+            horizontal_over_3sigma_worst=round(max(ratio), 3),
+            horizontal_peak_mean_m=round(mean.value, 3), horizontal_peak_worst_m=round(
+                max(f['horizontal_error_max_m'] for f in figures), 3))
+    assert max(vertical) <= OUTAGE_VERTICAL_M
+    assert max(ratio) <= 1.0
+    assert mean.passed and mean.value <= OUTAGE_HORIZONTAL_MEAN_M
 
 
 # -- accelerometer bias ---------------------------------------------------------------------------

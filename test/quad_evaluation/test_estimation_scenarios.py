@@ -3,23 +3,27 @@ issue's bars and records a bag with the sensor messages, ``/odom`` and ``/ground
 the grading itself; bad input.
 
 The CLI runs flights of 13-30 s (a 30 s flight takes about 13 s here), so the two 30 s
-scenarios are marked slow. Per run the bars that the issue sets on the average over seeds
-(outage drift, bias error) and the one-sigma yaw fraction can miss on a single seed (see
-quad_evaluation.ekf_scenarios); the tests check that such a run is reported as failed, and assert
-the bars that every seed meets.
+scenarios are marked slow. Per run the bias error that issue 6 sets on the average over seeds
+and the one-sigma yaw fraction can miss on a single seed (see quad_evaluation.ekf_scenarios);
+the tests check that such a run is reported as failed, and assert the bars that every seed
+meets. The outage's horizontal bar on the seeds' mean (issue 19) is graded over the runs
+together (``aggregate``); its 20-seed figures are in docs/benchmarks.md ("Barometer").
 """
 from __future__ import annotations
 
 import json
 import math
+import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from harness import run_quad
+from harness import PYTHON, run_quad
 from quad_bag.reader import bag_info, read_messages
 from quad_common.ros.conversions import odometry_arrays, time_ns
 from quad_estimation.evaluation import chi2_band
+from quad_evaluation.ekf_scenario_conversions import bag_position_errors, regrade_outage_bag
 from quad_evaluation.ekf_scenarios import (
     EKF_SCENARIO_NAMES,
     EKF_SCENARIOS,
@@ -39,19 +43,22 @@ from quad_evaluation.ekf_scenarios import (
     summarize,
 )
 
+#: The repository (its scripts/).
+REPOSITORY = Path(__file__).resolve().parents[2]
 #: Every scenario's metrics: (comparison, threshold) as issue 6 sets them; None: a chi-square
 #: band checked apart (it depends on the run's state and fix counts).
 NOMINAL = {'attitude_error': ('<', 0.1), 'yaw_error': ('<', 0.12),
            'yaw_within_1sigma': ('within', [0.55, 0.85]), 'position_error': ('<', 1.0),
            'nees_mean': ('within', None), 'gps_nis_mean': ('within', None),
-           'gps_velocity_nis_mean': ('within', None)}
+           'gps_velocity_nis_mean': ('within', None), 'baro_nis_mean': ('within', None)}
 SPD = {'covariance_min_eigenvalue': ('>', 0.0), 'covariance_asymmetry': ('<=', 0.0)}
 BARS = {
     'ekf-hover': {**NOMINAL, **SPD},
     'ekf-circle': {**NOMINAL, **SPD},
     'gps-glitch': {'glitch_rejected_fraction': ('>=', 0.99),
                    'glitch_peak_position_error': ('<', 1.0), 'gps_resets': ('<=', 0.0), **SPD},
-    'gps-outage': {'outage_drift_horizontal': ('<=', 2.0),
+    'gps-outage': {'outage_vertical_error': ('<=', 1.0),
+                   'outage_horizontal_within_3sigma': ('<=', 1.0),
                    'outage_beyond_3sigma': ('<=', 0.005),
                    'outage_worst_normalized_error': ('<', 4.0), 'degraded_flag': ('>=', 1.0),
                    'gps_resets': ('<=', 0.0), **SPD},
@@ -64,14 +71,15 @@ ROBUST = {
     'ekf-hover': ('position_error', 'yaw_error', 'nees_mean'),
     'ekf-circle': ('attitude_error', 'yaw_error', 'position_error', 'nees_mean'),
     'gps-glitch': ('glitch_rejected_fraction', 'glitch_peak_position_error', 'gps_resets'),
-    'gps-outage': ('outage_beyond_3sigma', 'outage_worst_normalized_error', 'degraded_flag',
+    'gps-outage': ('outage_vertical_error', 'outage_horizontal_within_3sigma',
+                   'outage_beyond_3sigma', 'outage_worst_normalized_error', 'degraded_flag',
                    'gps_resets'),
     'accel-bias': ('accel_bias_normalized_error', 'accel_bias_sigma'),
 }
 #: Message rates [Hz] of the bag's topics (the simulator's sensor rates; one message per tick
 #: for the truth, the estimate and the clock), plus the sample at t = 0.
 RATES = {'/imu/data': 500, '/ground_truth/odom': 500, '/odom': 500, '/clock': 500,
-         '/gps/fix': 10, '/gps/vel': 10, '/magnetic_field': 100}
+         '/gps/fix': 10, '/gps/vel': 10, '/magnetic_field': 100, '/air_pressure': 100}
 #: Each scenario with its seed: (name, seed, slow).
 RUNS = [('ekf-hover', 2, False), ('gps-glitch', 0, False), ('gps-outage', 0, False),
         ('ekf-circle', 0, True), ('accel-bias', 0, True)]
@@ -113,10 +121,18 @@ def test_quad_scenario_grades_the_estimator_and_records_a_bag(recorded, name, se
     (entry,) = report['scenarios']
     (run,) = entry['runs']
     assert entry['scenario'] == name and entry['seeds'] == [seed] and report['noise']
-    # exit 0 exactly when every metric passed
+    # exit 0 exactly when every metric passed, the bars on the runs together too
     passed = all(m['passed'] for m in run['metrics'])
-    assert report['passed'] == entry['passed'] == run['passed'] == passed
+    assert run['passed'] == passed
+    passed = passed and all(m['passed'] for m in entry['aggregate'])
+    assert report['passed'] == entry['passed'] == passed
     assert code == (0 if passed else 3)
+    if name == 'gps-outage':  # the mean of the runs' horizontal peaks: here one run's
+        (mean,) = entry['aggregate']
+        assert mean['name'] == 'outage_horizontal_error_mean' and mean['threshold'] == 2.0
+        assert mean['value'] == run['figures']['horizontal_error_max_m']
+    else:
+        assert entry['aggregate'] == [] and 'figures' not in run
     # every bar of the issue is there, with its threshold; the worst margins are the run's
     metrics = {m['name']: m for m in run['metrics']}
     assert set(metrics) == set(BARS[name])
@@ -134,6 +150,9 @@ def test_quad_scenario_grades_the_estimator_and_records_a_bag(recorded, name, se
         assert metrics['nees_mean']['threshold'] == list(chi2_band(run['states'], 1))
         fixes = round(EKF_SCENARIOS[name].duration_s * 10) + 1
         assert metrics['gps_nis_mean']['threshold'] == list(chi2_band(3, fixes))
+        readings = round(EKF_SCENARIOS[name].duration_s * 100)  # the first fixes the offset
+        assert metrics['baro_nis_mean']['threshold'] == list(chi2_band(1, readings))
+        assert run['states'] == 18
     for metric in ROBUST[name]:
         assert metrics[metric]['passed'], (metric, metrics[metric])
 
@@ -170,6 +189,31 @@ def test_the_bag_alone_reproduces_the_graded_glitch(recorded):
     assert peak == pytest.approx(metrics['glitch_peak_position_error']['value'], abs=1e-9)
     # the recorded covariance is the filter's: positive position variances
     assert all(np.diag(estimate[t]['pose_cov'])[:3].min() > 0 for t in graded)
+
+
+def test_the_bag_alone_reproduces_the_graded_outage(recorded):
+    """gps-outage's bag regraded from its messages (/odom against /ground_truth/odom at all
+    500 Hz stamps, the scenario's own outage_figures): the run's figures (graded at 50 Hz)
+    within what the samples between its records add; the barometer holds the height."""
+    _, report, bag = recorded('gps-outage', 0)
+    figures = report['scenarios'][0]['runs'][0]['figures']
+    regraded = regrade_outage_bag(bag)
+    assert set(regraded) == set(figures)
+    for key, value in figures.items():
+        assert value <= regraded[key] <= value * 1.05 + 0.01, (key, value, regraded[key])
+    assert regraded['vertical_error_max_m'] < 1.0
+    assert regraded['horizontal_error_over_3sigma_max'] < 1.0
+    t, error, sigma = bag_position_errors(bag)
+    assert len(t) == round(EKF_SCENARIOS['gps-outage'].duration_s * 500) + 1
+    assert (np.diff(t) > 0).all() and (sigma > 0).all() and error.shape == sigma.shape
+    # scripts/regrade_outage.py says the same from the bag's folder, and grades the bars
+    done = subprocess.run([PYTHON, str(REPOSITORY / 'scripts' / 'regrade_outage.py'),
+                           str(bag.parent)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    script = json.loads(done.stdout)
+    assert script['bags'] == 1 and script['passed'] and script['runs'][0]['bag'] == bag.name
+    assert script['horizontal_error_mean_m'] == round(regraded['horizontal_error_max_m'], 4)
+    assert script['vertical_error_max_m'] == round(regraded['vertical_error_max_m'], 4)
 
 
 def test_quad_scenario_exits_3_when_a_bar_is_missed(tmp_path):

@@ -24,28 +24,34 @@ The scenarios (``quad scenario ekf-hover`` etc.), each graded per run against is
   11); over the whole run: the mean NEES inside the two-sided 95 % chi-square band of one run
   (Bar-Shalom's test with N = 1; the time average only narrows it, so the band is
   conservative), and the mean GPS position and velocity NIS inside the band of the run's K
-  fixes, ``chi2(3 K) / K`` (innovations of a consistent filter are white).
+  fixes, ``chi2(3 K) / K`` (innovations of a consistent filter are white), the barometer's
+  inside ``chi2(K) / K`` of its K readings.
 - ``gps-glitch``: the fixes jump 10 m east from 8 s for 3 s (13 s): >= 99 % of the jumped
   fixes rejected, peak position error from 8 s < 1 m, no reset.
-- ``gps-outage``: no fix from 10 s for 10 s (21 s): horizontal drift <= 2 m, at most 0.5 % of
-  the per-axis errors beyond 3 sigma and none beyond 4, the degraded flag raised after 5 s and
-  cleared when GPS is back, no reset.
+- ``gps-outage``: no fix from 10 s for 10 s (21 s), issue 19's bars: the vertical error at most
+  1 m (the barometer holds it), the horizontal error at most 3 times the filter's horizontal
+  sigma ``sqrt(P_EE + P_NN)`` (PX4's eph) at every sample; at most 0.5 % of the per-axis errors
+  beyond 3 sigma and none beyond 4, the degraded flag raised after 5 s and cleared when GPS is
+  back, no reset. Over the runs together (``summarize``'s ``aggregate``): the mean of their
+  peak horizontal errors at most 2 m. The same figures come from a recorded bag alone
+  (``quad_evaluation.ekf_scenario_conversions.regrade_outage_bag``).
 - ``accel-bias``: 0.05 m/s^2 on every accelerometer axis, unknown to the filter (its estimate
   starts at 0), 30 s: the final bias error < 0.01 m/s^2 on each axis, within 3 of its sigma,
   and that sigma < 0.025 m/s^2.
 
-Every scenario also checks the covariance symmetric positive definite at every sample. Two bars
-the issue sets on the average over seeds are graded here on the single run, thresholds
-unchanged: the outage drift and the bias error. Single seeds miss them, and such a run is
-reported as a FAIL: the acceptance measured a worst seed drifting 3.3 m (mean 1.55 m), and
-per-axis bias errors with an rms over the seeds of 0.012, 0.014 and 0.029 m/s^2, so most
-single runs miss 0.01 m/s^2 on some axis (the Cramer-Rao bound of 30 s of FCND's vertical
-accelerometer noise alone is 0.012 m/s^2). In hover the yaw is seen by the magnetometer
+Every scenario also checks the covariance symmetric positive definite at every sample. The bias
+error, which issue 6 sets on the average over seeds, is graded here on the single run,
+threshold unchanged: per-axis bias errors have an rms over the seeds of 0.012, 0.014 and 0.029
+m/s^2, so most single runs miss 0.01 m/s^2 on some axis and are reported as a FAIL (the
+Cramer-Rao bound of 30 s of FCND's vertical accelerometer noise alone is 0.012 m/s^2). A
+single outage run's horizontal peak is reported (``figures``), not graded: 20 seeds measured
+a mean of 1.54 m with the worst at 3.4 m. In hover the yaw is seen by the magnetometer
 alone and its error is correlated over seconds (integrated gyro noise against 0.1 rad
 readings), so a single run's one-sigma fraction scatters widely (0.22-0.87 over seeds 0-9,
 four outside 55-85 %) though the NEES is in its band. Without sensor noise (``noise=False``) the
-consistency bars (NEES, NIS, the one-sigma fraction) are not graded: the filter still assumes
-its configured noise, so they would measure that assumption only.
+consistency bars (NEES, NIS, the one-sigma fraction, the outage's sigma containment) are not
+graded: the filter still assumes its configured noise, so they would measure that assumption
+only.
 """
 from __future__ import annotations
 
@@ -573,15 +579,16 @@ def _spd_metrics(run: Run) -> list[Metric]:
     ]
 
 
-def _nis_metric(name: str, fixes: list[tuple[float, float, bool]], what: str) -> Metric:
+def _nis_metric(name: str, fixes: list[tuple[float, float, bool]], what: str,
+                dof: int = 3) -> Metric:
     from quad_estimation.evaluation import chi2_band
 
     nis = np.array([n for _, n, _ in fixes], dtype=float)
-    band = chi2_band(3, max(1, len(nis)))
+    band = chi2_band(dof, max(1, len(nis)))
     value = float(nis.mean()) if len(nis) else math.nan
     return Metric(name, value, band, 'within', '',
-                  f'mean {what} NIS of all {len(nis)} fixes (gated ones included) inside the '
-                  f'95 % band of their mean, chi2(3 K) / K')
+                  f'mean {what} NIS of all {len(nis)} updates (gated ones included) inside the '
+                  f'95 % band of their mean, chi2({dof} K) / K')
 
 
 def nominal_metrics(run: Run, noise: bool = True) -> list[Metric]:
@@ -611,6 +618,8 @@ def nominal_metrics(run: Run, noise: bool = True) -> list[Metric]:
             _nis_metric('gps_nis_mean', run.gps_nis, 'GPS position'),
             _nis_metric('gps_velocity_nis_mean', run.gps_vel_nis, 'GPS velocity'),
         ]
+        if run.baro_nis:
+            metrics.append(_nis_metric('baro_nis_mean', run.baro_nis, 'barometer', dof=1))
     return metrics + _spd_metrics(run)
 
 
@@ -632,38 +641,83 @@ def glitch_metrics(run: Run, noise: bool = True) -> list[Metric]:
     ] + _spd_metrics(run)
 
 
+#: The outage's bars (issue 19): the vertical error at most this [m] at every sample, the
+#: horizontal error within this many of the filter's own sigmas, its peak's mean over the
+#: seeds at most this [m].
+OUTAGE_VERTICAL_M, OUTAGE_SIGMAS, OUTAGE_HORIZONTAL_MEAN_M = 1.0, 3.0, 2.0
+
+
+def outage_window(t_s: np.ndarray) -> np.ndarray:
+    """The samples of the outage, [OUTAGE_START_S, OUTAGE_START_S + OUTAGE_S)."""
+    return (t_s >= OUTAGE_START_S - 1e-9) & (t_s < OUTAGE_START_S + OUTAGE_S - 1e-9)
+
+
+def outage_figures(t_s: np.ndarray, pos_err: np.ndarray,
+                   pos_sigma: np.ndarray) -> dict[str, float]:
+    """The outage's errors from the position errors [m] (K, 3) and the filter's sigmas [m]
+    (K, 3) at the times ``t_s`` [s] (a run's, or a bag's ``/odom`` against its ground truth):
+    the largest vertical and horizontal errors, and the largest horizontal error over
+    ``OUTAGE_SIGMAS`` times the filter's horizontal sigma ``sqrt(P_EE + P_NN)`` (PX4's eph)."""
+    w = outage_window(np.asarray(t_s))
+    e, sigma = np.asarray(pos_err)[w], np.asarray(pos_sigma)[w]
+    horizontal = np.linalg.norm(e[:, :2], axis=1)
+    eph = np.linalg.norm(sigma[:, :2], axis=1)
+    return {'vertical_error_max_m': float(np.abs(e[:, 2]).max()),
+            'horizontal_error_max_m': float(horizontal.max()),
+            'horizontal_error_over_3sigma_max': float((horizontal / (OUTAGE_SIGMAS
+                                                                     * eph)).max())}
+
+
 def outage_metrics(run: Run, noise: bool = True) -> list[Metric]:
-    """The 10 s outage: bounded drift, an honest covariance, the degraded flag, no reset."""
-    w = (run.t_s >= OUTAGE_START_S - 1e-9) & (run.t_s < OUTAGE_START_S + OUTAGE_S - 1e-9)
-    e = run.pos_err[w] - run.pos_err[w][0]
+    """The 10 s outage: the vertical error held by the barometer, the horizontal within the
+    filter's sigma, an honest covariance, the degraded flag, no reset."""
+    w = outage_window(run.t_s)
     z = np.abs(run.pos_err[w]) / run.pos_sigma[w]
-    since = run.t_s - OUTAGE_START_S
-    expected = np.zeros(len(run.t_s), dtype=bool)
-    expected[w & (since > DEGRADED_BY_S)] = True
-    graded = ~(w & (since >= DEGRADED_NOT_BEFORE_S) & (since <= DEGRADED_BY_S))
-    back = run.t_s > OUTAGE_START_S + OUTAGE_S + 0.2
-    graded &= w | back  # before the outage the flag is not graded (the start has GPS)
-    flag_ok = float(np.mean(run.degraded[graded] == expected[graded]))
+    figures = outage_figures(run.t_s, run.pos_err, run.pos_sigma)
     metrics = [
-        Metric('outage_drift_horizontal', float(np.linalg.norm(e[:, :2], axis=1).max()), 2.0,
-               '<=', 'm', 'largest growth of the horizontal position error in the outage (the '
-               "issue's bar is on the seeds' mean)"),
+        Metric('outage_vertical_error', figures['vertical_error_max_m'], OUTAGE_VERTICAL_M,
+               '<=', 'm', 'largest vertical position error in the outage'),
     ]
     if noise:
         metrics += [
+            Metric('outage_horizontal_within_3sigma',
+                   figures['horizontal_error_over_3sigma_max'], 1.0, '<=', '',
+                   'largest horizontal error in the outage over 3 times the filter\'s '
+                   'horizontal sigma sqrt(P_EE + P_NN)'),
             Metric('outage_beyond_3sigma', float(np.mean(z > 3.0)), 0.005, '<=', '',
                    'fraction of the per-axis position errors in the outage beyond 3 sigma'),
             Metric('outage_worst_normalized_error', float(z.max()), 4.0, '<', 'sigma',
                    'largest per-axis position error in the outage over its sigma'),
         ]
     return metrics + [
-        Metric('degraded_flag', flag_ok, 1.0, '>=', '',
+        Metric('degraded_flag', _degraded_flag_ok(run), 1.0, '>=', '',
                f'fraction of the samples whose degraded flag is right: down until '
                f'{DEGRADED_NOT_BEFORE_S:g} s into the outage, up from {DEGRADED_BY_S:g} s, '
                'down 0.2 s after GPS is back'),
         Metric('gps_resets', float(run.diagnostics['gps_position']['resets']), 0.0, '<=', '',
                'GPS position resets (GPS taken back without one)'),
     ] + _spd_metrics(run)
+
+
+def _degraded_flag_ok(run: Run) -> float:
+    """The fraction of the samples whose degraded flag is what the outage makes it."""
+    w = outage_window(run.t_s)
+    since = run.t_s - OUTAGE_START_S
+    expected = np.zeros(len(run.t_s), dtype=bool)
+    expected[w & (since > DEGRADED_BY_S)] = True
+    graded = ~(w & (since >= DEGRADED_NOT_BEFORE_S) & (since <= DEGRADED_BY_S))
+    back = run.t_s > OUTAGE_START_S + OUTAGE_S + 0.2
+    graded &= w | back  # before the outage the flag is not graded (the start has GPS)
+    return float(np.mean(run.degraded[graded] == expected[graded]))
+
+
+def outage_aggregate(figures: Sequence[dict[str, float]]) -> list[Metric]:
+    """The bar on the seeds together: the mean of the runs' peak horizontal errors."""
+    peaks = [f['horizontal_error_max_m'] for f in figures]
+    return [Metric('outage_horizontal_error_mean', float(np.mean(peaks)),
+                   OUTAGE_HORIZONTAL_MEAN_M, '<=', 'm',
+                   f'mean over the {len(peaks)} runs of the largest horizontal position error '
+                   'in the outage')]
 
 
 def bias_metrics(run: Run, noise: bool = True) -> list[Metric]:
@@ -687,6 +741,12 @@ def bias_metrics(run: Run, noise: bool = True) -> list[Metric]:
 GRADERS: dict[str, Callable[[Run, bool], list[Metric]]] = {
     'nominal': nominal_metrics, 'glitch': glitch_metrics, 'outage': outage_metrics,
     'bias': bias_metrics}
+#: A run's figures by scenario kind (reported with the run; the aggregate bars take them).
+FIGURES: dict[str, Callable[[Run], dict[str, float]]] = {
+    'outage': lambda run: outage_figures(run.t_s, run.pos_err, run.pos_sigma)}
+#: The bars on the runs together, from their figures, by scenario kind.
+AGGREGATES: dict[str, Callable[[Sequence[dict[str, float]]], list[Metric]]] = {
+    'outage': outage_aggregate}
 
 
 @dataclass(frozen=True)
@@ -743,6 +803,8 @@ class EkfScenarioResult:
     """The truth (from tick 0; the run covers the first ``duration_s``)."""
     faults: tuple[str, ...] = ()
     """The faults injected (quad_sim.faults specs)."""
+    figures: dict[str, float] = field(default_factory=dict)
+    """The run's figures of its scenario kind (:data:`FIGURES`), e.g. the outage's peaks."""
 
     @property
     def passed(self) -> bool:
@@ -753,12 +815,14 @@ class EkfScenarioResult:
         """JSON-friendly (no traces)."""
         diag = self.run.diagnostics
         counters = {k: {c: diag[k][c] for c in ('accepted', 'rejected', 'resets')}
-                    for k in ('imu', 'gps_position', 'gps_velocity', 'magnetometer', 'drag')}
+                    for k in ('imu', 'gps_position', 'gps_velocity', 'magnetometer', 'drag',
+                              'barometer')}
         return {'scenario': self.scenario, 'seed': self.seed, 'noise': self.noise,
                 'passed': self.passed, 'duration_s': self.duration_s,
                 'wall_s': round(self.wall_s, 3), 'states': self.run.dim,
                 'faults': list(self.faults),
-                'metrics': [m.to_dict() for m in self.metrics], 'updates': counters}
+                'metrics': [m.to_dict() for m in self.metrics], 'updates': counters,
+                **({'figures': self.figures} if self.figures else {})}
 
 
 def run_ekf_scenario(scenario: EkfScenario, seed: int = 0, noise: bool = True,
@@ -782,15 +846,16 @@ def run_ekf_scenario(scenario: EkfScenario, seed: int = 0, noise: bool = True,
                    gps_fault=scenario.gps_fault, init=init, keep_trace=keep_trace,
                    faults=faults)
     metrics = GRADERS[scenario.kind](run, noise)
+    figures = FIGURES[scenario.kind](run) if scenario.kind in FIGURES else {}
     return EkfScenarioResult(scenario.name, seed, noise, scenario.duration_s,
                              time.perf_counter() - began, metrics, run,
                              flight(scenario.duration_s, scenario.path),
-                             tuple(f.spec for f in faults))
+                             tuple(f.spec for f in faults), figures)
 
 
 def summarize(results: Sequence[EkfScenarioResult]) -> dict[str, Any]:
-    """One document: per scenario, every run's metrics and per metric the worst margin over
-    the runs (and that run's value)."""
+    """One document: per scenario, every run's metrics, per metric the worst margin over the
+    runs (and that run's value), and the bars on the runs together (``aggregate``)."""
     scenarios: dict[str, dict[str, Any]] = {}
     for r in results:
         entry = scenarios.setdefault(r.scenario, {
@@ -813,8 +878,20 @@ def summarize(results: Sequence[EkfScenarioResult]) -> dict[str, Any]:
             m['worst_margin'] = _finite_or_none(m['worst_margin'])
             m['worst_value'] = _finite_or_none(m['worst_value'])
         entry['metrics'] = metrics
-        entry['passed'] = all(run['passed'] for run in entry['runs'])
+        aggregate = _aggregate(entry['scenario'], [run.get('figures', {})
+                                                   for run in entry['runs']])
+        entry['aggregate'] = [m.to_dict() for m in aggregate]
+        entry['passed'] = (all(run['passed'] for run in entry['runs'])
+                           and all(m.passed for m in aggregate))
         entry['seeds'] = [run['seed'] for run in entry['runs']]
         out.append(entry)
     return {'passed': all(e['passed'] for e in out),
             'noise': bool(results[0].noise) if results else True, 'scenarios': out}
+
+
+def _aggregate(name: str, figures: list[dict[str, float]]) -> list[Metric]:
+    """The aggregate bars of scenario ``name`` over its runs' figures (none without)."""
+    kind = EKF_SCENARIOS[name].kind if name in EKF_SCENARIOS else ''
+    if kind not in AGGREGATES or not all(figures):
+        return []
+    return AGGREGATES[kind](figures)

@@ -227,5 +227,11 @@ def print_ekf_report(report: dict[str, Any], record: Path | None, runs: int) -> 
             unit = f' {m["unit"]}' if m['unit'] else ''
             print(f'  {m["name"]:<32} {bar}{unit}: {m["ok_runs"]}/{m["runs"]} ok, worst '
                   f'{worst}{unit} (margin {"n/a" if margin is None else f"{margin:+.4g}"})')
+        for m in entry.get('aggregate', []):  # the bars on the runs together
+            unit = f' {m["unit"]}' if m['unit'] else ''
+            value = 'n/a' if m['value'] is None else f'{m["value"]:.4g}'
+            print(f'  {m["name"]:<32} {m["comparison"]} {m["threshold"]:g}{unit} over the '
+                  f'{len(entry["runs"])} runs: {value}{unit}, '
+                  f'{"PASS" if m["passed"] else "FAIL"}')
     if record is not None:
         print(f'bag{"s" if runs > 1 else ""}: {record}')
