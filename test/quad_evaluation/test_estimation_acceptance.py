@@ -304,6 +304,20 @@ def test_injected_accel_bias_is_estimated(biased):
 
 
 # -- in the loop ----------------------------------------------------------------------------------
+def _feed(ekf: Ekf, out) -> None:
+    """A simulator output into the EKF, as the ekf node takes its message."""
+    d = out.data
+    if out.kind == 'imu':
+        ekf.predict_imu(out.t_ns, d.accel_B, d.gyro_B)
+    elif out.kind == 'gps':
+        ekf.update_gps(out.t_ns, d.lat_deg, d.lon_deg, d.alt_m, d.v_enu,
+                       d.position_covariance_enu, d.velocity_covariance)
+    elif out.kind == 'magnetometer':
+        ekf.update_mag(out.t_ns, d.field_B, d.field_covariance)
+    elif out.kind == 'barometer':
+        ekf.update_baro(out.t_ns, d.pressure_pa, d.variance_pa2)
+
+
 @pytest.mark.parametrize('seed', [1])
 def test_flies_on_its_own_estimate(seed):
     """The real Simulator (its sensor outputs, FCND noise) and the cascade fed by the EKF:
@@ -321,15 +335,8 @@ def test_flies_on_its_own_estimate(seed):
     for k in range(round(15.0 / period)):
         t = k * period
         for out in outputs:
-            if out.kind == 'imu':
-                ekf.predict_imu(out.t_ns, out.data.accel_B, out.data.gyro_B)
-            elif out.kind == 'gps':
-                d = out.data
-                ekf.update_gps(out.t_ns, d.lat_deg, d.lon_deg, d.alt_m, d.v_enu,
-                               d.position_covariance_enu, d.velocity_covariance)
-            elif out.kind == 'magnetometer':
-                ekf.update_mag(out.t_ns, out.data.field_B, out.data.field_covariance)
-            elif out.kind == 'ground_truth' and ekf.initialized and t_init is not None \
+            _feed(ekf, out)
+            if out.kind == 'ground_truth' and ekf.initialized and t_init is not None \
                     and t > t_init + 1.0:
                 worst_est = max(worst_est, float(np.linalg.norm(ekf.state.p_W
                                                                 - out.data['p_W'])))
@@ -360,3 +367,66 @@ def _takeoff_and_eight(t: float) -> Setpoint:
     return Setpoint(np.array([3.0 * math.sin(w * s), 1.5 * math.sin(2 * w * s), 5.0]),
                     np.array([3.0 * w * math.cos(w * s), 3.0 * w * math.cos(2 * w * s), 0.0]),
                     yaw_rad=0.3 * s)
+
+
+def _up_and_down(t: float) -> Setpoint:
+    """Climb to 5 m at 1 m/s, hover, from 8 s sink at 0.5 m/s to 0.3 m below the ground."""
+    if t < 8.0:
+        return Setpoint(np.array([0.0, 0.0, min(5.0, t)]),
+                        np.array([0.0, 0.0, 1.0 if t < 5.0 else 0.0]))
+    z = max(5.0 - 0.5 * (t - 8.0), -0.3)
+    return Setpoint(np.array([0.0, 0.0, z]), np.array([0.0, 0.0, -0.5 if z > -0.3 else 0.0]))
+
+
+def _take_off_and_land(seed: int, config: EkfConfig) -> dict[str, float]:
+    """The simulator's ground effect (config/sensors.yaml: 0.5 m low on the ground at hover
+    thrust, gone at 1 m) in the loop: take off, hover, land on the EKF's estimate; disarm 1 s
+    after touchdown. Returns the touchdown time, the final heights, the EKF's errors."""
+    world = World(np.zeros((0, 3)), np.zeros((0, 3)))
+    vehicle = VehicleParams()
+    sim = Simulator(world, vehicle, SensorConfig(), SimConfig(seed=seed))
+    ekf = Ekf(config, FRAME)
+    cascade = Cascade(vehicle, CascadeConfig())
+    period = sim.config.control_period_s
+    outputs, touchdown, airborne, errors = sim.outputs_now(), math.inf, False, []
+    for k in range(round(24.0 / period)):
+        t = k * period
+        for out in outputs:
+            _feed(ekf, out)
+        if ekf.initialized:
+            errors.append((t, float(ekf.state.p_W[2] - sim.quad.p_W[2])))
+        airborne = airborne or sim.quad.p_W[2] > 1.0
+        if airborne and sim.quad.landed and touchdown == math.inf:
+            touchdown = t
+        if t > touchdown + 1.0:
+            sim.quad.disarm()
+        elif ekf.initialized and not sim.quad.armed:
+            sim.quad.arm()
+        s = ekf.state
+        sim.set_command(cascade.update(period, _up_and_down(t), s.p_W, s.v_W, s.q_WB,
+                                       s.omega_B) if sim.quad.armed else np.zeros(4))
+        outputs = sim.advance()
+    e = np.array(errors)
+    return {'touchdown_s': touchdown, 'final_height_m': float(sim.quad.p_W[2]),
+            'error_after_touchdown_m': float(np.abs(e[e[:, 0] > touchdown, 1]).max(initial=0)),
+            'error_rms_m': float(np.sqrt(np.mean(e[:, 1] ** 2))),
+            'not_fused': ekf.diagnostics['barometer'].get('not_fused_near_ground', 0)}
+
+
+@pytest.mark.parametrize('seed', [0])
+def test_lands_through_the_barometers_ground_effect(seed):
+    """Rotor wash makes the barometer read low near the ground (PX4's "climb back into the
+    air" on landing): fused at any height it keeps the vehicle off the ground, and the
+    landing never ends (measured on seeds 0-5: 0.04-0.44 m up after 24 s, and once 8.7 m up,
+    climbed away); not fused below baro_ground_effect_height_m (the default) it touches down
+    at 18.3-20.9 s and the estimate stays within 0.26-0.43 m of the ground after (without the
+    barometer at all: 0.17-0.34 m, GPS-limited)."""
+    default = _take_off_and_land(seed, EkfConfig())
+    fused = _take_off_and_land(seed, EkfConfig(baro_ground_effect_height_m=0.0))
+    _report('ground_effect', seed=seed, **{f'{k}_default': round(v, 3)
+                                            for k, v in default.items()},
+            **{f'{k}_fused': round(v, 3) for k, v in fused.items()})
+    assert default['touchdown_s'] < 20.0 and default['final_height_m'] == 0.0
+    assert default['error_after_touchdown_m'] < 0.5 and default['not_fused'] > 300
+    assert fused['touchdown_s'] == math.inf and fused['final_height_m'] > 0.1
+    assert fused['not_fused'] == 0
