@@ -166,3 +166,19 @@ def test_bad_messages_are_rejected_and_the_estimate_stays_finite(ros):
     assert stats['magnetometer']['rejected'] >= 1
     assert stats['barometer']['rejected'] == 3 and 'pressure' in stats['barometer']['last_reason']
     assert np.linalg.norm(odometry_arrays(out[-1])['p_W']) < 1.0  # not pulled to latitude 10
+
+
+def test_a_disabled_barometer_is_taken_and_left_alone(ros):
+    """With ekf.baro_enabled false the node still subscribes (quad fly's sim waits for its
+    subscribers) and takes the readings, cheaply: no decoding, no rejection to warn about."""
+    ekf = ros.node('ekf', EkfNode, parameter_overrides=params(**{'ekf.baro_enabled': False}))
+    assert ekf.ekf.dim == 17 and ekf.ekf.idx_baro < 0
+    pub = ros.node('probe').create_publisher(FluidPressure, 'air_pressure', SENSOR_QOS)
+    ros.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'the ekf')
+    for k in range(1, 6):
+        p = FluidPressure(fluid_pressure=101_325.0, variance=1.44)
+        p.header.stamp = time_msg(k * 10_000_000)
+        pub.publish(p)
+    ros.spin_until(lambda: ekf.received >= 5, 10.0, 'the readings')
+    stats = ekf.ekf.stats['barometer']
+    assert (stats.accepted, stats.rejected) == (0, 0) and not ekf.queue

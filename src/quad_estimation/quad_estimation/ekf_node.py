@@ -142,6 +142,9 @@ class EkfNode(Node):
         self._on_message('imu', imu, imu.stamp_ns)
 
     def _on_baro(self, data: bytes) -> None:
+        if self.ekf.idx_baro < 0:  # baro_enabled false: taken (the sim waits for us), unused
+            self.received += 1
+            return
         try:
             baro = decode_fluid_pressure(data)
         except ValueError as exc:
