@@ -43,10 +43,13 @@
       baro_bias_rw: 0.01                    # random walk of the baro offset [m/sqrt(s)]
       baro_reset_after_s: 5.0               # rejected readings for this long without a break
                                             # fix the offset anew (a pressure step) [s]
-      baro_ground_effect_height_m: 1.5      # not fused while the estimated height is below
-                                            # this [m]: rotor wash makes a barometer read low
-                                            # near the ground (the sim's effect fades at 1 m);
-                                            # 0: at any height
+      baro_ground_effect_deadzone_m: 1.0    # near the ground rotor wash makes the baro read
+                                            # low: negative innovations inside this are not
+                                            # fused, larger ones reduced by it [m] (PX4
+                                            # EKF2_GND_EFF_DZ; 0: off)
+      baro_ground_effect_height_m: 1.5      # ... while the estimated height is below this [m]
+                                            # (the sim's effect fades at 1 m; PX4
+                                            # EKF2_GND_MAX_HGT)
       # drag model: thrust is along body z, so the body x, y specific force is the drag of the
       # air-relative velocity (mass and drag from config/vehicle.yaml); adds 2 wind states
       drag_fusion: true                     # fuse it [bool]; without it there is no bound on

@@ -559,30 +559,36 @@ def test_a_pressure_step_is_gated_then_taken_as_a_new_offset():
     assert_healthy(ekf)
 
 
-@pytest.mark.parametrize('height, fused', [(0.5, False), (3.0, True)])
-def test_readings_near_the_ground_are_not_fused(height, fused):
-    """Below baro_ground_effect_height_m (1.5 m) readings 0.25 m low (rotor wash) change
-    nothing, bit for bit, and are not counted as rejected; higher up the same readings pull
-    the height down by 0.25 m."""
-    finals = []
-    for offset in (0.0, -0.25):
+@pytest.mark.parametrize('height, near', [(0.5, True), (3.0, False)])
+def test_readings_low_near_the_ground_go_through_the_dead_zone(height, near):
+    """Below baro_ground_effect_height_m (1.5 m) readings 0.25 m low (rotor wash), inside the
+    1 m dead zone, are not fused: the barometer's height stays where it was; readings high
+    are fused there, as readings low are higher up. The price: readings at the truth go
+    through the dead zone whenever their noise puts them below the estimate, so near the
+    ground the barometer's height creeps up (the noise's upper spread; bounded by the dead
+    zone), where higher up it holds to centimetres."""
+    error, moved, dead = {}, {}, {}
+    for offset in (0.0, -0.25, 0.25):
         still = Still(24, p_W=(0.0, 0.0, height))
         ekf = started(still)
-        still.run(ekf, 3.0, baro=0.0)
+        still.run(ekf, 3.0, baro=0.0)  # the offset learnt (its first reading fixes it)
         z0 = float(ekf.state.p_W[2] + ekf.state.baro_bias)
+        zoned = ekf.diagnostics['barometer']['dead_zoned']
         still.run(ekf, 2.0, baro=offset)
-        finals.append(float(ekf.state.p_W[2] + ekf.state.baro_bias) - z0)
-        stats, diag = ekf.stats['barometer'], ekf.diagnostics['barometer']
-        assert diag['ground_effect'] is not fused
-        assert stats.rejected < 3  # the gate's 0.1 % (500 readings)
+        z1 = float(ekf.state.p_W[2] + ekf.state.baro_bias)
+        error[offset], moved[offset] = z1 - height, z1 - z0  # the true offset is 0
+        diag = ekf.diagnostics['barometer']
+        dead[offset] = diag['dead_zoned'] - zoned
+        assert diag['ground_effect'] is near and ekf.stats['barometer'].rejected < 10
         assert_healthy(ekf)
-    if fused:
-        assert finals[1] - finals[0] == pytest.approx(-0.25, abs=0.05)
-        assert stats.accepted >= 497 and diag['not_fused_near_ground'] == 0
+    if near:
+        assert abs(moved[-0.25]) < 0.1 and dead[-0.25] >= 195  # of 200 readings
+        assert 0.05 < error[0.0] < 0.6 and dead[0.0] > 100  # the creep
+        assert error[0.25] > error[0.0] + 0.15  # high readings pull it up
     else:
-        assert finals[1] == finals[0]
-        assert stats.accepted == 1 and diag['not_fused_near_ground'] == 499  # 1: the offset
-        assert 'not fused below 1.5 m' in stats.last_reason and diag['last_innovation_m'] < 0
+        assert error[-0.25] == pytest.approx(-0.25, abs=0.05) and abs(error[0.0]) < 0.05
+        assert error[0.25] == pytest.approx(0.25, abs=0.05)
+        assert dead == {0.0: 0, -0.25: 0, 0.25: 0}
 
 
 def test_a_barrage_of_bad_input_never_gives_nan():

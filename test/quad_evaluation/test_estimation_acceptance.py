@@ -410,23 +410,23 @@ def _take_off_and_land(seed: int, config: EkfConfig) -> dict[str, float]:
     return {'touchdown_s': touchdown, 'final_height_m': float(sim.quad.p_W[2]),
             'error_after_touchdown_m': float(np.abs(e[e[:, 0] > touchdown, 1]).max(initial=0)),
             'error_rms_m': float(np.sqrt(np.mean(e[:, 1] ** 2))),
-            'not_fused': ekf.diagnostics['barometer'].get('not_fused_near_ground', 0)}
+            'dead_zoned': ekf.diagnostics['barometer'].get('dead_zoned', 0)}
 
 
 @pytest.mark.parametrize('seed', [0])
 def test_lands_through_the_barometers_ground_effect(seed):
     """Rotor wash makes the barometer read low near the ground (PX4's "climb back into the
-    air" on landing): fused at any height it keeps the vehicle off the ground, and the
-    landing never ends (measured on seeds 0-5: 0.04-0.44 m up after 24 s, and once 8.7 m up,
-    climbed away); not fused below baro_ground_effect_height_m (the default) it touches down
-    at 18.3-20.9 s and the estimate stays within 0.26-0.43 m of the ground after (without the
+    air" on landing): fused at any height (no dead zone) it keeps the vehicle off the ground,
+    and the landing never ends (measured on seeds 0-5: 0.04-0.44 m up after 24 s, and once
+    8.7 m up, climbed away); with the default dead zone below 1.5 m it touches down at
+    17.9-18.4 s and the estimate stays within 0.17-0.46 m of the ground after (without the
     barometer at all: 0.17-0.34 m, GPS-limited)."""
     default = _take_off_and_land(seed, EkfConfig())
-    fused = _take_off_and_land(seed, EkfConfig(baro_ground_effect_height_m=0.0))
+    fused = _take_off_and_land(seed, EkfConfig(baro_ground_effect_deadzone_m=0.0))
     _report('ground_effect', seed=seed, **{f'{k}_default': round(v, 3)
                                             for k, v in default.items()},
             **{f'{k}_fused': round(v, 3) for k, v in fused.items()})
     assert default['touchdown_s'] < 20.0 and default['final_height_m'] == 0.0
-    assert default['error_after_touchdown_m'] < 0.5 and default['not_fused'] > 300
+    assert default['error_after_touchdown_m'] < 0.5 and default['dead_zoned'] > 300
     assert fused['touchdown_s'] == math.inf and fused['final_height_m'] > 0.1
-    assert fused['not_fused'] == 0
+    assert fused['dead_zoned'] == 0

@@ -99,16 +99,21 @@ class EkfConfig:
         5.0, 's', 'after barometer readings have been rejected for this long without a break, '
         'the offset is fixed anew from the reading (a step in the pressure), as a lasting run '
         'of rejected GPS fixes resets the position', gt=0.0)
+    baro_ground_effect_deadzone_m: float = config_field(
+        1.0, 'm', 'rotor wash striking the ground raises the pressure under the vehicle, so near '
+        "the ground a thrusting vehicle's barometer reads low (the simulator's: 0.5 m on the "
+        'ground at hover thrust, in proportion to it): below baro_ground_effect_height_m a '
+        'negative innovation inside this dead zone is not fused and a larger one is reduced by '
+        'it; a positive one is fused (PX4 EKF2_GND_EFF_DZ, 4 m by default: the dip its logs '
+        'show plus 10 %; PX4 fuses 0 inside it, which shrinks the covariance while the reading '
+        'says nothing, and then gates the readings that would correct a sinking estimate). '
+        '0: off', ge=0.0)
     baro_ground_effect_height_m: float = config_field(
-        1.5, 'm', "readings are not fused while the estimated height above the map's ground "
-        'plane (z = 0) is below this: rotor wash striking the ground raises the pressure under '
-        "the vehicle, so near the ground a thrusting vehicle's barometer reads low (the "
-        "simulator's effect fades out at 1 m; 0.5 m more for the estimate's own error). PX4's "
-        'EKF2 ignores negative innovations up to EKF2_GND_EFF_DZ there, but only while its '
-        'land detector says a thrusting vehicle is taking off or landing; this filter knows '
-        'neither the thrust nor the phase, and a one-sided dead zone applied whenever low lets '
-        'the noise push a resting estimate up (docs/benchmarks.md, "Barometer"). 0: fused at '
-        'any height', ge=0.0)
+        1.5, 'm', "the dead zone applies while the estimated height above the map's ground plane "
+        "(z = 0) is below this: the simulator's effect fades out at 1 m, plus 0.5 m for the "
+        "estimate's own error (PX4 EKF2_GND_MAX_HGT, 0.5 m above a range-finder terrain "
+        'estimate; PX4 applies it only while its land detector says a vehicle in the air takes '
+        'off or lands, which this filter, taking only sensors, cannot know)', ge=0.0)
     drag_fusion: bool = config_field(
         True, doc='fuse the multicopter drag model: with thrust along body z, the body x and y '
         'specific force is the linear drag of the air-relative velocity, so the accelerometer '

@@ -44,8 +44,10 @@ Updates, each a linearized measurement of the error state, gated by its NIS agai
   less the map origin's is ``p_z`` + an offset that is a state, fixed by the first reading
   (its error the height's, so the GPS height keeps pinning it down: PX4's baro bias against
   GNSS height). Without GPS it holds the height to the offset's drift. Near the ground the
-  rotor wash makes a barometer read low: below ``baro_ground_effect_height_m`` it is not
-  fused. Gated like the GPS; a lasting run of rejections fixes the offset anew.
+  rotor wash makes a barometer read low: below ``baro_ground_effect_height_m`` a negative
+  innovation inside the dead zone ``baro_ground_effect_deadzone_m`` is not fused, a larger one
+  is reduced by it (PX4's dead zone, but without fusing the zeros). Gated like the GPS; a
+  lasting run of rejections fixes the offset anew.
 
 What filterpy does and what this module does. A ``filterpy.kalman.KalmanFilter`` (2.0.0) holds
 the error state ``x`` (always 1-D, shape (n,), and zero between steps) and its covariance ``P``.
@@ -138,8 +140,8 @@ class UpdateResult:
     dof: int = 0
     """Degrees of freedom of the measurement (0 when not computed)."""
     by_design: bool = False
-    """Not used by design, not for a fault (a barometer reading near the ground): nothing to
-    warn about."""
+    """Not fused by design, not for a fault (a barometer reading inside the ground-effect dead
+    zone): nothing to warn about."""
 
 
 @dataclass(frozen=True)
@@ -294,7 +296,7 @@ class Ekf:
         self._baro_reject_since: int | None = None
         self._baro_innovation = math.nan  # the last raw innovation [m]
         self._baro_ground_effect = False  # the last reading came below the ground-effect height
-        self._baro_near_ground = 0  # readings not fused for it
+        self._baro_dead_zoned = 0  # negative innovations the dead zone reduced
         self._omega = [0.0, 0.0, 0.0]
         # before initialization: recent samples for the initial attitude
         self._init_accel: deque[tuple[float, float, float]] = deque(maxlen=c.init_imu_samples)
@@ -375,8 +377,7 @@ class Ekf:
                 bias_m=self._baro_bias if known else None,
                 bias_sigma_m=(math.sqrt(float(self._kf.P[self.idx_baro, self.idx_baro]))
                               if known else None),
-                ground_effect=self._baro_ground_effect,
-                not_fused_near_ground=self._baro_near_ground)
+                ground_effect=self._baro_ground_effect, dead_zoned=self._baro_dead_zoned)
         return out
 
     def sigma_yaw(self) -> float:
@@ -887,9 +888,11 @@ class Ekf:
         (``frame.alt0_m``) measures the height plus the barometer's offset, a state: the first
         reading after initialization fixes the offset (the height stays the GPS's), and the
         GPS height keeps it known. ``variance_pa2`` [Pa^2], None or 0 (unknown) for the
-        configured ``baro_sigma_m``. Not fused while the estimated height is below
-        ``baro_ground_effect_height_m`` (rotor wash: see the config). Gated at the chi-square
-        gate; a run of rejections lasting ``baro_reset_after_s`` fixes the offset anew.
+        configured ``baro_sigma_m``. While the estimated height is below
+        ``baro_ground_effect_height_m`` a negative innovation (the reading low: rotor wash)
+        goes through the ground-effect dead zone first (not fused inside it). Gated at the
+        chi-square gate; a run of rejections lasting ``baro_reset_after_s`` fixes the offset
+        anew.
         Rejected when ``baro_enabled`` is false."""
         if self.idx_baro < 0:
             return self._reject('barometer', 'barometer disabled (ekf.baro_enabled: false)')
@@ -907,15 +910,12 @@ class Ekf:
             return self._fix_baro_bias(z, var, 'offset initialized from this reading')
         y = z - self._p[2] - self._baro_bias
         self._baro_innovation = y
-        floor = self.config.baro_ground_effect_height_m
-        self._baro_ground_effect = floor > 0.0 and self._p[2] < floor
-        if self._baro_ground_effect:  # not counted as rejected (like the drag's floor)
-            self._baro_near_ground += 1
-            reason = f'not fused below {floor:g} m (ground effect: rotor wash reads low)'
-            self.stats['barometer'].last_reason = reason
-            return UpdateResult(False, math.nan, reason, 1, by_design=True)
+        y, zone_note = self._ground_effect(y)
+        if y is None:  # inside the dead zone: no information, no update (P keeps growing)
+            self.stats['barometer'].last_reason = zone_note
+            return UpdateResult(False, math.nan, zone_note, 1, by_design=True)
         result = self._gated_update('barometer', np.array([y]), self._H_baro, np.array([[var]]),
-                                    note)
+                                    zone_note or note)
         if result.accepted:
             self._baro_reject_since = None
             return result
@@ -946,6 +946,21 @@ class Ekf:
         gradient = atmosphere.pressure_gradient_pa_per_m(altitude)
         return (altitude - self.frame.alt0_m, max(float(var) / gradient ** 2, MIN_VARIANCE),
                 '')
+
+    def _ground_effect(self, y: float) -> tuple[float | None, str]:
+        """The innovation [m] through the ground-effect dead zone: below
+        ``baro_ground_effect_height_m`` a negative one (the reading low: rotor wash) inside
+        ``baro_ground_effect_deadzone_m`` is not fused (None), a larger one is reduced by it
+        (PX4's dead zone); a positive one is kept."""
+        c = self.config
+        self._baro_ground_effect = (c.baro_ground_effect_deadzone_m > 0.0
+                                    and self._p[2] < c.baro_ground_effect_height_m)
+        if not self._baro_ground_effect or y >= 0.0:
+            return y, ''
+        self._baro_dead_zoned += 1
+        note = f'ground effect: innovation {y:+.2f} m through the dead zone'
+        return (y + c.baro_ground_effect_deadzone_m if y < -c.baro_ground_effect_deadzone_m
+                else None), note
 
     def _fix_baro_bias(self, z: float, var: float, reason: str) -> UpdateResult:
         """Set the offset from a reading ``z`` [m] of variance ``var`` [m^2]: ``z - p_z``, its

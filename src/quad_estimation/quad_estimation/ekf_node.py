@@ -20,7 +20,8 @@ applied): ``ekf/diagnostics``
 (diagnostic_msgs/DiagnosticArray, status ``ekf``: innovations' NIS, gating decisions and
 reasons per sensor, resets, the ``degraded`` flag after 5 s without GPS, the barometer's last
 innovation, offset and its sigma, whether its last reading came below the ground-effect height
-and how many did (not fused); level WARN while degraded or not initialized).
+and how many negative innovations went through the dead zone; level WARN while degraded or not
+initialized).
 
 Ordering (``imu_ordered``, the default): messages are buffered and applied in stamp order
 when the IMU sample of their time or a later one arrives (IMU before the other sensors of
@@ -263,7 +264,7 @@ class EkfNode(Node):
                 values[f'{sensor}.{key}'] = stats[key]
             values[f'{sensor}.last_reason'] = stats['last_reason']
         for key in ('last_innovation_m', 'bias_m', 'bias_sigma_m', 'ground_effect',
-                    'not_fused_near_ground'):
+                    'dead_zoned'):
             if key in diag['barometer']:
                 values[f'barometer.{key}'] = diag['barometer'][key]
         if self.last_gps is not None:
