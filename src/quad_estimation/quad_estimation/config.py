@@ -86,14 +86,34 @@ class EkfConfig:
         0.3, '1', "readings whose magnitude differs from the reference field's by more than this "
         'fraction are rejected as magnetic disturbances', gt=0.0, lt=1.0)
     baro_enabled: bool = config_field(
-        False, doc='fuse a barometric altitude (with a bias state); the simulator does not '
-        'publish one')
+        True, doc='fuse the barometer (sensor_msgs/FluidPressure): its ISA pressure altitude is '
+        "the height plus an offset, a state that the GPS height pins down (PX4's EKF2 estimates "
+        'its baro bias against GNSS height the same way); without GPS it holds the height')
     baro_sigma_m: float = config_field(
-        0.1, 'm', "barometer white noise (FCND SimBaro), used when a reading's variance is "
-        'unknown', gt=0.0)
+        0.1, 'm', "barometer white noise as altitude (FCND SimBaro), used when a reading's "
+        'variance is unknown (0)', gt=0.0)
     baro_bias_rw: float = config_field(
         0.01, 'm/sqrt(s)', "random walk of the barometer's offset (the simulator's drift_rw)",
         ge=0.0)
+    baro_reset_after_s: float = config_field(
+        5.0, 's', 'after barometer readings have been rejected for this long without a break, '
+        'the offset is fixed anew from the reading (a step in the pressure), as a lasting run '
+        'of rejected GPS fixes resets the position', gt=0.0)
+    baro_ground_effect_deadzone_m: float = config_field(
+        1.0, 'm', 'rotor wash striking the ground raises the pressure under the vehicle, so near '
+        "the ground a thrusting vehicle's barometer reads low (the simulator's: 0.5 m on the "
+        'ground at hover thrust, in proportion to it): below baro_ground_effect_height_m a '
+        'negative innovation inside this dead zone is not fused and a larger one is reduced by '
+        'it; a positive one is fused (PX4 EKF2_GND_EFF_DZ, 4 m by default: the dip its logs '
+        'show plus 10 %; PX4 fuses 0 inside it, which shrinks the covariance while the reading '
+        'says nothing, and then gates the readings that would correct a sinking estimate). '
+        '0: off', ge=0.0)
+    baro_ground_effect_height_m: float = config_field(
+        1.5, 'm', "the dead zone applies while the estimated height above the map's ground plane "
+        "(z = 0) is below this: the simulator's effect fades out at 1 m, plus 0.5 m for the "
+        "estimate's own error (PX4 EKF2_GND_MAX_HGT, 0.5 m above a range-finder terrain "
+        'estimate; PX4 applies it only while its land detector says a vehicle in the air takes '
+        'off or lands, which this filter, taking only sensors, cannot know)', ge=0.0)
     drag_fusion: bool = config_field(
         True, doc='fuse the multicopter drag model: with thrust along body z, the body x and y '
         'specific force is the linear drag of the air-relative velocity, so the accelerometer '
