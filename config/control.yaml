@@ -102,7 +102,10 @@
       # position sigma
       eph_degraded_m: 0.3          # estimator degraded above this [m]: slow down
       degraded_speed_mps: 2.0      # ... to this path speed [m/s]
-      eph_lost_m: 0.6              # position lost above this [m]: hold on the inertial estimate
+      gps_timeout_s: 0.5           # position lost: no GPS fix fused by the EKF for longer than
+                                   # this [s] (ekf/diagnostics' gps_age_s; 5 fixes) in flight:
+                                   # hold at the last fix on the inertial estimate ...
+      eph_lost_m: 0.6              # ... or eph above this [m]: hold on the inertial estimate
       epv_lost_m: 0.4              # height lost too above this [m]: only then does a landing
                                    # with the position lost go down by the clock (a barometer
                                    # keeps epv about 0.2 m without GPS; without it 0.6 m when

@@ -142,3 +142,24 @@ def test_the_graph_wires_every_node_in_lockstep_or_real_time(realtime):
     # everything downstream of the EKF uses its odom (no remapping to the ground truth)
     assert all('remappings' not in n for n in graph['nodes'])
     json.dumps(graph)  # plain data: written as the graph file
+
+
+def test_the_text_summary_says_each_fault_where_it_ended_and_the_failsafes():
+    from quad_bringup.commands.fly import format_summary
+    doc = {'success': False, 'reason': 'mission failed', 'wall_time_s': 20.0, 'bag': 'runs/x',
+           'config': {'planner': 'dstar_lite', 'mode': 'grid2d', 'world': 'default_city',
+                      'hidden_ids': [1], 'seed': 1, 'composed': True, 'realtime': False},
+           'faults': [{'spec': 'gps-loss@30:20', 'start_s': 30.0, 'end_s': 50.0,
+                       'final_from_start_m': 1.84}],
+           'failsafes': [{'t_s': 30.52, 'text': 'failsafe: GPS lost (no fix fused for 0.52 s '
+                          '> 0.5 s): holding'}], 'touchdown': 'fused height'}
+    lines = format_summary(doc).splitlines()
+    assert '  fault            gps-loss@30:20 from 30.0 s to 50.0 s; the flight ended 1.84 m ' \
+        'from where it began' in lines
+    assert '  failsafe         30.52 s GPS lost (no fix fused for 0.52 s > 0.5 s): holding' \
+        in lines
+    assert '  touchdown        found on the fused height' in lines
+    # a flight without faults or failsafes has none of these lines
+    quiet = format_summary({**doc, 'faults': [], 'failsafes': []})
+    assert 'fault ' not in quiet and 'touchdown' not in quiet
+    assert 'found by the clock' in format_summary({**doc, 'touchdown': 'clock'})

@@ -41,7 +41,9 @@ class Kinematic:
     exact), which grows at ``drift`` [m/s] (also in the velocity), with the sigmas ``eph`` and
     ``epv``; the
     vehicle moves so that the estimate goes to the setpoint. While ``lidar`` is on, the lidar
-    scans at 10 Hz (``scans``: their times), each before that time's step. ``events``: every
+    scans at 10 Hz (``scans``: their times), each before that time's step; while ``gps`` is on,
+    the estimator fuses a GPS fix at 10 Hz (``fixes``: their times), each before that time's
+    step. ``events``: every
     event of the inputs and steps, split at '; ', with the state after it."""
 
     dt = 0.02
@@ -68,6 +70,8 @@ class Kinematic:
         self.drift: np.ndarray | None = None
         self.lidar = False
         self.scans: list[float] = []
+        self.gps = False
+        self.fixes: list[float] = []
         self.events: list[tuple[MissionState, str]] = []
 
     def observe(self) -> None:
@@ -93,6 +97,9 @@ class Kinematic:
                 self.scans.append(self.t)
                 self.say(self.mission.on_scan(self.t))
                 self.observe()
+            if self.gps and abs(self.t * 10 - round(self.t * 10)) < 1e-6:
+                self.fixes.append(self.t)
+                self.mission.on_gps(self.t)
             if self.drift is not None:
                 self.offset = self.offset + self.drift * self.dt
             out = self.mission.step(self.t, *self.estimate(), 0.0, self.eph, self.epv)
@@ -226,6 +233,21 @@ def blackout(sim: Kinematic) -> None:
     """The lidar stops scanning (the hold begins 0.5 s after its last scan)."""
     sim.lidar = False
     sim.notes['blackout t'] = sim.t
+
+
+def gps_on(sim: Kinematic) -> None:
+    sim.gps = True
+
+
+def gps_lost(sim: Kinematic) -> None:
+    """No more GPS fixes fused (the hold begins 0.5 s after the last)."""
+    sim.gps = False
+    sim.notes['gps lost t'] = sim.t
+
+
+def gps_back(sim: Kinematic) -> None:
+    sim.gps = True
+    sim.notes['end t'] = sim.t
 
 
 settled = sigma(0.1)
@@ -416,6 +438,36 @@ def lidar_holds_then_lands(state: MissionState) -> Callable[[Kinematic], None]:
     return check
 
 
+def note_gps_hold(sim: Kinematic, state: MissionState) -> None:
+    """Note when and where the GPS-lost hold began: on the first step more than
+    ``gps_timeout_s`` (0.5 s) after the last fix fused, at the horizontal position of the
+    estimate the mission had when that fix came (the step before it) and the height of the
+    vehicle on that first step."""
+    last = max(t for t in sim.fixes if t <= sim.notes['gps lost t'])
+    t, p, _ = next(entry for entry in sim.log if entry[0] - last > 0.5 + 1e-9)
+    at_fix = next(q for u, q, _ in sim.log if abs(u - (last - Kinematic.dt)) < 1e-9)
+    sim.notes['hold t'], sim.notes['hold at'] = t, np.array([at_fix[0], at_fix[1], p[2]])
+    held_at = {tuple(out.setpoint.p_W) for u, _, out in sim.log
+               if out.state is state and t <= u < sim.notes.get('end t', math.inf)}
+    assert held_at == {tuple(sim.notes['hold at'])}
+    if state is W:
+        assert horizontal(at_fix, p) > 1.0  # it flew on, and went back
+
+
+def gps_holds_then_resumes(sim: Kinematic) -> None:
+    note_gps_hold(sim, W)
+    back = min(t for t in sim.fixes if t >= sim.notes['end t'])  # the first fix again
+    assert len(held(sim, W)) == round((back - sim.notes['hold t']) / Kinematic.dt) > 0
+    assert horizontal(sim.p, GOAL) < 0.2
+
+
+def gps_holds_then_lands(state: MissionState) -> Callable[[Kinematic], None]:
+    def check(sim: Kinematic) -> None:
+        note_gps_hold(sim, state)
+        holds_then_lands(state, 5.0)(sim)
+    return check
+
+
 def check_lands_inside(sim: Kinematic) -> None:
     t_landing, _, out = sim.first(L)
     assert t_landing == sim.notes['jump t']
@@ -558,6 +610,15 @@ ROWS = [
     ('lidar lost during takeoff: hold, timeout, land', 0.1,
      [(A, 0.0, lidar_on), (P, 0.5, give()), (T, 0.0, blackout)], [M, A, P, T, L, D, M], False,
      lidar_holds_then_lands(T)),
+    ('GPS lost in flight: hold at the last fix, back, resume', 0.1,
+     [(A, 0.0, settled), (A, 0.0, gps_on), (P, 0.5, give()), (W, 2.0, gps_lost),
+      (W, 4.0, gps_back)], NOMINAL, True, gps_holds_then_resumes),
+    ('GPS lost in flight: hold at the last fix, timeout, land', 0.1,
+     [(A, 0.0, settled), (A, 0.0, gps_on), (P, 0.5, give()), (W, 2.0, gps_lost)], NOMINAL,
+     False, gps_holds_then_lands(W)),
+    ('GPS lost during takeoff: hold at the last fix, timeout, land', 0.1,
+     [(A, 0.0, settled), (A, 0.0, gps_on), (P, 0.5, give()), (T, 0.3, gps_lost)],
+     [M, A, P, T, L, D, M], False, gps_holds_then_lands(T)),
     ('position lost in flight, the height kept: hold, land, touched down', 0.1,
      [(A, 0.0, settled), (P, 0.5, give()), (W, 2.0, height_kept), (W, 2.0, position_lost)],
      NOMINAL, False, touched_down_after_the_hold),

@@ -387,13 +387,18 @@ def faulty_mission(path, **kwargs):
 
 def test_faults_and_failsafes_are_summarized_from_their_topics(tmp_path):
     s = summarize(faulty_mission(tmp_path / 'bag'), world=CITY)
+    # the vehicle flies east at 10 m/s from (0, 0, 10) to (100, 0, 10): where each fault began
+    # and how far from there the flight ended
     assert s.faults == [
         {'spec': 'gps-loss@3:2', 'kind': 'gps-loss', 'source': 'sim', 'target': '',
-         'start_s': 3.0, 'end_s': 5.0, 'duration_s': 2.0},
+         'start_s': 3.0, 'end_s': 5.0, 'duration_s': 2.0, 'position_m': [30.0, 0.0, 10.0],
+         'final_from_start_m': 70.0},
         {'spec': 'node-crash@4:0.5:planner', 'kind': 'node-crash', 'source': 'fault_injector',
-         'target': 'planner', 'start_s': 4.0, 'end_s': 4.5, 'duration_s': 0.5},
+         'target': 'planner', 'start_s': 4.0, 'end_s': 4.5, 'duration_s': 0.5,
+         'position_m': [40.0, 0.0, 10.0], 'final_from_start_m': 60.0},
         {'spec': 'motor-degraded@6:2', 'kind': 'motor-degraded', 'source': 'sim',
-         'target': '2', 'start_s': 6.0, 'end_s': None, 'duration_s': None}]
+         'target': '2', 'start_s': 6.0, 'end_s': None, 'duration_s': None,
+         'position_m': [60.0, 0.0, 10.0], 'final_from_start_m': 40.0}]
     assert s.failsafes == [{'t_s': pytest.approx(3.5, abs=1e-9), 'text': FAILSAFE},
                            {'t_s': pytest.approx(8.0, abs=1e-9), 'text': 'failsafe: landing'}]
     document = json.loads(json.dumps(s.to_dict()))

@@ -63,9 +63,7 @@ def _truth_z_end(bag) -> float:
 
 #: kind -> (fault, composed, landed at the goal, failsafe texts that must appear)
 CASES = {
-    'gps-loss': ('gps-loss@8', True, False,
-                 ('estimator degraded', 'position estimate lost', 'landing where it holds',
-                  'down by the clock')),
+    'gps-loss': ('gps-loss@8', True, False, ('GPS lost', 'landing where it holds')),
     'gps-glitch': ('gps-glitch@8:3', True, True, ()),
     'imu-spike': ('imu-spike@8', True, True, ()),
     'mag-disturbance': ('mag-disturbance@6:6', True, True, ()),
@@ -97,10 +95,13 @@ def test_a_flight_with_a_fault_ends_as_the_failsafe_table_says(city, tmp_path, k
         assert doc['success'] and run['code'] == 0, (doc['reason'], texts)
         assert doc['final_error_m'] < 0.5
     else:  # a controlled landing where it held: the mission failed, the vehicle disarmed
-        # on the ground or just above it (down by the clock: a drop of well under a metre)
+        # on the ground
         assert not doc['success'] and run['code'] == 3, doc['reason']
         assert doc['landed_state'] == 'MANUAL', doc.get('landed_state')
         assert 0.0 <= _truth_z_end(bag) < 1.0
+    if kind == 'gps-loss':  # held at the last fix and landed there, on the fused height
+        assert doc['touchdown'] == 'fused height', texts
+        assert doc['faults'][0]['final_from_start_m'] < 3.0, doc['faults']
     if kind == 'node-crash':
         assert 'planner killed by signal 9: restarting it (1 of 3)' in log
         plans = list(read_messages(bag, ['/plan']))

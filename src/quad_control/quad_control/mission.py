@@ -144,6 +144,10 @@ class MissionConfig:
         0.5, 'm', 'preflight: arming waits until the vertical position sigma is within this (and '
         'eph within eph_degraded_m): the ground height is the estimate when it armed, and a '
         "fresh estimator's first fix is off by up to metres (GPS' vertical sigma is 2 m)", gt=0.0)
+    gps_timeout_s: float = config_field(
+        0.5, 's', 'no GPS fix fused by the estimator for longer than this (5 periods of the 10 '
+        'Hz GPS), once one has been, in TAKEOFF or WAYPOINT: the position is lost, hold at the '
+        'last fused fix on the inertial estimate (the position-lost hold)', gt=0.0)
     lidar_timeout_s: float = config_field(
         0.5, 's', 'no lidar scan for longer than this (5 periods of the 10 Hz lidar), once scans '
         'have come, in TAKEOFF or WAYPOINT: the lidar is lost, hold where it is', gt=0.0)
@@ -292,6 +296,8 @@ class Mission:
         self._landing_blind = False
         self._touchdown_t: float | None = None  # since when the touchdown condition holds [s]
         self._scan_t: float | None = None  # the latest lidar scan's stamp [s]; None: none yet
+        self._gps_t: float | None = None  # the latest GPS fix fused [s]; None: none yet
+        self._gps_p: np.ndarray | None = None  # the estimate when it was fused
         self._set_path(np.zeros((0, 3)))
 
     # -- read-only views ------------------------------------------------------------------------
@@ -466,6 +472,16 @@ class Mission:
         self._resume(LIDAR_LOST)
         return 'failsafe: lidar back: resuming'
 
+    def on_gps(self, t_s: float) -> None:
+        """The estimator fused a GPS fix (position or velocity) of time ``t_s`` [s] (the node:
+        ``ekf/diagnostics``' stamp minus its ``gps_age_s``); the last step's estimate is
+        taken as where that was. From the first one on, ``step`` holds in TAKEOFF and WAYPOINT
+        at the last one's estimate when none has come for ``gps_timeout_s``."""
+        t_s = _time(t_s)
+        if self._gps_t is None or t_s > self._gps_t:
+            self._gps_t = t_s
+            self._gps_p = None if self._p is None else self._p.copy()
+
     # -- the step -------------------------------------------------------------------------------
     def step(self, t_s: float, p_W: np.ndarray, v_W: np.ndarray,
              yaw_rad: float, eph_m: float | None = None,
@@ -512,7 +528,7 @@ class Mission:
                     self.fence.clamp(p)[:2], t_s, f'geofence breached at {_fmt(p)}, landing '
                     'inside it', _OWN))
             else:
-                events += self._watch_eph(t_s, p, eph)
+                events += self._watch_position(t_s, p, eph)
                 events += self._watch_lidar(t_s)
         return events
 
@@ -701,7 +717,7 @@ class Mission:
         """A step of TAKEOFF or WAYPOINT while holding. The holds of the first one's rank are
         in effect: without a hover point they get where this step finds the vehicle, and the
         first of them to have lasted its timeout lands there. The position-lost hold ends or
-        lands on the estimate, in ``_watch_eph``."""
+        lands on the estimate, in ``_watch_position``."""
         first = self._holds[0]
         if first.reason == POSITION_LOST:
             return []
@@ -765,37 +781,49 @@ class Mission:
             return f'{why}: landing where it now is'
         return f'{why}: ' + self._land(p[:2], t_s, 'landing where it now is', tuple(_RANK))
 
-    def _watch_eph(self, t_s: float, p: np.ndarray, eph: float | None) -> list[str]:
-        """The position-accuracy failsafes of a step in TAKEOFF or WAYPOINT (degraded: slow;
-        lost: hold, then land); see ``docs/mission.md``. Returns the events."""
+    def _watch_position(self, t_s: float, p: np.ndarray, eph: float | None) -> list[str]:
+        """The position failsafes of a step in TAKEOFF or WAYPOINT (degraded: slow; lost: no
+        GPS fix fused for ``gps_timeout_s``, or eph above ``eph_lost_m``: hold, then land);
+        see ``docs/mission.md``. Returns the events."""
         c = self.config
-        if eph is None or not math.isfinite(eph):
-            return []
-        if not self._eph_settled:  # the estimator's start (its prior): not a loss
+        known = eph is not None and math.isfinite(eph)
+        if known and not self._eph_settled:  # the estimator's start (its prior): not a loss
             self._eph_settled = eph <= c.eph_degraded_m
-            return []
-        out = []
-        degraded = eph > c.eph_degraded_m
-        if degraded != self._degraded:
-            self._degraded = degraded
-            out.append(f'failsafe: estimator degraded (eph {eph:.2f} m > {c.eph_degraded_m:g} '
-                       f'm): speed limited to {c.degraded_speed_mps:g} m/s' if degraded else
-                       f'failsafe: estimator recovered (eph {eph:.2f} m): full speed')
-        lost = self._hold_for(POSITION_LOST)
-        if lost is None:
-            if eph > c.eph_lost_m:
-                limit = c.position_lost_timeout_s
-                self._begin_hold(POSITION_LOST, t_s, limit, f'position estimate not back '
-                                 f'within {limit:g} s, landing where it holds', p.copy())
-                out.append(f'failsafe: position estimate lost (eph {eph:.2f} m > '
-                           f'{c.eph_lost_m:g} m): holding on the inertial estimate for up to '
-                           f'{limit:g} s, then landing')
-        elif not degraded:
+            known = False
+        out = [self._watch_degraded(eph)] if known else []
+        gps_age = None if self._gps_t is None else t_s - self._gps_t
+        gps_lost = gps_age is not None and gps_age > c.gps_timeout_s + _TIME_EPS_S
+        lost, limit = self._hold_for(POSITION_LOST), c.position_lost_timeout_s
+        then_land = f'position estimate not back within {limit:g} s, landing where it holds'
+        if lost is None and gps_lost:
+            assert self._gps_p is not None and gps_age is not None
+            where = np.array([self._gps_p[0], self._gps_p[1], p[2]])
+            self._begin_hold(POSITION_LOST, t_s, limit, then_land, where)
+            out.append(f'failsafe: GPS lost (no fix fused for {gps_age:.2f} s > '
+                       f'{c.gps_timeout_s:g} s): holding at the last fix {_fmt(where)} on the '
+                       f'inertial estimate for up to {limit:g} s, then landing')
+        elif lost is None and known and eph > c.eph_lost_m:
+            self._begin_hold(POSITION_LOST, t_s, limit, then_land, p.copy())
+            out.append(f'failsafe: position estimate lost (eph {eph:.2f} m > '
+                       f'{c.eph_lost_m:g} m): holding on the inertial estimate for up to '
+                       f'{limit:g} s, then landing')
+        elif lost is not None and known and not self._degraded and not gps_lost:
             self._resume(POSITION_LOST)
             out.append(f'failsafe: position estimate back (eph {eph:.2f} m): resuming')
-        elif lost.expired(t_s):
+        elif lost is not None and (known or gps_lost) and lost.expired(t_s):
             out.append(self._land_from(lost, t_s))
         return out
+
+    def _watch_degraded(self, eph: float) -> str:
+        """The speed cap while eph is above ``eph_degraded_m``; returns the event."""
+        c = self.config
+        degraded = eph > c.eph_degraded_m
+        if degraded == self._degraded:
+            return ''
+        self._degraded = degraded
+        return (f'failsafe: estimator degraded (eph {eph:.2f} m > {c.eph_degraded_m:g} m): '
+                f'speed limited to {c.degraded_speed_mps:g} m/s' if degraded else
+                f'failsafe: estimator recovered (eph {eph:.2f} m): full speed')
 
     def _watch_lidar(self, t_s: float) -> list[str]:
         """The lidar failsafe of a step in TAKEOFF or WAYPOINT: no scan for longer than

@@ -35,7 +35,10 @@ nothing) is a lost planner, one that is alive again is back; the geofence is
 overload (hold, then land after ``mission.overload_timeout_s``), one back at OK its end; the
 arrival of each ``scan/points`` cloud (sensor_msgs/PointCloud2, taken raw: only its stamp is
 read) is a scan of the lidar, whose silence for ``mission.lidar_timeout_s`` of simulated time
-(stamps, never the wall clock: a lockstep flight stays deterministic) holds, then lands.
+(stamps, never the wall clock: a lockstep flight stays deterministic) holds, then lands;
+``ekf/diagnostics`` (status ``ekf``) gives the last GPS fix the estimator fused (its stamp
+minus ``gps_age_s``), whose silence for ``mission.gps_timeout_s`` holds at that fix, then
+lands.
 Every event of the mission (transitions, holds, failsafe actions, whose text starts with
 ``failsafe:``) also goes out on ``mission/events`` (std_msgs/String, the whole history for
 late joiners), so the bag shows what it did and why.
@@ -69,6 +72,7 @@ from quad_common.ros.conversions import (
     path_points,
     pose_point,
     pose_stamped_msg,
+    time_ns,
 )
 from quad_common.ros.intra import current_bus, stream_subscription
 from quad_common.ros.node_main import run_node
@@ -155,6 +159,9 @@ class MissionNode(Node):
         # the lidar's scans before the odometry too: only their stamps (the lidar failsafe)
         stream_subscription(self, PointCloud2, 'scan/points', self._on_scan, SENSOR_QOS)
         stream_subscription(self, Odometry, 'odom', self._on_odom, SENSOR_QOS)  # bytes
+        # the estimator's word on its GPS (the GPS failsafe)
+        self.create_subscription(DiagnosticArray, 'ekf/diagnostics', self._on_ekf_status,
+                                 SENSOR_QOS)
         # the controller's word on the graph keeping up (the overload failsafe)
         self.create_subscription(DiagnosticArray, 'controller/diagnostics',
                                  self._on_controller_status, SENSOR_QOS)
@@ -226,6 +233,20 @@ class MissionNode(Node):
                 self._log(self.mission.on_overloaded(t_s, status.message))
             elif status.level == DiagnosticStatus.OK:
                 self._log(self.mission.on_overload_cleared(t_s))
+
+    def _on_ekf_status(self, msg: DiagnosticArray) -> None:
+        """The estimator's diagnostics: its stamp minus ``gps_age_s`` is the last GPS fix it
+        fused (nothing while it has fused none)."""
+        for status in msg.status:
+            if status.name != 'ekf':
+                continue
+            age = next((kv.value for kv in status.values if kv.key == 'gps_age_s'), None)
+            try:
+                age_s = float(age) if age not in (None, 'None') else math.nan
+            except ValueError:
+                age_s = math.nan
+            if math.isfinite(age_s) and age_s >= 0.0:
+                self.mission.on_gps(time_ns(msg.header.stamp) / NS_PER_S - age_s)
 
     def _on_scan(self, data: bytes) -> None:
         """A lidar scan: its stamp is the lidar alive at that simulated time."""

@@ -355,6 +355,15 @@ class Ekf:
         return (self._t_ns - self._t_aided_ns) > self.config.degraded_after_s * NS_PER_S
 
     @property
+    def gps_age_s(self) -> float | None:
+        """Filter time since the last accepted GPS position or velocity [s] (None: none yet,
+        or not initialized): what ``degraded`` compares with ``degraded_after_s``, and what
+        the mission's GPS failsafe reads off ``ekf/diagnostics``."""
+        if not self._initialized or self._t_aided_ns is None or self._t_ns is None:
+            return None
+        return (self._t_ns - self._t_aided_ns) / NS_PER_S
+
+    @property
     def drift_alarm(self) -> bool:
         """True while the GPS innovations' windowed mean fails the gate (a drift)."""
         return self._drift_alarm
@@ -365,6 +374,7 @@ class Ekf:
         out: dict[str, Any] = {name: s.to_dict() for name, s in self.stats.items()}
         out['initialized'] = self._initialized
         out['degraded'] = self.degraded
+        out['gps_age_s'] = self.gps_age_s
         out['gps_drift_alarm'] = self._drift_alarm
         out['gps_drift_alarms'] = self._drift_alarms
         out['restarts'] = self._restarts

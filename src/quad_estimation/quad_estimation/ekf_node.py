@@ -18,9 +18,11 @@ Every ``DIAGNOSTICS_PERIOD_S`` (0.1 s) of the filter's time, GPS or not, stamped
 multiple (published when the IMU sample after it comes, so a fix of that time has been
 applied): ``ekf/diagnostics``
 (diagnostic_msgs/DiagnosticArray, status ``ekf``: innovations' NIS, gating decisions and
-reasons per sensor, resets, the ``degraded`` flag after 5 s without GPS, the barometer's last
-innovation, offset and its sigma, whether its last reading came below the ground-effect height
-and how many negative innovations went through the dead zone; level WARN while degraded or not
+reasons per sensor, resets, ``gps_age_s`` (the filter time since the last accepted GPS
+fix; the mission's GPS failsafe reads it), the ``degraded`` flag after 5 s without GPS, the
+barometer's last innovation, offset and its sigma, whether its last reading came below the
+ground-effect height and how many negative innovations went through the dead zone; level WARN
+while degraded or not
 initialized).
 
 Ordering (``imu_ordered``, the default): messages are buffered and applied in stamp order
@@ -257,7 +259,7 @@ class EkfNode(Node):
         diag = ekf.diagnostics
         values = {'initialized': diag['initialized'], 'degraded': diag['degraded'],
                   'gps_drift_alarm': diag['gps_drift_alarm'],
-                  'accel_clipped': diag['accel_clipped']}
+                  'accel_clipped': diag['accel_clipped'], 'gps_age_s': diag['gps_age_s']}
         for sensor in DIAGNOSED:
             stats = diag[sensor]
             for key in ('accepted', 'rejected', 'last_nis', 'resets'):

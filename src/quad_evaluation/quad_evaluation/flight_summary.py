@@ -60,8 +60,11 @@ Definitions (positions [m; map ENU], the ground at z = 0):
   ``source``, ``target``, ``start_s`` (the stamp of its 'active' report, the simulated time it
   began; the planned ``start_s`` when that report was not recorded), ``end_s`` (the stamp of
   its 'ended' report; None when the bag holds none: still active at the end, or cut short),
-  ``duration_s`` (planned; None for open-ended). An 'ended' report closes the earliest open
-  fault of the same spec and source; a report repeated verbatim counts once.
+  ``duration_s`` (planned; None for open-ended), ``position_m`` (the ground truth [m; map ENU]
+  at ``start_s``: where the vehicle was when the fault began) and ``final_from_start_m`` (the
+  horizontal distance from there to ``final_position_m``, where the flight ended: how far a
+  failsafe took it); both None without ground truth. An 'ended' report closes the earliest
+  open fault of the same spec and source; a report repeated verbatim counts once.
 - ``failsafes``: every ``/mission/events`` message (std_msgs/String) whose text starts with
   ``failsafe: ``, ``{'t_s', 'text'}``, its time the log time mapped through ``/clock`` (the
   messages have no stamp).
@@ -600,7 +603,19 @@ def fault_intervals(flight: FlightData) -> list[dict[str, Any]]:
                            'start_s': min(start, report['t_s']), 'end_s': report['t_s'],
                            'duration_s': (report['duration_s']
                                           if math.isfinite(report['duration_s']) else None)})
+    for fault in faults:
+        fault.update(_where_fault_began(flight, fault['start_s']))
     return sorted(faults, key=lambda f: f['start_s'])
+
+
+def _where_fault_began(flight: FlightData, t_s: float) -> dict[str, Any]:
+    """``position_m`` and ``final_from_start_m`` of a fault that began at ``t_s``."""
+    t, p = flight.truth_t_s, flight.truth_p_W
+    if not len(t):
+        return {'position_m': None, 'final_from_start_m': None}
+    at = p[min(int(np.searchsorted(t, t_s)), len(t) - 1)]
+    return {'position_m': at.tolist(),
+            'final_from_start_m': float(np.linalg.norm(p[-1, :2] - at[:2]))}
 
 
 def failsafe_events(flight: FlightData) -> list[dict[str, Any]]:
@@ -880,7 +895,8 @@ class FlightSummary:
     detected_voxels: int = 0
     faults: list[dict[str, Any]] = field(default_factory=list)
     """Injected faults (:func:`fault_intervals`): spec, kind, source, target, start_s, end_s
-    (None: no end recorded), duration_s (planned; None: open-ended)."""
+    (None: no end recorded), duration_s (planned; None: open-ended), position_m and
+    final_from_start_m (where the vehicle was when it began, how far from there it ended)."""
     failsafes: list[dict[str, Any]] = field(default_factory=list)
     """Failsafe actions of the mission (:func:`failsafe_events`): t_s, text."""
     touchdown: str | None = None

@@ -494,14 +494,14 @@ def fault_lines(summary: FlightSummary) -> list[str]:
     lines = []
     if summary.faults:
         lines += ['', '## Faults', '', '| fault | kind | from | target | start | end | planned '
-                  'duration |', '|---|---|---|---|---|---|---|']
+                  'duration | ended from where it began |', '|---|---|---|---|---|---|---|---|']
         for f in summary.faults:
             end = (_fmt(f['end_s'], 's') if f['end_s'] is not None
                    else 'not ended (active at the end of the bag)')
             planned = _fmt(f['duration_s'], 's') if f['duration_s'] is not None else 'open-ended'
             lines.append(f'| `{f["spec"]}` | {f["kind"] or "?"} | {f["source"] or "?"} | '
                          f'{f["target"] or "-"} | {_fmt(f["start_s"], "s")} | {end} | '
-                         f'{planned} |')
+                         f'{planned} | {_fmt(f.get("final_from_start_m"), "m")} |')
     if summary.failsafes:
         lines += ['', '## Failsafe actions', '']
         lines += [f'- {_fmt(e["t_s"], "s")}: {e["text"]}' for e in summary.failsafes]

@@ -169,7 +169,25 @@ def format_summary(doc: dict[str, Any]) -> str:
         f'{_fmt(doc.get("worst_lateness_ms"), " ms")}), estimate age at most '
         f'{_fmt(doc.get("worst_estimate_age_ms"), " ms", 1)}, '
         f'{_fmt(doc.get("stale_commands"))} stale commands',
+        *_fault_lines(doc),
         f'  results          {doc["bag"]} (bag, {FLY_JSON}, {LAUNCH_LOG}); plots: quad report '
         f'{doc["bag"]}',
     ]
     return '\n'.join(lines)
+
+
+def _fault_lines(doc: dict[str, Any]) -> list[str]:
+    """The faults injected, the failsafe actions and how the last landing ended (none of these
+    lines without faults or failsafes)."""
+    lines = []
+    for f in doc.get('faults') or []:
+        end = f'{f["end_s"]:.1f} s' if f.get('end_s') is not None else 'the end'
+        lines.append(f'  fault            {f["spec"]} from {f["start_s"]:.1f} s to {end}; the '
+                     f'flight ended {_fmt(f.get("final_from_start_m"), " m")} from where it '
+                     'began')
+    lines += [f'  failsafe         {e["t_s"]:.2f} s {e["text"].removeprefix("failsafe: ")}'
+              for e in doc.get('failsafes') or []]
+    if lines and doc.get('touchdown'):
+        how = 'by the clock' if doc['touchdown'] == 'clock' else f'on the {doc["touchdown"]}'
+        lines.append(f'  touchdown        found {how}')
+    return lines
