@@ -39,3 +39,15 @@ def test_period_cost_times_the_cores_and_the_conversions():
     assert all(v > 0 for v in timed.values())
 
 
+def test_yaw_fraction_mc_draws_the_filters_own_errors():
+    """The Monte Carlo of the filter's linear model reproduces the filter's own yaw sigma (its
+    errors are drawn through the logged F, Q, H, R, K), and grades the simulator's seeds."""
+    result = run_script('yaw_fraction_mc.py', '--path', 'hover', '--duration', '8', '--runs',
+                        '300', '--seeds', '2')
+    model, sim = result['model'], result['simulator']
+    assert model['runs'] == 300 and sim['runs'] == 2 and len(sim['fractions']) == 2
+    for spread in model['spread_vs_sigma'].values():
+        assert spread['rms_over_runs_rad'] == pytest.approx(spread['mean_sigma_rad'], rel=0.15)
+    assert 0.55 < model['fraction_mean'] < 0.8
+    assert set(model['autocorrelation_by_lag_s']) == {'0.1', '0.25', '0.5', '1', '2'}
+    assert result['outside_of_seeds']['observed'] in (0, 1, 2)
