@@ -45,13 +45,18 @@ threshold unchanged: per-axis bias errors have an rms over the seeds of 0.012, 0
 m/s^2, so most single runs miss 0.01 m/s^2 on some axis and are reported as a FAIL (the
 Cramer-Rao bound of 30 s of FCND's vertical accelerometer noise alone is 0.012 m/s^2). A
 single outage run's horizontal peak is reported (``figures``), not graded: 20 seeds measured
-a mean of 1.54 m with the worst at 3.4 m. In hover the yaw is seen by the magnetometer
-alone and its error is correlated over seconds (integrated gyro noise against 0.1 rad
-readings), so a single run's one-sigma fraction scatters widely (0.22-0.87 over seeds 0-9,
-four outside 55-85 %) though the NEES is in its band. Without sensor noise (``noise=False``) the
-consistency bars (NEES, NIS, the one-sigma fraction, the outage's sigma containment) are not
-graded: the filter still assumes its configured noise, so they would measure that assumption
-only.
+a mean of 1.54 m with the worst at 3.4 m. In hover a single run's one-sigma yaw fraction
+scatters widely (0.22-0.91 over seeds 0-19, 8 outside 55-85 %) though the filter is consistent:
+hovering, a horizontal accelerometer bias looks like a tilt (and to the drag model like wind),
+so the tilt keeps the error its prior leaves it (0.016-0.018 rad); the magnetometer's yaw, tilt
+compensated through the field's 61 degree inclination, reads ``dtheta_z + 0.41 dtheta_x + 1.77
+dtheta_y``: the yaw error inherits the tilt's, constant over a run, about 40 % of its variance
+(its autocorrelation 0.38 from 2 s to 8 s). The filter's own linear model, run as a Monte Carlo
+(``scripts/yaw_fraction_mc.py``), gives the same correlation and misses 55-85 % on 29 % of hover
+runs, 3 % of the lap's (whose turning heading separates tilt from bias). Without sensor noise
+(``noise=False``) the consistency bars (NEES, NIS, the one-sigma fraction, the outage's sigma
+containment) are not graded: the filter still assumes its configured noise, so they would
+measure that assumption only.
 """
 from __future__ import annotations
 
