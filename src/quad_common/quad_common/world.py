@@ -6,6 +6,7 @@ id always names the same building in the true world and in the planner's map.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -56,15 +57,17 @@ class World:
     def __len__(self) -> int:
         return len(self.centers)
 
-    @property
+    @functools.cached_property
     def lower(self) -> np.ndarray:
-        """Lower corners [m; map ENU], shape (N, 3)."""
-        return self.centers - self.half_sizes
+        """Lower corners [m; map ENU], shape (N, 3), read-only (computed once: the
+        simulator's collision check asks every control period)."""
+        return _frozen(self.centers - self.half_sizes)
 
-    @property
+    @functools.cached_property
     def upper(self) -> np.ndarray:
-        """Upper corners [m; map ENU], shape (N, 3); ``upper[:, 2]`` are the roof heights."""
-        return self.centers + self.half_sizes
+        """Upper corners [m; map ENU], shape (N, 3), read-only; ``upper[:, 2]`` are the roof
+        heights."""
+        return _frozen(self.centers + self.half_sizes)
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """(min, max) corners of all boxes [m; map ENU]; zeros for an empty world."""
@@ -123,6 +126,11 @@ class World:
         """(signed distance [m], row) of the box nearest to each point [m; map ENU]
         (:func:`nearest_box`)."""
         return nearest_box(points, self)
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array.setflags(write=False)
+    return array
 
 
 def grid_origin(world: World, resolution_m: float) -> np.ndarray:

@@ -185,6 +185,9 @@ class SimNode(Node):
                              faults, declare_dataclass(self, 'fault_config', FaultConfig))
         if armed:
             self.sim.quad.arm()
+        # the IMU's noise variances, constant: on every imu/data message
+        self._imu_var = (np.diag(self.sim.imu.accel_covariance),
+                         np.diag(self.sim.imu.gyro_covariance))
         self.finished = Future() if stop_on_collision else None
         self.exit_code = 0
         self.collided = -1  # the id of the building hit first
@@ -370,8 +373,7 @@ class SimNode(Node):
             if out.kind == 'imu':
                 self._last_imu = out
                 self.pub_imu.publish(imu_bytes(out.t_ns, data.accel_B, data.gyro_B,
-                                               np.diag(sim.imu.accel_covariance),
-                                               np.diag(sim.imu.gyro_covariance)))
+                                               *self._imu_var))
             elif out.kind == 'gps':
                 self.pub_fix.publish(serialize_message(navsatfix_msg(
                     out.t_ns, data.lat_deg, data.lon_deg, data.alt_m,

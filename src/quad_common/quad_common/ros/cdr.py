@@ -207,30 +207,43 @@ def joint_state_cdr(t_ns: int, name: Sequence[str], position: Sequence[float] = 
                     velocity: Sequence[float] = (), effort: Sequence[float] = (),
                     frame_id: str = '') -> bytes:
     """A sensor_msgs/JointState."""
+    layout, fixed = _joint_state_struct(frame_id, tuple(name), len(position), len(velocity),
+                                        len(effort))
+    values: list = [*_stamp(t_ns), *fixed]
+    for seq in (position, velocity, effort):
+        values.append(len(seq))
+        values += [float(v) for v in seq]
+    return _packed(layout, 'JointState', HEADER_LE, *values)
+
+
+@lru_cache(maxsize=64)
+def _joint_state_struct(frame_id: str, name: tuple[str, ...], positions: int, velocities: int,
+                        efforts: int) -> tuple[struct.Struct, tuple]:
+    """A JointState's layout for its frame, names and sequence lengths (the same for every
+    motor command: built once), and the values it starts with after the stamp: the frame's
+    and the names' lengths and bytes."""
     fmt, end, text = _header_format(frame_id)
     parts = [fmt]
-    values: list = [*_stamp(t_ns), len(text), text]
+    head: list = [len(text), text]
     pad = _pad(end, 4)
     parts.append(f'{pad}xI')
-    values.append(len(name))
+    head.append(len(name))
     end += pad + 4
     for entry in name:
         data = string_bytes(entry, 'joint name')
         pad = _pad(end, 4)
         parts.append(f'{pad}xI{len(data)}s')
-        values += [len(data), data]
+        head += [len(data), data]
         end += pad + 4 + len(data)
-    for seq in (position, velocity, effort):
+    for count in (positions, velocities, efforts):
         pad = _pad(end, 4)
         parts.append(f'{pad}xI')
-        values.append(len(seq))
         end += pad + 4
-        if len(seq):
+        if count:
             pad = _pad(end, 8)
-            parts.append(f'{pad}x{len(seq)}d')
-            values += [float(v) for v in seq]
-            end += pad + 8 * len(seq)
-    return _packed('<4s' + ''.join(parts), 'JointState', HEADER_LE, *values)
+            parts.append(f'{pad}x{count}d')
+            end += pad + 8 * count
+    return struct.Struct('<4s' + ''.join(parts)), tuple(head)
 
 
 class _Reader:
