@@ -136,25 +136,24 @@ class EkfNode(Node):
         self.get_logger().warn(text, throttle_duration_sec=WARN_PERIOD_S)
 
     def _on_imu(self, data: bytes) -> None:
-        try:
-            imu = decode_imu(data)
-        except ValueError as exc:
-            self.received += 1
-            self._warn(f'IMU sample unreadable, ignored: {exc}')
-            return
-        self._on_message('imu', imu, imu.stamp_ns)
+        self._on_bytes('imu', decode_imu, 'IMU sample', data)
 
     def _on_baro(self, data: bytes) -> None:
         if self.ekf.idx_baro < 0:  # baro_enabled false: taken (the sim waits for us), unused
             self.received += 1
             return
+        self._on_bytes('baro', decode_fluid_pressure, 'barometer reading', data)
+
+    def _on_bytes(self, kind: str, decode: Any, what: str, data: bytes) -> None:
+        """A stream taken raw: decoded without a message object (``quad_common.ros.cdr``),
+        or counted and ignored with a warning naming ``what`` when it cannot be."""
         try:
-            baro = decode_fluid_pressure(data)
+            msg = decode(data)
         except ValueError as exc:
             self.received += 1
-            self._warn(f'barometer reading unreadable, ignored: {exc}')
+            self._warn(f'{what} unreadable, ignored: {exc}')
             return
-        self._on_message('baro', baro, baro.stamp_ns)
+        self._on_message(kind, msg, msg.stamp_ns)
 
     def _on_serialized(self, kind: str, cls: Any, data: bytes) -> None:
         try:
