@@ -1224,3 +1224,13 @@ def test_an_estimate_jump_on_the_step_after_an_abort_lands_from_where_it_is():
     descent = sim.mission.config.descent_speed_mps
     assert out.setpoint.p_W[2] == pytest.approx(sim.notes['jump to'][2], abs=descent * sim.dt)
     assert sim.states[-3:] == [L, D, M] and sim.outputs[-1].success is False
+
+
+def test_a_gps_fix_before_the_first_step_is_not_counted():
+    # with no estimate yet there is nowhere to hold at: such a fix does not arm the GPS
+    # failsafe, and a mission with no fix after it flies (on eph alone) to the goal
+    mission = Mission()
+    mission.on_gps(0.0)
+    sim = Kinematic(mission, triggers=[(A, 0.0, settled), (P, 0.5, give())]).run()
+    assert not any('GPS lost' in e for _, e in sim.events)
+    assert sim.states == NOMINAL and sim.outputs[-1].success is True

@@ -475,12 +475,12 @@ class Mission:
     def on_gps(self, t_s: float) -> None:
         """The estimator fused a GPS fix (position or velocity) of time ``t_s`` [s] (the node:
         ``ekf/diagnostics``' stamp minus its ``gps_age_s``); the last step's estimate is
-        taken as where that was. From the first one on, ``step`` holds in TAKEOFF and WAYPOINT
-        at the last one's estimate when none has come for ``gps_timeout_s``."""
+        taken as where that was (a fix before the first step, with no estimate yet, is not
+        counted). From the first one on, ``step`` holds in TAKEOFF and WAYPOINT at the last
+        one's estimate when none has come for ``gps_timeout_s``."""
         t_s = _time(t_s)
-        if self._gps_t is None or t_s > self._gps_t:
-            self._gps_t = t_s
-            self._gps_p = None if self._p is None else self._p.copy()
+        if self._p is not None and (self._gps_t is None or t_s > self._gps_t):
+            self._gps_t, self._gps_p = t_s, self._p.copy()
 
     # -- the step -------------------------------------------------------------------------------
     def step(self, t_s: float, p_W: np.ndarray, v_W: np.ndarray,
@@ -796,7 +796,7 @@ class Mission:
         lost, limit = self._hold_for(POSITION_LOST), c.position_lost_timeout_s
         then_land = f'position estimate not back within {limit:g} s, landing where it holds'
         if lost is None and gps_lost:
-            assert self._gps_p is not None and gps_age is not None
+            assert self._gps_p is not None  # set with _gps_t
             where = np.array([self._gps_p[0], self._gps_p[1], p[2]])
             self._begin_hold(POSITION_LOST, t_s, limit, then_land, where)
             out.append(f'failsafe: GPS lost (no fix fused for {gps_age:.2f} s > '

@@ -242,9 +242,9 @@ class MissionNode(Node):
                 continue
             age = next((kv.value for kv in status.values if kv.key == 'gps_age_s'), None)
             try:
-                age_s = float(age) if age not in (None, 'None') else math.nan
-            except ValueError:
-                age_s = math.nan
+                age_s = float(age)  # 'None' (no fix yet) and a missing key are no fix
+            except (TypeError, ValueError):
+                continue
             if math.isfinite(age_s) and age_s >= 0.0:
                 self.mission.on_gps(time_ns(msg.header.stamp) / NS_PER_S - age_s)
 

@@ -22,8 +22,7 @@ reasons per sensor, resets, ``gps_age_s`` (the filter time since the last accept
 fix; the mission's GPS failsafe reads it), the ``degraded`` flag after 5 s without GPS, the
 barometer's last innovation, offset and its sigma, whether its last reading came below the
 ground-effect height and how many negative innovations went through the dead zone; level WARN
-while degraded or not
-initialized).
+while degraded or not initialized).
 
 Ordering (``imu_ordered``, the default): messages are buffered and applied in stamp order
 when the IMU sample of their time or a later one arrives (IMU before the other sensors of
