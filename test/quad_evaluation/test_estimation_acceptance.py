@@ -8,18 +8,19 @@ Each batch of runs is computed once per module and shared by the tests that grad
 test prints what it measured (``pytest -s``).
 
 Bars (issue 6): FCND's attitude (< 0.1 rad), yaw (< 0.12 rad, 55-85 % of samples within one
-sigma) and position (< 1 m for 20 s) bars; average NEES and GPS NIS inside their two-sided
-95 % chi-square bands; a 10 m GPS jump for 3 s (>= 99 % of its fixes rejected, peak error
-< 1 m); a 10 s GPS outage (issue 19: the vertical error at most 1 m and the horizontal within 3
-of the filter's own sigma on every seed, the horizontal peaks' mean at most 2 m; the error
-within 3 sigma per axis); a 0.05 m/s^2 accelerometer bias estimated to 0.01 m/s^2 in 30 s; the
-covariance symmetric positive definite throughout. Two are graded on the seeds' average, not
-on every seed: the outage's horizontal peak (measured: mean 1.52 m, the worst seed 3.4 m:
-FCND's accelerometer noise and the simulator's bias walk leave about 1.2 m per axis (1 sigma)
-after 10 s without GPS; the barometer holds the vertical, worst 0.38 m, where without it the
-worst seed's was 4.1 m) and the bias to 0.01 m/s^2 (mean error within 0.01; per seed the rms
-is 0.012, 0.014, 0.029 m/s^2: the Cramer-Rao bound of 30 s of FCND's vertical noise alone is
-0.012). Per seed the filter knows it: each error is within 3 of its own sigma.
+sigma, graded over 60 s: see YAW_RUN_S) and position (< 1 m for 20 s) bars; average NEES and
+GPS NIS inside their two-sided 95 % chi-square bands; a 10 m GPS jump for 3 s (>= 99 % of its
+fixes rejected, peak error < 1 m); a 10 s GPS outage (issue 19: the vertical error at most 1 m
+and the horizontal within 3 of the filter's own sigma on every seed, the horizontal peaks' mean
+at most 2 m; the error within 3 sigma per axis); a 0.05 m/s^2 accelerometer bias estimated to
+0.01 m/s^2 in 30 s; the covariance symmetric positive definite throughout. Two are graded on
+the seeds' average, not on every seed: the outage's horizontal peak (measured: mean 1.52 m, the
+worst seed 3.4 m: FCND's accelerometer noise and the simulator's bias walk leave about 1.2 m
+per axis (1 sigma) after 10 s without GPS; the barometer holds the vertical, worst 0.38 m,
+where without it the worst seed's was 4.1 m) and the bias to 0.01 m/s^2 (mean error within
+0.01; per seed the rms is 0.012, 0.014, 0.029 m/s^2: the Cramer-Rao bound of 30 s of FCND's
+vertical noise alone is 0.012). Per seed the filter knows it: each error is within 3 of its own
+sigma.
 """
 from __future__ import annotations
 
@@ -55,6 +56,12 @@ pytestmark = pytest.mark.slow
 SEEDS = tuple(range(20))
 #: Nominal runs: graded from SETTLE_S (the start's errors are the prior's) for 20 s.
 NOMINAL_S, SETTLE_S = 25.0, 5.0
+#: FCND 10's one-sigma band is graded per run, and a run's fraction scatters by how long its
+#: yaw error stays correlated: for a filter whose model is exact (scripts/yaw_fraction_mc.py
+#: --path lap), graded from 5 s to 25 s its sd over runs is 0.071 and 4.2 % of runs fall outside
+#: 55-85 %, so all 20 seeds pass with probability 0.43; graded to 65 s, 0.041, 0.15 % and 0.97.
+#: The yaw bar's runs fly 65 s, the same flight and noise as the nominal runs for their 25 s.
+YAW_RUN_S = 65.0
 #: The GPS jump: 10 m east from JUMP_START_S for 3 s, during the figure eight (graded until
 #: 2 s after it).
 JUMP_RUN_S = 13.0
@@ -73,6 +80,11 @@ def _report(name: str, **values: object) -> None:
 @pytest.fixture(scope='module')
 def nominal():
     return [run_seed(seed, NOMINAL_S, record_every=20) for seed in SEEDS]
+
+
+@pytest.fixture(scope='module')
+def yaw_runs():
+    return [run_seed(seed, YAW_RUN_S, record_every=20) for seed in SEEDS]
 
 
 @pytest.fixture(scope='module')
@@ -107,17 +119,18 @@ def test_fcnd_attitude_bar(nominal):
     assert max(worst) < 0.1
 
 
-def test_fcnd_yaw_bar(nominal):
-    """FCND 10: yaw error < 0.12 rad, and 55-85 % of the samples within one sigma, per seed."""
+def test_fcnd_yaw_bar(yaw_runs):
+    """FCND 10: yaw error < 0.12 rad, and 55-85 % of the samples within one sigma, per seed
+    (from 5 s to 65 s)."""
     worst, inside = [], []
-    for r in nominal:
+    for r in yaw_runs:
         g = _graded(r)
         yaw = np.abs(r.euler_err[g, 2])
         worst.append(float(yaw.max()))
         inside.append(float(np.mean(yaw <= r.yaw_sigma[g])))
     _report('yaw', worst_rad=round(max(worst), 4), inside_1sigma_min=round(min(inside), 3),
             inside_1sigma_max=round(max(inside), 3), inside_1sigma_mean=round(
-                float(np.mean(inside)), 3))
+                float(np.mean(inside)), 3), graded_s=YAW_RUN_S - SETTLE_S)
     assert max(worst) < 0.12
     assert 0.55 <= min(inside) and max(inside) <= 0.85
 
