@@ -54,7 +54,7 @@
       # air-relative velocity (mass and drag from config/vehicle.yaml); adds 2 wind states
       drag_fusion: true                     # fuse it [bool]; without it there is no bound on
                                             # the horizontal drift when GPS is lost
-      drag_window_samples: 10               # IMU samples averaged per drag update [1] (50 Hz)
+      drag_window_samples: 5                # IMU samples averaged per drag update [1] (50 Hz)
       drag_model_sigma_mps2: 0.02           # drag model error per body axis [m/s^2]
       drag_min_height_m: 0.5                # fused only above this height [m]: on the
                                             # ground the drag model does not hold (PX4)
@@ -76,7 +76,7 @@
       max_measurement_lag_s: 0.1            # measurements further than this from the last IMU
                                             # sample are rejected [s]
       # initialization: from the first GPS fix, the averaged accelerometer and the magnetometer
-      init_imu_samples: 50                  # accelerometer samples averaged for roll, pitch [1]
+      init_imu_samples: 25                  # accelerometer samples averaged for roll, pitch [1]
       init_velocity_sigma_mps: 0.5          # velocity sigma if the fix has no velocity [m/s]
       init_tilt_sigma_rad: 0.05             # roll and pitch sigma [rad]
       init_yaw_sigma_rad: 0.2               # yaw sigma [rad]

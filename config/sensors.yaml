@@ -8,9 +8,12 @@
 sim:
   ros__parameters:
     imu:
-      rate_hz: 500.0                        # sample rate [Hz] (FCND dt 0.002 s)
-      accel_sigma: [0.5, 0.5, 1.5]          # accelerometer white noise [m/s^2] (FCND)
-      gyro_sigma: [0.5, 0.5, 0.5]           # gyro white noise [rad/s] (FCND)
+      rate_hz: 250.0                        # sample rate [Hz]: the control period (4 ms,
+                                            # PX4 SITL's lockstep step)
+      accel_sigma: [0.353553, 0.353553, 1.06066]  # accelerometer white noise [m/s^2]: FCND's
+                                            # 0.5, 0.5, 1.5 at 500 Hz, the same density
+      gyro_sigma: [0.353553, 0.353553, 0.353553]  # gyro white noise [rad/s]: FCND's 0.5 at
+                                            # 500 Hz, the same density
       accel_bias_rw: [0.006, 0.006, 0.006]  # accelerometer bias random walk [m/s^2/sqrt(s)]
       gyro_bias_rw: [3.8785e-05, 3.8785e-05, 3.8785e-05]  # gyro bias walk [rad/s/sqrt(s)]
       accel_bias_init: [0.0, 0.0, 0.0]      # accelerometer bias at the first sample [m/s^2]

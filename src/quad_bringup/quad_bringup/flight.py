@@ -57,7 +57,7 @@ START_SUBSCRIBERS = {'imu/data': 3, 'gps/fix': 2, 'magnetic_field': 2,  # EKF, c
                      'motor_commands': 2, 'lockstep/planner': 2, 'lockstep/scan': 2,
                      'scan/points': 2}  # mission (its lidar failsafe, from the first scan)
 #: Simulated time between /clock messages in lockstep [s]: no node needs it per period.
-CLOCK_PERIOD_S = 0.01
+CLOCK_PERIOD_S = 0.02
 #: Topics whose publishers mean another simulation runs on this ROS domain: a flight there
 #: would take its messages (two sims' clocks and sensors mixed) and lose its own.
 GRAPH_TOPICS = ('/clock', '/imu/data', '/motor_commands')

@@ -72,7 +72,7 @@ from quad_control.propagation import Estimate, EstimatePropagator, State
 WARN_PERIOD_S = 1.0
 NS_PER_S = 1_000_000_000
 #: Time step assumed for the very first command [s] (the simulator's control period).
-FIRST_DT_S = 0.002
+FIRST_DT_S = 0.004
 #: A time jump longer than this [s] (a restarted clock, a bogus stamp) restarts the timing:
 #: a sample that far from the last command's time resets the cascade and is its first step,
 #: and a setpoint in use stamped that far ahead of the latest sample gives way to the next

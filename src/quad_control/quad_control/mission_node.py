@@ -1,7 +1,8 @@
 """Mission node: arms, asks the planner for a path, takes off, follows it, lands, disarms.
 
-It runs ``quad_control.mission.Mission`` every ``setpoint_period_s`` of simulated time (20
-ms, FCND's trajectory rate; 0: at every odometry), at the first ``odom`` message
+It runs ``quad_control.mission.Mission`` every ``setpoint_period_s`` of simulated time (16
+ms, ``quad_common.rates.SETPOINT_PERIOD_S``, near FCND's 20 ms trajectory rate and a multiple of
+the odometry's period; 0: at every odometry), at the first ``odom`` message
 (nav_msgs/Odometry) at or after each multiple of it, with that message's time, and publishes,
 stamped with it, the ``setpoint`` for the controller (trajectory_msgs/MultiDOFJointTrajectory,
 idle when no point; see ``quad_control.conversions``) holding until the next multiple, which
@@ -63,6 +64,7 @@ from std_msgs.msg import String
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from quad_common.rates import SETPOINT_PERIOD_S
 from quad_common.ros.cdr import decode_stamp
 from quad_common.ros.conversions import (
     all_finite,
@@ -112,7 +114,8 @@ class MissionNode(Node):
         self.lockstep = self.declare_parameter('lockstep', False, ParameterDescriptor(
             description='withhold the setpoint while the arm service or the planner has not '
                         'answered (lockstep graphs: deterministic timing)')).value
-        period_s = float(self.declare_parameter('setpoint_period_s', 0.02, ParameterDescriptor(
+        period_s = float(self.declare_parameter('setpoint_period_s', SETPOINT_PERIOD_S,
+                                                ParameterDescriptor(
             description='simulated time between mission steps and setpoints [s] (0: every '
                         'odometry)')).value)
         if not period_s >= 0:

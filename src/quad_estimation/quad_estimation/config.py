@@ -121,7 +121,7 @@ class EkfConfig:
         "is what bounds the drift without GPS; it needs the vehicle's mass and drag "
         '(quad_common.vehicle)')
     drag_window_samples: int = config_field(
-        10, '1', 'IMU samples averaged per drag update (10 at 500 Hz: 50 Hz updates)',
+        5, '1', 'IMU samples averaged per drag update (5 at 250 Hz: 50 Hz updates)',
         integer=True, ge=1)
     drag_model_sigma_mps2: float = config_field(
         0.02, 'm/s^2', 'error of the drag model per body axis (rotor drag, unmodelled '
@@ -161,7 +161,7 @@ class EkfConfig:
         0.1, 's', "measurements more than this away from the filter's time (its last IMU sample) "
         "are rejected; closer ones are applied at the filter's time", gt=0.0)
     init_imu_samples: int = config_field(
-        50, '1', 'IMU samples averaged for the initial roll and pitch (0.1 s at 500 Hz)',
+        25, '1', 'IMU samples averaged for the initial roll and pitch (0.1 s at 250 Hz)',
         integer=True, ge=1)
     init_velocity_sigma_mps: float = config_field(
         0.5, 'm/s', 'initial velocity sigma when the first fix has no velocity (the velocity is '

@@ -261,7 +261,7 @@ class Ekf:
         self._F = np.eye(n)
         self._Q = np.zeros((n, n))
         self._h_cached = -1.0
-        self._h_nominal = 0.002  # the last regular IMU interval [s] (500 Hz until one is seen)
+        self._h_nominal = 0.004  # the last regular IMU interval [s] (250 Hz until one is seen)
         self._H_pos = np.zeros((3, n))
         self._H_pos[:, IDX_P:IDX_P + 3] = np.eye(3)
         self._H_vel = np.zeros((3, n))
@@ -421,7 +421,7 @@ class Ekf:
         R = unit_rotation_matrix(self._q)
         twist = np.zeros((6, 6))
         twist[:3, :3] = R.T @ P[IDX_V:IDX_V + 3, IDX_V:IDX_V + 3] @ R
-        dt = self._h_cached if self._h_cached > 0 else 0.002
+        dt = self._h_cached if self._h_cached > 0 else 0.004
         twist[3:, 3:] = (np.diag(self._gyro_var) / dt
                          + P[IDX_GYRO_BIAS:IDX_GYRO_BIAS + 3, IDX_GYRO_BIAS:IDX_GYRO_BIAS + 3])
         return pose, twist

@@ -2,7 +2,7 @@
 
 The harness. A flight is flown once, noise-free, with the simulator's dynamics
 (``quad_sim.dynamics``, the physics of ``quad_sim.simulator.Simulator``) and the cascade fed
-ground truth, at the simulator's 500 Hz control period; the truth (position, velocity,
+ground truth, at the simulator's 250 Hz control period; the truth (position, velocity,
 attitude, the ideal accelerometer's specific force, body rates) is kept at every IMU tick. Each
 seed then samples the simulator's own sensor models (``quad_sim.sensors.make_sensor_models``,
 FCND noise from ``SensorConfig()``, i.e. ``config/sensors.yaml``'s defaults) on the
@@ -84,14 +84,15 @@ from quad_estimation.config import EkfConfig
 from quad_sim.dynamics import Quadrotor, QuadrotorConfig
 from quad_sim.faults import SENSOR_KINDS, Fault, injector_for
 from quad_sim.sensors import SensorConfig, SensorSchedule, make_sensor_models
+from quad_sim.simulator import SimConfig
 
 # The filter (filterpy) and scipy.stats are imported where they are used: they take 0.7 s, and
 # every ``quad`` command lists the scenario names.
 if TYPE_CHECKING:
     from quad_estimation.ekf import Ekf
 
-#: The simulator's control period and IMU period [ns] (500 Hz).
-TICK_NS = 2_000_000
+#: The simulator's control period and IMU period [ns] (250 Hz).
+TICK_NS = SimConfig().period_ns
 NS_PER_S = 1_000_000_000
 #: The map frame's origin: the default city's (``config/worlds/default_city.csv``), which the
 #: sim and ekf nodes use by default.
@@ -105,7 +106,7 @@ FLIGHT_S = 30.0
 # -- the flights --------------------------------------------------------------------------------
 @dataclass
 class Flight:
-    """The truth at every IMU tick (500 Hz)."""
+    """The truth at every IMU tick (250 Hz)."""
 
     t_ns: np.ndarray
     p_W: np.ndarray

@@ -53,7 +53,7 @@ from quad_sim.dynamics import Quadrotor, QuadrotorConfig
 from quad_sim.faults import DYNAMICS_KINDS, Fault, injector_for
 
 #: Control period of every scenario [s] (FCND: 500 Hz controller, 1 kHz physics).
-CONTROL_PERIOD_S = 0.002
+CONTROL_PERIOD_S = 0.004
 #: FCND's trajectory files hold a point every 20 ms.
 FCND_TRAJECTORY_STEP_S = 0.02
 

@@ -49,7 +49,7 @@ KINDS = {'gps-loss': '', 'gps-glitch': '', 'imu-spike': '', 'mag-disturbance': '
          'lidar-blackout': '', 'wind-gust': '', 'node-crash': 'NAME',
          'motor-degraded': 'I', 'cpu-hog': ''}
 #: Default durations [s] (inf: to the end of the flight; 0: instantaneous, node-crash only).
-DEFAULT_DURATION_S = {'gps-loss': math.inf, 'gps-glitch': 3.0, 'imu-spike': 0.002,
+DEFAULT_DURATION_S = {'gps-loss': math.inf, 'gps-glitch': 3.0, 'imu-spike': 0.004,
                       'mag-disturbance': math.inf, 'lidar-blackout': math.inf,
                       'wind-gust': 5.0, 'node-crash': 0.0, 'motor-degraded': math.inf,
                       'cpu-hog': 2.0}

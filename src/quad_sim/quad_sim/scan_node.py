@@ -1,6 +1,8 @@
 """Scan node: the lidar window around the vehicle, ray cast against the true city.
 
-At ``lidar.rate_hz`` of simulated time it casts the scan from the ground-truth pose and
+At ``lidar.rate_hz`` of simulated time it casts the scan from the ground-truth pose (a scan
+due between two ground truths, every ``ground_truth_period_s``, from the earlier one, at its
+time: ``quad_common.rates.next_on_grid``) and
 publishes the hits on ``scan/points`` (PointCloud2 in ``map``) and, on ``obstacles/detected``,
 the centres of occupied voxels never reported before (each once; only when there are new
 ones). The voxels line up with the planner's grid: same world, ``cell_resolution_m`` and origin
@@ -37,6 +39,7 @@ from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
+from quad_common.rates import NAV_PERIOD_S, next_on_grid, period_ns
 from quad_common.ros.cdr import clock_cdr, decode_stamp
 from quad_common.ros.conversions import (
     cloud_msg,
@@ -85,6 +88,11 @@ class ScanNode(Node):
         except FaultSpecError as exc:
             raise ValueError(f'scan: {exc}') from exc
         config = declare_dataclass(self, 'lidar', LidarConfig)
+        self.truth_period_ns = period_ns(float(self.declare_parameter(
+            'ground_truth_period_s', NAV_PERIOD_S, ParameterDescriptor(
+                description='the simulator\'s ground_truth_period_s [s]: a scan due between '
+                            'two ground truths is cast from the earlier one, at its time (0: '
+                            'every control period)')).value), 'scan: ground_truth_period_s')
         if not resolution > 0 or not vertical > 0:
             raise ValueError('scan: cell_resolution_m and cell_vertical_m must be > 0')
         world = load_world(world_file)
@@ -99,7 +107,7 @@ class ScanNode(Node):
         self.pub_new = self.create_publisher(PointCloud2, 'obstacles/detected', HISTORY_QOS)
         self.pub_faults = self.create_publisher(DiagnosticArray, 'faults', HISTORY_QOS)
         self.pub_ack = StreamPublisher(self, Clock, 'lockstep/scan', SENSOR_QOS)
-        # raw: only the ground truth of scan times is deserialized (it comes at 500 Hz)
+        # raw: only the ground truth of scan times is deserialized (it comes at 125 Hz)
         stream_subscription(self, Odometry, 'ground_truth/odom', self._on_truth,
                             SENSOR_QOS)  # bytes
         self.scans = 0
@@ -146,7 +154,7 @@ class ScanNode(Node):
             return
         repeated = t == self.last_ns
         if t >= self.next_ns:
-            self.next_ns = t - t % self.period_ns + self.period_ns
+            self.next_ns = next_on_grid(t, self.period_ns, self.truth_period_ns)
             self._scan(t, data)
         self.last_ns = max(self.last_ns, t)
         self._report(again=repeated)  # also after a scan that saw nothing: lockstep goes on

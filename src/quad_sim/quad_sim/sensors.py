@@ -73,6 +73,12 @@ def _param(default: float | tuple[float, ...], unit: str, doc: str, *, lower: fl
                         gt=lower if strict else None, le=upper)
 
 
+#: FCND's per-sample IMU sigmas (0.5, 0.5, 1.5 at 500 Hz) at 250 Hz with the same noise
+#: density (sigma / sqrt(rate)): an integrating IMU's 4 ms mean has sqrt(2) less noise.
+_FCND_250_XY = round(0.5 * math.sqrt(250.0 / 500.0), 6)
+_FCND_250_Z = round(1.5 * math.sqrt(250.0 / 500.0), 6)
+
+
 def _rate_field(default: float, doc: str) -> Any:
     return _param(default, 'Hz', doc, strict=True)
 
@@ -81,12 +87,15 @@ def _rate_field(default: float, doc: str) -> Any:
 class ImuConfig:
     """IMU noise model; vectors are per body axis (x forward, y left, z up: FLU)."""
 
-    rate_hz: float = _rate_field(500.0, 'sample rate (FCND SimIMU dt 0.002 s)')
+    rate_hz: float = _rate_field(250.0, 'sample rate (the control period: PX4 SITL lockstep)')
     accel_sigma: tuple[float, float, float] = _param(
-        (0.5, 0.5, 1.5), 'm/s^2',
-        'accelerometer white noise, standard deviation per sample at rate_hz (FCND)')
+        (_FCND_250_XY, _FCND_250_XY, _FCND_250_Z), 'm/s^2',
+        'accelerometer white noise, standard deviation per sample at rate_hz (FCND: 0.5, 0.5, '
+        '1.5 per sample at 500 Hz, the same density at 250 Hz)')
     gyro_sigma: tuple[float, float, float] = _param(
-        (0.5, 0.5, 0.5), 'rad/s', 'gyro white noise, standard deviation per sample (FCND)')
+        (_FCND_250_XY, _FCND_250_XY, _FCND_250_XY), 'rad/s',
+        'gyro white noise, standard deviation per sample at rate_hz (FCND: 0.5 per sample at '
+        '500 Hz, the same density at 250 Hz)')
     accel_bias_rw: tuple[float, float, float] = _param(
         (0.006, 0.006, 0.006), 'm/s^2/sqrt(s)',
         'accelerometer bias random walk (ADIS16448 x2, rotors_simulator / PX4 SITL)')

@@ -101,7 +101,7 @@ EXIT_COLLISION = 3
 HEARTBEAT_PERIOD_S = 0.2
 #: Simulated time between two sim/diagnostics [s].
 DIAGNOSTICS_PERIOD_S = 1.0
-#: Late periods remembered for matching their commands when they come (10 s at 500 Hz).
+#: Late periods remembered for matching their commands when they come (20 s at 250 Hz).
 LATE_MEMORY = 5000
 
 

@@ -37,7 +37,8 @@ class SimConfig:
     """Timing, start and seed of a simulation."""
 
     control_period_s: float = config_field(
-        0.002, 's', "simulated time per command: the controller's period (500 Hz)", gt=0.0)
+        0.004, 's', "simulated time per command: the controller's period and the lockstep step "
+        '(250 Hz, PX4 SITL\'s)', gt=0.0)
     physics_rate_hz: float = config_field(
         1000.0, 'Hz', 'rigid-body integration rate; a whole number of steps per control period, '
         'each of whole nanoseconds', gt=0.0)
