@@ -12,7 +12,7 @@ nodes:
       - ../vehicle.yaml
       - ../sensors.yaml
       - {start_position_m: [-160.5, -240.5, 0.0], lockstep_participants: [scan], seed: 1,
-         clock_period_s: 0.01}
+         clock_period_s: 0.02}
   - name: scan
     package: quad_sim
     module: scan_node

@@ -1,15 +1,15 @@
 """Controller node: the cascade, from the gyro, the state estimate and the setpoint to four rotor
 thrusts.
 
-For every ``imu/data`` sample (sensor_msgs/Imu, 500 Hz) it runs
+For every ``imu/data`` sample (sensor_msgs/Imu, 250 Hz) it runs
 ``quad_control.cascade.Cascade`` once and publishes ``motor_commands`` (sensor_msgs/JointState,
 effort = thrust [N] per rotor) stamped with the sample's time, so a lockstep simulator advances
 as soon as the command for its current time arrives. As in PX4, the body-rate loop acts on the
 gyro and the outer loops on the estimate: ``quad_control.propagation`` gives the cascade the
 state at the sample from the newest ``odom`` (nav_msgs/Odometry in ``map``, twist in
-``base_link``, every ``odom_period_s``, 10 ms) stamped before it, its attitude turned on by the
+``base_link``, every ``odom_period_s``, 8 ms) stamped before it, its attitude turned on by the
 gyro since. The estimator therefore works beside the controller, not before it: only the
-simulator and the controller are on the 500 Hz loop.
+simulator and the controller are on the 250 Hz loop.
 
 Lockstep pairing: with ``sync_setpoint`` (the default, for lockstep graphs) the command for
 time t waits for the odometry stamped on the last multiple of ``odom_period_s`` before t and

@@ -8,7 +8,7 @@ stamped with it, the ``setpoint`` for the controller (trajectory_msgs/MultiDOFJo
 idle when no point; see ``quad_control.conversions``) holding until the next multiple, which
 the controller follows moving on with its velocity and acceleration: so the controller pairs
 each estimate with the setpoint that covers its time. The odometry between steps is taken
-raw and not decoded (it comes at 500 Hz). It publishes
+raw and not decoded (it comes at 125 Hz). It publishes
 ``goal_pose`` (geometry_msgs/PoseStamped, transient local) when it enters PLANNING,
 ``mission/state`` (std_msgs/String, transient local) on every change, and calls the vehicle's
 ``arm`` service (std_srvs/SetBool) to arm and disarm. Plans arrive on ``plan`` (nav_msgs/Path,

@@ -31,7 +31,7 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-#: Gyro samples kept for the attitude propagation (at 500 Hz, 1 s; an estimate in use goes on
+#: Gyro samples kept for the attitude propagation (at 250 Hz, 2 s; an estimate in use goes on
 #: turning with each new sample, however old it gets).
 GYRO_HISTORY = 500
 #: Estimates kept (the one in use and the ones that arrived ahead of their time).

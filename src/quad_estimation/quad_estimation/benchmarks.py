@@ -2,7 +2,7 @@
 
 :func:`ekf_benchmarks` flies a synthetic hover (level, at rest, FCND sensor noise drawn from a
 seeded generator) through a freshly initialized :class:`quad_estimation.ekf.Ekf` at the
-simulator's rates, IMU 500 Hz, magnetometer and barometer 100 Hz, GPS 10 Hz, and times every
+simulator's rates, IMU 250 Hz, magnetometer and barometer 100 Hz, GPS 10 Hz, and times every
 public call
 with ``time.perf_counter_ns``. An IMU step that also ran a drag update (every
 ``drag_window_samples``-th) is reported apart, and the amortized cost per IMU sample with it.
@@ -25,13 +25,13 @@ from quad_estimation.ekf import Ekf
 
 #: FCND's per-sample noise (config/sensors.yaml): accel [m/s^2], gyro [rad/s], GPS position
 #: [m] and velocity [m/s], magnetometer [T].
-_ACCEL_SIGMA = np.array([0.5, 0.5, 1.5])
-_GYRO_SIGMA = 0.5
+_ACCEL_SIGMA = np.array([0.353553, 0.353553, 1.06066])  # FCND's densities at 250 Hz
+_GYRO_SIGMA = 0.353553
 _GPS_SIGMA = np.array([0.7, 0.7, 2.0])
 _GPS_VEL_SIGMA = np.array([0.1, 0.1, 0.3])
 _MAG_SIGMA = 2.3e-6
 _BARO_SIGMA_M = 0.1
-_IMU_PERIOD_NS = 2_000_000
+_IMU_PERIOD_NS = 4_000_000
 
 
 def _summary(samples_ns: list[int]) -> dict[str, float | int]:
@@ -114,7 +114,7 @@ def ekf_benchmarks(duration_s: float = 10.0, seed: int = 0,
         'baro_update': _summary(baro),
         'target_predict_us': 100.0,
         'config': {'states': ekf.dim, 'drag_fusion': config.drag_fusion,
-                   'baro': config.baro_enabled, 'imu_rate_hz': 500.0, 'mag_rate_hz': 100.0,
+                   'baro': config.baro_enabled, 'imu_rate_hz': 250.0, 'mag_rate_hz': 100.0,
                    'baro_rate_hz': 100.0, 'gps_rate_hz': 10.0,
                    'duration_s': duration_s, 'seed': seed},
     }

@@ -5,7 +5,7 @@ Inputs: ``imu/data`` (sensor_msgs/Imu: specific force and rates in ``base_link``
 ``magnetic_field`` (sensor_msgs/MagneticField), ``air_pressure`` (sensor_msgs/FluidPressure
 [Pa], its variance [Pa^2], 0 unknown). They drive ``quad_estimation.ekf.Ekf`` with
 their own stamps (every IMU sample is applied). Output at the navigation rate: after each IMU
-sample whose stamp is a multiple of ``odom_period_s`` (10 ms, ``quad_common.rates``; 0: after
+sample whose stamp is a multiple of ``odom_period_s`` (8 ms, ``quad_common.rates``; 0: after
 every sample), stamped with it, ``odom`` (nav_msgs/Odometry, ``map`` -> ``base_link``, twist in
 ``base_link``, the filter's covariance; orientation covariance about map's fixed axes). Until
 the filter is initialized the odometry says "no estimate"

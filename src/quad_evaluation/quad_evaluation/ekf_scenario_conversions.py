@@ -4,7 +4,7 @@ position errors read back from it.
 The sensor samples the EKF was fed, as the sim node publishes them (same types, frames,
 covariances and stamps: the sample times): ``/imu/data``, ``/gps/fix`` and ``/gps/vel`` (a
 glitched fix as reported; none in an outage), ``/magnetic_field``, ``/air_pressure``; the truth
-``/ground_truth/odom`` and ``/clock`` at every 500 Hz tick; the EKF's estimate ``/odom`` at every
+``/ground_truth/odom`` and ``/clock`` at every 250 Hz tick; the EKF's estimate ``/odom`` at every
 tick once initialized (as the ekf node publishes it: the filter's pose and twist covariances);
 the graded result ``/scenario/result`` (std_msgs/String, the run's JSON) at the end. Messages
 are written tick by tick in stamp order, log time = stamp, so a replay in file order is a

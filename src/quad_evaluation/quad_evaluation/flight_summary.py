@@ -3,7 +3,7 @@
 :func:`load_flight` reads a bag (``quad_bag.reader.read_messages``, the only place a
 message is decoded) into numpy arrays, a :class:`FlightData`; :func:`summarize_flight` computes
 the metrics of a :class:`FlightSummary` from them; :func:`summarize` does both. Nothing is
-subsampled: the ground truth (100 Hz; 500 Hz in older bags: nothing here assumes a rate) is
+subsampled: the ground truth (125 Hz; 100 or 500 Hz in older bags: nothing here assumes a rate) is
 used sample by sample, in vectorized chunks.
 
 Time. Every time here is simulated time [s]: a message's header stamp, or, for a message

@@ -1,7 +1,7 @@
 """Control scenarios: the FCND bars and ours, headless and deterministic (ROS-free).
 
 Each scenario flies one or more vehicles (the simulator's dynamics, ``quad_sim.dynamics``)
-with the cascade (``quad_control.cascade``) at 500 Hz against a reference, and grades signals
+with the cascade (``quad_control.cascade``) at 250 Hz against a reference, and grades signals
 as FCND does: a metric passes once ``|signal|`` stays under its threshold for its window. We
 also require it to stay there until the end of the run (``held``), and report two margins: how
 far under the threshold the signal ends (the largest ``|signal|`` over the last window) and how
@@ -52,7 +52,8 @@ from quad_control.cascade import Cascade, CascadeConfig, Setpoint
 from quad_sim.dynamics import Quadrotor, QuadrotorConfig
 from quad_sim.faults import DYNAMICS_KINDS, Fault, injector_for
 
-#: Control period of every scenario [s] (FCND: 500 Hz controller, 1 kHz physics).
+#: Control period of every scenario [s]: the simulator's, 250 Hz (FCND: a 500 Hz controller;
+#: both 1 kHz physics).
 CONTROL_PERIOD_S = 0.004
 #: FCND's trajectory files hold a point every 20 ms.
 FCND_TRAJECTORY_STEP_S = 0.02

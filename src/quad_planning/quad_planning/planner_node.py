@@ -154,7 +154,7 @@ class PlannerNode(Node):
         self.get_logger().warn(text, throttle_duration_sec=WARN_PERIOD_S)
 
     def _on_odom(self, data: bytes) -> None:
-        # 500 Hz: taken raw, decoded without a message object (quad_common.ros.cdr)
+        # 125 Hz: taken raw, decoded without a message object (quad_common.ros.cdr)
         try:
             msg = decode_odometry(data)
         except ValueError as exc:

@@ -7,13 +7,13 @@ Frames follow REP 103/105: world ``map`` is ENU, body ``base_link`` is FLU, quat
 ``(x, y, z, w)`` body-to-world ``q_WB``, units SI (the magnetic field in tesla).
 
 Defaults are FCND's (udacity/FCND-Estimation-CPP ``config/SimulatedSensors.txt``; students'
-measured 0.7 m and 0.51 m/s^2 confirm them; docs/references.md, "FCND vehicle and sensors"):
-IMU 500 Hz, accelerometer sigma 0.5, 0.5, 1.5 m/s^2, gyro sigma 0.5 rad/s, clipping at 6 g; GPS
-10 Hz, position sigma 0.7, 0.7, 2.0 m, velocity sigma 0.1, 0.1, 0.3 m/s; magnetometer 100 Hz, yaw
-sigma 0.1 rad; barometer 100 Hz, sigma 0.1 m. FCND has no accelerometer bias and a gyro walk of
-unstated unit, so the bias random walks here are the ADIS16448 values (twice the datasheet's) that
-rotors_simulator and PX4's Gazebo IMU plugin use. The Earth field is WMM2025 at FCND's map origin
-(see :class:`MagnetometerConfig`).
+measured 0.7 m and 0.51 m/s^2 confirm them; docs/references.md, "FCND vehicle and sensors"): IMU
+500 Hz, accelerometer sigma 0.5, 0.5, 1.5 m/s^2, gyro sigma 0.5 rad/s (here at 250 Hz with the same
+noise densities), clipping at 6 g; GPS 10 Hz, position sigma 0.7, 0.7, 2.0 m, velocity sigma 0.1,
+0.1, 0.3 m/s; magnetometer 100 Hz, yaw sigma 0.1 rad; barometer 100 Hz, sigma 0.1 m. FCND has no
+accelerometer bias and a gyro walk of unstated unit, so the bias random walks here are the
+ADIS16448 values (twice the datasheet's) that rotors_simulator and PX4's Gazebo IMU plugin use. The
+Earth field is WMM2025 at FCND's map origin (see :class:`MagnetometerConfig`).
 
 :class:`SensorSchedule` says which sensors are due at a simulated time in integer nanoseconds;
 :func:`load_sensor_config` reads ``config/sensors.yaml`` (``sim: ros__parameters: ...``).

@@ -23,8 +23,8 @@ real-time factor); WARN when a period was late.
 Clock: ``/clock`` goes out every ``clock_period_s`` of simulated time (0, the default: every
 control period), and whenever time starts or stands still (the heartbeat). No node of the
 graph needs it per period (the estimator orders its inputs by the IMU samples, lockstep
-answers carry their own stamps); a 10 ms clock spares every node's time source four of five
-messages.
+answers carry their own stamps); a 20 ms clock (``quad fly``) spares every node's time source
+four of five messages.
 
 Start: with ``start_when_subscribed`` (entries ``topic:count``, e.g. ``imu/data:2``, any topic
 of the graph) time stands at 0, commands ignored, until each of those topics has that many

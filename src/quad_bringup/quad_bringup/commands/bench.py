@@ -196,7 +196,7 @@ def cmd_ekf(args: argparse.Namespace) -> int:
     progress = Progress(args.json)
     if not args.seconds > 0:
         raise usage_error(f'--seconds must be > 0, got {args.seconds}')
-    progress(f'EKF: {args.seconds:g} s of hover, IMU 500 Hz, magnetometer 100 Hz, GPS 10 Hz')
+    progress(f'EKF: {args.seconds:g} s of hover, IMU 250 Hz, magnetometer 100 Hz, GPS 10 Hz')
     report = ekf_benchmarks(args.seconds)
     print(dumps_json(report, indent=None if args.json else 2))
     return EXIT_OK
@@ -251,7 +251,7 @@ def register(subparsers: Any) -> None:
     ekf = verbs.add_parser('ekf', help='speed of the EKF: IMU prediction, GPS and magnetometer '
                                        'updates',
                            description='Times every call of the EKF on a simulated hover with '
-                                       'FCND sensor noise at the simulator\'s rates (IMU 500 Hz, '
+                                       'FCND sensor noise at the simulator\'s rates (IMU 250 Hz, '
                                        'magnetometer 100 Hz, GPS 10 Hz): median, p95 and mean '
                                        'per step [us] against the 100 us target per IMU '
                                        'prediction.')

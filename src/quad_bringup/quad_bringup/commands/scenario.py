@@ -25,7 +25,7 @@ def register(sub: Any) -> None:
                          'estimator scenario (ekf-hover, ekf-circle, gps-outage, gps-glitch, '
                          'accel-bias) and grade it',
         description='Fly a control scenario headless and deterministically (the simulator\'s '
-                    'dynamics and the cascade at 500 Hz, FCND\'s motor noise and sensor noise '
+                    'dynamics and the cascade at 250 Hz, FCND\'s motor noise and sensor noise '
                     'on) and grade it as FCND does; a metric must also stay within its bar '
                     'until the end of the run. The estimator scenarios (ekf-*, gps-*, '
                     'accel-bias) fly a path on the true state and feed the EKF the '

@@ -1,4 +1,4 @@
-"""CDR bytes of the 500 Hz streams, without message objects (ROS-free: ``struct`` only).
+"""CDR bytes of the control-rate streams, without message objects (ROS-free: ``struct`` only).
 
 A publisher may publish serialized bytes and a raw subscription hands them over undecoded;
 for the streams the lockstep loop exchanges every control period (``/imu/data``, ``/odom``,

@@ -2,7 +2,7 @@
 
 rclcpp hands a message from a publisher to a subscription in the same process without the
 middleware (intra-process communication); rclpy has no such path, so in ``quad launch
---composed`` every message of the 500 Hz loop (IMU -> EKF -> controller -> simulator, and the
+--composed`` every message of the 250 Hz loop (IMU -> EKF -> controller -> simulator, and the
 odometry, ground truth and lockstep reports beside it) went out through DDS and came back
 through the executor into the same process. With a bus installed (``install_bus``, done by
 ``quad_bringup.composed`` before it creates the nodes):
