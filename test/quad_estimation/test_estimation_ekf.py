@@ -675,15 +675,20 @@ def test_the_step_benchmark_times_every_kind_of_step():
     bench = ekf_benchmarks(duration_s=2.0)
     assert bench['target_predict_us'] == 100.0
     kinds = ('predict', 'predict_with_drag', 'gps_update', 'mag_update', 'baro_update')
+    # 2 s at the simulator's rates: 500 IMU samples (250 Hz), a drag update every fifth (50 Hz),
+    # 20 fixes (10 Hz), 200 magnetometer and barometer samples (100 Hz)
     assert {k: bench[k]['count'] for k in kinds} == {
-        'predict': 900, 'predict_with_drag': 100, 'gps_update': 20, 'mag_update': 200,
+        'predict': 400, 'predict_with_drag': 100, 'gps_update': 20, 'mag_update': 200,
         'baro_update': 200}
     assert bench['config']['states'] == 18 and bench['config']['baro']
+    assert {k: bench['config'][k] for k in ('imu_rate_hz', 'mag_rate_hz', 'baro_rate_hz',
+                                            'gps_rate_hz')} == {
+        'imu_rate_hz': 250.0, 'mag_rate_hz': 100.0, 'baro_rate_hz': 100.0, 'gps_rate_hz': 10.0}
     for kind in kinds:
         assert 0 < bench[kind]['median_us'] <= bench[kind]['p95_us'], kind
     # amortized over the IMU samples: the plain and the drag-fused predictions, weighted
-    mean = (900 * bench['predict']['mean_us'] + 100 * bench['predict_with_drag']['mean_us']) \
-        / 1000
+    mean = (400 * bench['predict']['mean_us'] + 100 * bench['predict_with_drag']['mean_us']) \
+        / 500
     assert bench['imu_amortized_us'] == pytest.approx(mean, rel=0.01)
     json.dumps(bench, allow_nan=False)
 

@@ -96,16 +96,16 @@ def test_bad_messages_are_rejected_and_the_estimate_stays_finite(ros):
     ros.spin_until(lambda: imu.get_subscription_count() > 0, 10.0, 'the ekf')
     g = 9.80665
     field_B = [2.23769e-05, -5.1626e-06, -4.16127e-05]  # the ENU field at yaw 90 degrees
-    for k in range(1, 200):  # level and still at the map origin
-        t = k * 2_000_000
+    for k in range(1, 100):  # level and still at the map origin, the IMU at 250 Hz
+        t = k * 4_000_000
         imu.publish(imu_msg(t, [0.0, 0.0, g], [0.0, 0.0, 0.0]))
-        if k % 5 == 0:
+        if t // 10_000_000 > (t - 4_000_000) // 10_000_000:  # 100 Hz, as the sim stamps it
             m = MagneticField()
-            m.header.stamp = time_msg(t)
+            m.header.stamp = time_msg(t - t % 10_000_000)
             m.magnetic_field.x, m.magnetic_field.y, m.magnetic_field.z = field_B
             m.magnetic_field_covariance[0] = -1.0  # unknown
             mag.publish(m)
-        if k % 50 == 0:
+        if k % 25 == 0:  # 10 Hz
             f = NavSatFix()
             f.header.stamp = time_msg(t)
             f.latitude, f.longitude = ekf.ekf.frame.lat0_deg, ekf.ekf.frame.lon0_deg
@@ -115,46 +115,48 @@ def test_bad_messages_are_rejected_and_the_estimate_stays_finite(ros):
             fix.publish(f)
         clock.publish(Clock(clock=time_msg(t)))
         ros.spin_for(0.002)
-    ros.spin_until(lambda: ekf.ekf.initialized and len(out) >= 39, 20.0, 'initialization')
-    # the samples on the 10 ms grid (odom_period_s) are answered, in order: "no estimate"
-    # until the filter initializes
-    assert [time_ns(m.header.stamp) for m in out] == [k * 10_000_000 for k in range(1, 40)]
+    ros.spin_until(lambda: ekf.ekf.initialized and len(out) >= 49, 20.0, 'initialization')
+    # the samples on the 8 ms grid (odom_period_s) are answered, in order: "no estimate"
+    # until the filter initializes (before 0.3 s)
+    assert [time_ns(m.header.stamp) for m in out] == [k * 8_000_000 for k in range(1, 50)]
     known = [has_estimate(m) for m in out]
     first = known.index(True)
-    assert 0 < first < 30 and all(known[first:]), first
+    assert 0 < first and all(known[first:]), first
+    assert time_ns(out[first].header.stamp) < 300_000_000
     assert all(m.pose.covariance[0] == -1.0 for m in out[:first])
     assert all(m.pose.covariance[0] > 0.0 for m in out[first:])
     before = len(out)
     # NaN IMU, a sample from the past, a NO_FIX fix, a NaN fix, a NaN magnetometer reading
-    imu.publish(imu_msg(500_000_000, [math.nan, 0.0, g], [0.0, 0.0, 0.0]))
-    imu.publish(imu_msg(100_000_000, [0.0, 0.0, g], [0.0, 0.0, 0.0]))
+    t_bad = 504_000_000  # on the 8 ms grid, like the sample from the past at 104 ms
+    imu.publish(imu_msg(t_bad, [math.nan, 0.0, g], [0.0, 0.0, 0.0]))
+    imu.publish(imu_msg(104_000_000, [0.0, 0.0, g], [0.0, 0.0, 0.0]))
     bad_fix = NavSatFix()
-    bad_fix.header.stamp = time_msg(500_000_000)
+    bad_fix.header.stamp = time_msg(t_bad)
     bad_fix.status.status = -1
     bad_fix.latitude = 10.0
     fix.publish(bad_fix)
     nan_fix = NavSatFix()
-    nan_fix.header.stamp = time_msg(500_000_000)
+    nan_fix.header.stamp = time_msg(t_bad)
     nan_fix.latitude = math.nan
     fix.publish(nan_fix)
     m = MagneticField()
-    m.header.stamp = time_msg(500_000_000)
+    m.header.stamp = time_msg(t_bad)
     m.magnetic_field.x = math.nan
     mag.publish(m)
     for pressure in (math.nan, -3.0, 10.0):  # NaN, negative, 36 km up
         p = FluidPressure(fluid_pressure=pressure, variance=0.0)
-        p.header.stamp = time_msg(500_000_000)
+        p.header.stamp = time_msg(t_bad)
         baro.publish(p)
-    clock.publish(Clock(clock=time_msg(500_000_000)))
-    for k in range(1, 20):
-        t = 500_000_000 + k * 2_000_000
+    clock.publish(Clock(clock=time_msg(t_bad)))
+    for k in range(1, 8):  # to 532 ms
+        t = t_bad + k * 4_000_000
         imu.publish(imu_msg(t, [0.0, 0.0, g], [0.0, 0.0, 0.0]))
         clock.publish(Clock(clock=time_msg(t)))
     ros.spin_until(lambda: len(out) >= before + 5, 10.0, 'estimates after the bad input')
     # the rejected samples on the grid are answered too (with the latest estimate), so a
     # lockstep controller is never left without odometry for a period
     assert [time_ns(m.header.stamp) for m in out[before:]] == [
-        500_000_000, 100_000_000, 510_000_000, 520_000_000, 530_000_000]
+        504_000_000, 104_000_000, 512_000_000, 520_000_000, 528_000_000]
     assert all(has_estimate(m) for m in out[before:])
     for msg in out:
         state = odometry_arrays(msg)

@@ -24,7 +24,8 @@ def test_a_fault_spec_gives_kind_target_start_and_duration():
     assert parse_fault('node-crash:planner@20').target == 'planner'
     assert parse_fault('motor-degraded:2@5').duration_s == math.inf  # to the end
     assert parse_fault('gps-glitch@1').duration_s == 3.0
-    assert parse_fault('imu-spike@1').duration_s == 0.002  # one 500 Hz sample
+    assert parse_fault('imu-spike@1').duration_s == 0.004  # one 250 Hz sample
+    assert parse_fault('imu-spike@1').duration_s == SimConfig().control_period_s
     assert [f.spec for f in parse_faults(['wind-gust@9', 'gps-loss@2'])] == \
         ['gps-loss@2', 'wind-gust@9']
 
@@ -62,7 +63,7 @@ def _sim(faults: list[str], seconds: float, thrust: float | None = None) -> tupl
     sim.quad.arm()
     sim.set_command(np.full(4, thrust if thrust is not None else 0.5 * 9.80665 / 4 + 0.3))
     outputs = []
-    for _ in range(round(seconds / 0.002)):
+    for _ in range(round(seconds / sim.config.control_period_s)):  # 4 ms periods
         outputs += sim.advance()
     return sim, outputs
 
@@ -85,11 +86,13 @@ def test_a_gps_glitch_shifts_every_fix_by_the_offset():
 
 def test_an_imu_spike_hits_one_sample_and_is_clipped_at_the_range():
     clean = [o for o in _sim([], 0.02)[1] if o.kind == 'imu']
-    spiked = [o for o in _sim(['imu-spike@0.01'], 0.02)[1] if o.kind == 'imu']
+    spiked = [o for o in _sim(['imu-spike@0.012'], 0.02)[1] if o.kind == 'imu']
     diff = {a.t_ns: np.abs(a.data.gyro_B - b.data.gyro_B).max()
             for a, b in zip(clean, spiked, strict=True)}
-    assert [t for t, d in diff.items() if d > 1e-9] == [10_000_000]  # one sample, at 10 ms
-    i = [o.t_ns for o in clean].index(10_000_000)
+    # the first sample at the first physics step (1 ms), then every 4 ms (250 Hz)
+    assert [o.t_ns for o in clean] == [1_000_000, *range(4_000_000, 20_000_001, 4_000_000)]
+    assert [t for t, d in diff.items() if d > 1e-9] == [12_000_000]  # one sample, at 12 ms
+    i = [o.t_ns for o in clean].index(12_000_000)
     np.testing.assert_allclose(spiked[i].data.gyro_B - clean[i].data.gyro_B, [8, -8, 4],
                                atol=1e-9)
     np.testing.assert_allclose(spiked[i].data.accel_B - clean[i].data.accel_B, [40, -40, 40],
@@ -266,8 +269,10 @@ def test_the_control_scenarios_take_gusts_and_degraded_motors_only():
                     for v in hit.traces)
         assert drift > 0.005, spec  # the vehicle felt it ...
         assert hit.to_dict()['faults'] == [spec]
-        assert np.allclose(hit.traces[next(iter(hit.traces))].p_W[:50],
-                           calm.traces[next(iter(calm.traces))].p_W[:50])  # ... not before
+        first_hit, first_calm = (t.traces[next(iter(t.traces))] for t in (hit, calm))
+        before = first_calm.t < 0.1  # before the earlier fault: 25 periods of 4 ms
+        assert before.sum() == 25
+        assert np.allclose(first_hit.p_W[before], first_calm.p_W[before])  # ... not before
     with pytest.raises(ValueError, match='gps-loss@1: the control scenarios'):
         run_scenario(hover, 0, None, faults=parse_faults(['gps-loss@1']))
 

@@ -212,7 +212,7 @@ def test_the_integrating_accelerometer_sees_the_touchdown_the_instant_one_misses
     g, resting) while the mean over the reading's interval carries the whole stop: its
     integral is the velocity the ground took away."""
     quad = Quadrotor(NO_DRAG, p_W=(0.0, 0.0, 0.5))
-    dt = 0.002  # one IMU period: two physics steps
+    dt = 0.002  # a 2 ms IMU period (FCND's; the simulator's is 4 ms): two physics steps
     readings, instants, v_before = [], [], []
     quad.mean_specific_force_B()  # the first reading starts the integration
     for _ in range(300):
@@ -659,9 +659,12 @@ def test_the_written_out_rk4_is_the_classical_rk4_of_the_rates():
 
 # -- the recorded reference flight -------------------------------------------------------------
 REFERENCE = ROOT / 'test' / 'data' / 'sim_reference_flight.npz'
-#: The two recorded flights: name, motor noise [N], faults, periods of 2 ms.
+#: The control period the reference was recorded at [s] (the default until the 250 Hz step).
+REFERENCE_PERIOD_S = 0.002
+#: The two recorded flights: name, motor noise [N], faults, periods of 2 ms (the spike of one
+#: 2 ms sample, the default duration then).
 REFERENCE_FLIGHTS = (
-    ('noisy', 0.25, ('imu-spike@0.5', 'gps-glitch@1.5:0.5', 'wind-gust@1.0:1.0',
+    ('noisy', 0.25, ('imu-spike@0.5:0.002', 'gps-glitch@1.5:0.5', 'wind-gust@1.0:1.0',
                      'mag-disturbance@3.0:0.5', 'motor-degraded:2@3.2'), 2000),
     ('quiet', 0.0, (), 1500))
 #: Ground truth and IMU biases are kept every TRUTH_EVERY-th period (the file stays small;
@@ -697,11 +700,15 @@ def _reference_flight(noise_n: float, faults: tuple[str, ...], periods: int
     """Fly the reference flight on the default city (seed 1, gusty wind) and record it."""
     from quad_common.world_io import load_world
     from quad_sim.faults import parse_faults
-    from quad_sim.sensors import SensorConfig
+    from quad_sim.sensors import ImuConfig, SensorConfig
     from quad_sim.simulator import SimConfig, Simulator
     vehicle = VehicleParams()
-    sim = Simulator(load_world('default_city'), vehicle, SensorConfig(),
-                    SimConfig(start_position_m=(-160.5, -240.5, 1.0), seed=1,
+    # as recorded: 2 ms periods with the IMU at 500 Hz and FCND's per-sample sigmas at that
+    # rate (the defaults then; now 4 ms, 250 Hz and the same noise densities)
+    imu_500 = ImuConfig(rate_hz=500.0, accel_sigma=(0.5, 0.5, 1.5), gyro_sigma=(0.5, 0.5, 0.5))
+    sim = Simulator(load_world('default_city'), vehicle, SensorConfig(imu=imu_500),
+                    SimConfig(control_period_s=REFERENCE_PERIOD_S,
+                              start_position_m=(-160.5, -240.5, 1.0), seed=1,
                               motor_noise_n=noise_n, gear_tip_angle_rad=0.0),  # as recorded
                     WindConfig(mean_W=(2.0, -1.0, 0.3), gust_std_mps=(1.0, 1.0, 0.3),
                                gust_tau_s=1.5), parse_faults(faults))
@@ -710,10 +717,10 @@ def _reference_flight(noise_n: float, faults: tuple[str, ...], periods: int
                                             'imu_bias', 'gps_deg', 'gps', 'mag')}
     kinds = ('ground_truth', 'imu', 'gps', 'magnetometer')
     for k in range(periods):
-        t_s = k * 0.002
+        t_s = k * REFERENCE_PERIOD_S
         if 2.6 <= t_s < 2.8:
             sim.quad.disarm()
-        elif 2.8 <= t_s < 2.802:
+        elif 2.8 <= t_s < 2.8 + REFERENCE_PERIOD_S:
             sim.quad.arm()
         sim.set_command(_reference_command(t_s, vehicle.hover_thrust_n))
         if k % 7 == 0:

@@ -74,11 +74,11 @@ def test_rates_in_simulated_time(ros):
         assert {t for t in stamps if stamps.count(t) > 1} <= {0, 1_000_000_000}, topic
         got[topic] = list({time_ns(m.header.stamp): m for m in got[topic]}.values())
 
-    assert after_start('imu/data') == [2_000_000 * k for k in range(1, 501)]  # 500 Hz
+    assert after_start('imu/data') == [4_000_000 * k for k in range(1, 251)]  # 250 Hz
     assert after_start('magnetic_field') == [10_000_000 * k for k in range(1, 101)]  # 100 Hz
     assert after_start('air_pressure') == [10_000_000 * k for k in range(1, 101)]  # 100 Hz
     assert after_start('gps/fix') == [100_000_000 * k for k in range(1, 11)]  # 10 Hz
-    assert after_start('ground_truth/odom') == [10_000_000 * k for k in range(1, 101)]  # 100 Hz
+    assert after_start('ground_truth/odom') == [8_000_000 * k for k in range(1, 126)]  # 125 Hz
     truth = got['ground_truth/odom'][-1]
     assert truth.header.frame_id == 'map' and truth.child_frame_id == 'base_link'
     imu = got['imu/data'][-1]
@@ -105,15 +105,15 @@ def test_lockstep_waits_for_commands(ros):
     pub = ros.node('one_shot').create_publisher(JointState, 'motor_commands', SENSOR_QOS)
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'the sim to subscribe')
     pub.publish(motor_command_msg(0, [HOVER_N] * 4))
-    ros.spin_until(lambda: time_ns(got['/clock'][-1].clock) == 2_000_000, 10.0, 'one step')
+    ros.spin_until(lambda: time_ns(got['/clock'][-1].clock) == 4_000_000, 10.0, 'one step')
     ros.spin_for(0.5)
-    assert max(time_ns(m.clock) for m in got['/clock']) == 2_000_000
+    assert max(time_ns(m.clock) for m in got['/clock']) == 4_000_000  # one 4 ms period
 
 
 def _run(ros, seed: int, steps: int) -> np.ndarray:
     got = listen(ros, {'ground_truth/odom': Odometry})
     sim_node(ros, seed=seed, start_position_m=[0.0, 0.0, 5.0])
-    stop = steps * 2_000_000
+    stop = steps * 4_000_000  # 4 ms periods
     pilot = Pilot(ros, [HOVER_N * 1.02, HOVER_N, HOVER_N, HOVER_N * 1.02], stop_ns=stop)
     ros.spin_until(lambda: pilot.clock_ns >= stop and any(
         time_ns(m.header.stamp) == stop for m in got['ground_truth/odom']), 60.0, 'the run')
@@ -128,10 +128,10 @@ def test_two_lockstep_runs_with_the_same_seed_are_identical():
     for _ in range(2):
         ros = RosHarness()
         try:
-            runs.append(_run(ros, seed=7, steps=300))
+            runs.append(_run(ros, seed=7, steps=150))
         finally:
             ros.close()
-    assert runs[0].shape[1] == 7 and len(runs[0]) >= 60  # 0.6 s of ground truth at 100 Hz
+    assert runs[0].shape[1] == 7 and len(runs[0]) >= 75  # 0.6 s of ground truth at 125 Hz
     assert np.array_equal(runs[0], runs[1])
     assert np.abs(runs[0][-1, :3] - runs[0][0, :3]).max() > 1e-3  # it did move
 
@@ -142,17 +142,17 @@ def test_bad_commands_are_rejected_and_the_last_valid_one_held(ros):
     pub = ros.node('bad_pilot').create_publisher(JointState, 'motor_commands', SENSOR_QOS)
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'the sim to subscribe')
     pub.publish(motor_command_msg(0, [HOVER_N] * 4))
-    ros.spin_until(lambda: node.sim.t_ns == 2_000_000, 10.0, 'one step')
+    ros.spin_until(lambda: node.sim.t_ns == 4_000_000, 10.0, 'one step')
     # each bad command answers its period: rejected, the last valid one held, time goes on
     for k, bad in enumerate(([np.nan, 1, 1, 1], [1, 1, 1, 99.0], [-1, 1, 1, 1])):
         pub.publish(motor_command_msg(node.sim.t_ns, bad))
-        ros.spin_until(lambda k=k: node.sim.t_ns == 2_000_000 * (k + 2), 10.0, 'a step')
+        ros.spin_until(lambda k=k: node.sim.t_ns == 4_000_000 * (k + 2), 10.0, 'a step')
     assert node.sim.rejected_commands == 3
     assert np.allclose(node.sim.command, HOVER_N)
     # a command for a time already past changes nothing
     pub.publish(motor_command_msg(0, [0.2] * 4))
     ros.spin_for(0.3)
-    assert node.sim.t_ns == 8_000_000 and np.allclose(node.sim.command, HOVER_N)
+    assert node.sim.t_ns == 16_000_000 and np.allclose(node.sim.command, HOVER_N)
 
 
 def test_an_unknown_world_file_fails_at_start_up():
@@ -173,18 +173,20 @@ def test_the_scanner_reports_each_new_cell_once(ros):
     ros.spin_until(lambda: pilot.clock_ns >= 500_000_000, 60.0, '0.5 s with scans')
     ros.spin_for(0.3)
     stamps = [time_ns(m.header.stamp) for m in got['scan/points']]
-    assert [t for t in stamps if t > 0] == [100_000_000 * k for k in range(1, 6)]  # 10 Hz
+    # 10 Hz, each scan from the ground truth (125 Hz, every 8 ms) at or just before its time
+    assert [t for t in stamps if t > 0] == [96_000_000, 200_000_000, 296_000_000, 400_000_000,
+                                            496_000_000]
     cells = np.vstack([cloud_points(m) for m in got['obstacles/detected']])
     assert len(cells) == len(np.unique(np.round(cells, 6), axis=0))  # each cell once
     # standing still: only the first scan finds new cells
     assert len({time_ns(m.header.stamp) for m in got['obstacles/detected']}) == 1
     hits = cloud_points(got['scan/points'][0])
     assert len(hits) > 10 and np.linalg.norm(hits[:, :2] - [-400, -240], axis=1).max() <= 30.01
-    assert got['lockstep/scan'] and time_ns(got['lockstep/scan'][-1].clock) >= 498_000_000
+    assert got['lockstep/scan'] and time_ns(got['lockstep/scan'][-1].clock) >= 496_000_000
 
 
 def test_a_lidar_blackout_delivers_no_scans_and_time_goes_on(ros):
-    # blacked out from 0.2 s for 0.2 s: no scan/points at 0.2 and 0.3 s (an empty cloud would be
+    # blacked out from 0.2 s for 0.2 s: no scan/points at 0.2 and 0.296 s (an empty cloud would be
     # open sky to the mission, no cloud is a silent lidar), while the lockstep reports go on
     got = listen(ros, {'scan/points': PointCloud2, 'lockstep/scan': Clock,
                        'faults': DiagnosticArray})
@@ -196,10 +198,13 @@ def test_a_lidar_blackout_delivers_no_scans_and_time_goes_on(ros):
     ros.spin_until(lambda: pilot.clock_ns >= 600_000_000, 60.0, '0.6 s with a blackout')
     ros.spin_for(0.3)
     stamps = sorted({time_ns(m.header.stamp) for m in got['scan/points']} - {0})
-    assert stamps == [100_000_000 * k for k in (1, 4, 5, 6)]
+    # the scans due at 0.1, 0.4, 0.5 and 0.6 s, from the ground truth (every 8 ms) at or just
+    # before each
+    assert stamps == [96_000_000, 400_000_000, 496_000_000, 600_000_000]
     assert all(len(cloud_points(m)) > 10 for m in got['scan/points'])  # no empty clouds
     reports = {time_ns(m.clock) for m in got['lockstep/scan']}
-    assert {199_999_999, 299_999_999, 399_999_999} <= reports  # the blackout's scans too
+    # done up to the instant before the next scan: after the scans at 96, 200 and 296 ms
+    assert {199_999_999, 295_999_999, 399_999_999} <= reports  # the blackout's scans too
     assert [s.message for m in got['faults'] for s in m.status] == ['active', 'ended']
 
 
@@ -218,7 +223,7 @@ def test_a_scan_with_detections_holds_time_until_the_listed_nodes_answer(ros):
     assert all(time_ns(m.clock) < detected_ns for m in got['lockstep/scan'])
     planner.publish(Clock(clock=got['obstacles/detected'][0].header.stamp))
     ros.spin_until(lambda: pilot.clock_ns >= 300_000_000, 60.0, 'time moving on')
-    assert time_ns(got['lockstep/scan'][-1].clock) >= 298_000_000
+    assert time_ns(got['lockstep/scan'][-1].clock) >= 296_000_000
 
 
 def test_time_starts_only_once_the_listed_topics_are_subscribed(ros):
@@ -231,7 +236,7 @@ def test_time_starts_only_once_the_listed_topics_are_subscribed(ros):
     ros.spin_until(lambda: pilot.clock_ns >= 100_000_000, 30.0, 'time to start')
     stamps = [time_ns(m.header.stamp) for m in got['imu/data']]
     assert stamps[0] == 0  # the sensors of time 0 reach the late subscriber
-    assert stamps[:5] == [0, 2_000_000, 4_000_000, 6_000_000, 8_000_000]
+    assert stamps[:5] == [0, 4_000_000, 8_000_000, 12_000_000, 16_000_000]  # 250 Hz
     with pytest.raises(ValueError, match='expected topic:count'):
         sim_node(ros, start_when_subscribed=['imu/data'])
 
@@ -265,7 +270,7 @@ def test_real_time_mode_runs_without_commands(ros):
     node = sim_node(ros, lockstep=False, realtime_factor=4.0)
     ros.spin_until(lambda: node.sim.t_ns >= 4_000_000_000, 20.0, '4 s of simulated time')
     timing = node.timing
-    assert timing.periods == node.sim.t_ns // 2_000_000
+    assert timing.periods == node.sim.t_ns // 4_000_000  # 4 ms periods
     assert timing.late_periods == timing.periods and timing.late_commands == 0
     ros.spin_until(lambda: got['sim/diagnostics'], 10.0, 'the timing report')
     values = {v.key: v.value for v in got['sim/diagnostics'][-1].status[0].values}

@@ -63,7 +63,7 @@ def assert_std_within(samples: np.ndarray, sigma, rel: float = 0.05) -> None:
     np.testing.assert_allclose(std, sigma, rtol=rel)
 
 
-def imu_run(model: ImuModel, n: int = N, rate_hz: float = 500.0):
+def imu_run(model: ImuModel, n: int = N, rate_hz: float = ImuConfig().rate_hz):
     rows = [model.sample(k / rate_hz, AT_REST, np.zeros(3)) for k in range(n)]
     accel = np.array([r.accel_B for r in rows])
     gyro = np.array([r.gyro_B for r in rows])
@@ -74,18 +74,38 @@ def imu_run(model: ImuModel, n: int = N, rate_hz: float = 500.0):
 
 # --- IMU ------------------------------------------------------------------------------------
 
+#: FCND's per-sample IMU sigmas (SimIMU at 500 Hz): accelerometer [m/s^2], gyro [rad/s].
+FCND_IMU_RATE_HZ = 500.0
+FCND_ACCEL_SIGMA = np.array([0.5, 0.5, 1.5])
+FCND_GYRO_SIGMA = np.array([0.5, 0.5, 0.5])
+
+
 def test_imu_white_noise_matches_fcnd_sigmas():
-    model = ImuModel(ImuConfig(), np.random.default_rng(1))
-    accel, gyro, accel_bias, gyro_bias = imu_run(model)
+    # the defaults keep FCND's noise densities (sigma / sqrt(rate)) at the 250 Hz step ...
+    config = ImuConfig()
+    assert config.rate_hz == 250.0
+    sigma_a, sigma_g = np.array(config.accel_sigma), np.array(config.gyro_sigma)
+    np.testing.assert_allclose(sigma_a / math.sqrt(config.rate_hz),
+                               FCND_ACCEL_SIGMA / math.sqrt(FCND_IMU_RATE_HZ), rtol=2e-6)
+    np.testing.assert_allclose(sigma_g / math.sqrt(config.rate_hz),
+                               FCND_GYRO_SIGMA / math.sqrt(FCND_IMU_RATE_HZ), rtol=2e-6)
+    np.testing.assert_allclose(sigma_a, [0.353553, 0.353553, 1.06066], rtol=1e-6)
+    # ... and the samples at that rate have the configured per-sample spread
+    model = ImuModel(config, np.random.default_rng(1))
+    accel, gyro, accel_bias, gyro_bias = imu_run(model, rate_hz=config.rate_hz)
     accel_noise = accel - AT_REST - accel_bias
     gyro_noise = gyro - gyro_bias
-    assert_std_within(accel_noise, [0.5, 0.5, 1.5])
-    assert_std_within(gyro_noise, [0.5, 0.5, 0.5])
-    assert np.all(np.abs(accel_noise.mean(axis=0)) < 4 * np.array([0.5, 0.5, 1.5]) / math.sqrt(N))
-    np.testing.assert_array_equal(model.accel_sigma, [0.5, 0.5, 1.5])
-    np.testing.assert_array_equal(model.gyro_sigma, [0.5, 0.5, 0.5])
-    np.testing.assert_allclose(model.accel_covariance, np.diag([0.25, 0.25, 2.25]))
-    np.testing.assert_allclose(model.gyro_covariance, np.diag([0.25, 0.25, 0.25]))
+    assert_std_within(accel_noise, sigma_a)
+    assert_std_within(gyro_noise, sigma_g)
+    assert np.all(np.abs(accel_noise.mean(axis=0)) < 4 * sigma_a / math.sqrt(N))
+    np.testing.assert_array_equal(model.accel_sigma, sigma_a)
+    np.testing.assert_array_equal(model.gyro_sigma, sigma_g)
+    np.testing.assert_allclose(model.accel_covariance, np.diag(sigma_a ** 2))
+    np.testing.assert_allclose(model.gyro_covariance, np.diag(sigma_g ** 2))
+    np.testing.assert_allclose(np.diag(model.accel_covariance),
+                               FCND_ACCEL_SIGMA ** 2 / 2, rtol=4e-6)  # (0.25, 0.25, 2.25) / 2
+    np.testing.assert_allclose(np.diag(model.gyro_covariance),
+                               FCND_GYRO_SIGMA ** 2 / 2, rtol=4e-6)
 
 
 def test_imu_raw_readings_without_bias_walk_have_the_configured_spread():
@@ -101,10 +121,11 @@ def test_imu_raw_readings_without_bias_walk_have_the_configured_spread():
 
 
 def test_imu_accel_x_inside_one_sigma_about_68_percent():
-    # FCND scenario 06: |accel x| < sigma for 64-73 % of the samples at rest
+    # FCND scenario 06: |accel x| < sigma for 64-73 % of the samples at rest (FCND's 0.5 at
+    # 500 Hz; the per-sample sigma at the configured rate, 0.353553 at 250 Hz)
     config = ImuConfig(accel_bias_rw=(0.0, 0.0, 0.0))
     accel, _, _, _ = imu_run(ImuModel(config, np.random.default_rng(3)))
-    inside = np.mean(np.abs(accel[:, 0]) < 0.5)
+    inside = np.mean(np.abs(accel[:, 0]) < config.accel_sigma[0])
     assert 0.64 <= inside <= 0.73
 
 
@@ -170,14 +191,16 @@ def test_imu_clips_at_6g_and_flags_it():
 
 
 def test_imu_clipping_with_noise_never_exceeds_the_range():
-    model = ImuModel(ImuConfig(), np.random.default_rng(8))
-    f_B = np.array([0.0, 0.0, 6 * G - 1.0])  # 1 m/s^2 below the range, z sigma 1.5
-    rows = [model.sample(k / 500.0, f_B, np.zeros(3)) for k in range(2000)]
+    config = ImuConfig()
+    model = ImuModel(config, np.random.default_rng(8))
+    sigma_z = config.accel_sigma[2]  # 1.06066 m/s^2 at 250 Hz
+    f_B = np.array([0.0, 0.0, 6 * G - 2 / 3 * sigma_z])  # 0.71 m/s^2 below the range
+    rows = [model.sample(k / config.rate_hz, f_B, np.zeros(3)) for k in range(2000)]
     z = np.array([r.accel_B[2] for r in rows])
     flags = np.array([r.clipped for r in rows])
     assert z.max() == pytest.approx(6 * G)
     np.testing.assert_array_equal(flags, z >= 6 * G)
-    assert 0.2 < flags.mean() < 0.35  # P(N(0, 1.5) > 1) = 0.25
+    assert 0.2 < flags.mean() < 0.35  # P(N(0, sigma_z) > 2/3 sigma_z) = 0.25
 
 
 def test_imu_rejects_bad_inputs():
@@ -474,7 +497,7 @@ def test_schedule_fires_exact_counts_and_times_over_one_hour():
         t = schedule.next_due_ns()
         for name in schedule.due(t):
             times[name].append(t)
-    for name, period in (('imu', 2_000_000), ('gps', 100_000_000),
+    for name, period in (('imu', 4_000_000), ('gps', 100_000_000),
                          ('magnetometer', 10_000_000), ('barometer', 10_000_000)):
         assert schedule.period_ns(name) == period
         fired = np.array(times[name], dtype=np.int64)
@@ -642,9 +665,16 @@ def test_configs_normalise_and_freeze():
 
 def test_defaults_are_fcnd():
     config = SensorConfig()
-    assert config.imu.rate_hz == 500.0 and config.gps.rate_hz == 10.0
+    # the IMU at the 250 Hz step with FCND's noise densities (0.5, 0.5, 1.5 m/s^2 and 0.5 rad/s
+    # per sample at 500 Hz: the same sigma / sqrt(rate))
+    assert config.imu.rate_hz == 250.0 and config.gps.rate_hz == 10.0
     assert config.magnetometer.rate_hz == 100.0
-    assert config.imu.accel_sigma == (0.5, 0.5, 1.5) and config.imu.gyro_sigma == (0.5,) * 3
+    assert config.imu.accel_sigma == (0.353553, 0.353553, 1.06066)
+    assert config.imu.gyro_sigma == (0.353553,) * 3
+    np.testing.assert_allclose(np.array(config.imu.accel_sigma) / math.sqrt(config.imu.rate_hz),
+                               np.array([0.5, 0.5, 1.5]) / math.sqrt(500.0), rtol=2e-6)
+    np.testing.assert_allclose(np.array(config.imu.gyro_sigma) / math.sqrt(config.imu.rate_hz),
+                               0.5 / math.sqrt(500.0), rtol=2e-6)
     assert config.gps.position_sigma_enu == (0.7, 0.7, 2.0)
     assert config.gps.velocity_sigma_enu == (0.1, 0.1, 0.3)
     assert config.gps.correlated_sigma_enu == (0.0, 0.0, 0.0)  # off by default

@@ -32,6 +32,10 @@ _GPS_VEL_SIGMA = np.array([0.1, 0.1, 0.3])
 _MAG_SIGMA = 2.3e-6
 _BARO_SIGMA_M = 0.1
 _IMU_PERIOD_NS = 4_000_000
+#: The magnetometer's and barometer's period (100 Hz) and the GPS's (10 Hz) [ns]: not
+#: multiples of the IMU's, so each is applied after the first IMU step at or after its time.
+_MAG_PERIOD_NS = 10_000_000
+_GPS_PERIOD_NS = 100_000_000
 
 
 def _summary(samples_ns: list[int]) -> dict[str, float | int]:
@@ -76,6 +80,7 @@ def ekf_benchmarks(duration_s: float = 10.0, seed: int = 0,
     accel = np.array([0.0, 0.0, g]) + _ACCEL_SIGMA * rng.standard_normal((steps, 3))
     gyro = _GYRO_SIGMA * rng.standard_normal((steps, 3))
     accel_rows, gyro_rows = accel.tolist(), gyro.tolist()
+    next_mag_ns, next_gps_ns = _MAG_PERIOD_NS, _GPS_PERIOD_NS
     for k in range(1, steps + 1):
         t = k * _IMU_PERIOD_NS
         drags = ekf.stats['drag'].accepted + ekf.stats['drag'].rejected
@@ -86,23 +91,25 @@ def ekf_benchmarks(duration_s: float = 10.0, seed: int = 0,
             predict_drag.append(elapsed)
         else:
             predict.append(elapsed)
-        if k % 5 == 0:
+        while next_mag_ns <= t:
             field_B = field_W + _MAG_SIGMA * rng.standard_normal(3)
             begin = clock()
-            ekf.update_mag(t, field_B, (_MAG_SIGMA ** 2,) * 3)
+            ekf.update_mag(next_mag_ns, field_B, (_MAG_SIGMA ** 2,) * 3)
             mag.append(clock() - begin)
             pressure = atmosphere.pressure_pa(p_true[2] + _BARO_SIGMA_M * rng.standard_normal())
             begin = clock()
-            ekf.update_baro(t, pressure, baro_var)
+            ekf.update_baro(next_mag_ns, pressure, baro_var)
             baro.append(clock() - begin)
-        if k % 50 == 0:
+            next_mag_ns += _MAG_PERIOD_NS
+        while next_gps_ns <= t:
             p = p_true + _GPS_SIGMA * rng.standard_normal(3)
             v = _GPS_VEL_SIGMA * rng.standard_normal(3)
             lat, lon, alt = frame.enu_to_geodetic(p)
             begin = clock()
-            ekf.update_gps(t, float(lat), float(lon), float(alt), v, _GPS_SIGMA ** 2,
+            ekf.update_gps(next_gps_ns, float(lat), float(lon), float(alt), v, _GPS_SIGMA ** 2,
                            _GPS_VEL_SIGMA ** 2)
             gps.append(clock() - begin)
+            next_gps_ns += _GPS_PERIOD_NS
     imu_total = sum(predict) + sum(predict_drag)
     return {
         'predict': _summary(predict),
@@ -114,7 +121,8 @@ def ekf_benchmarks(duration_s: float = 10.0, seed: int = 0,
         'baro_update': _summary(baro),
         'target_predict_us': 100.0,
         'config': {'states': ekf.dim, 'drag_fusion': config.drag_fusion,
-                   'baro': config.baro_enabled, 'imu_rate_hz': 250.0, 'mag_rate_hz': 100.0,
-                   'baro_rate_hz': 100.0, 'gps_rate_hz': 10.0,
+                   'baro': config.baro_enabled, 'imu_rate_hz': 1e9 / _IMU_PERIOD_NS,
+                   'mag_rate_hz': 1e9 / _MAG_PERIOD_NS, 'baro_rate_hz': 1e9 / _MAG_PERIOD_NS,
+                   'gps_rate_hz': 1e9 / _GPS_PERIOD_NS,
                    'duration_s': duration_s, 'seed': seed},
     }
