@@ -10,7 +10,7 @@ kind                   effect (magnitudes: :class:`FaultConfig`, config/faults.y
 =====================  ============================================================  =========
 ``gps-loss``           no GPS fix or velocity                                        to the end
 ``gps-glitch``         every fix jumps by ``gps_glitch_offset_m`` (a multipath jump)  3 s
-``imu-spike``          ``imu_spike_accel_mps2`` and ``imu_spike_gyro_radps`` added to  2 ms (one
+``imu-spike``          ``imu_spike_accel_mps2`` and ``imu_spike_gyro_radps`` added to  4 ms (one
                        every IMU sample (clipped at the IMU's range)               sample)
 ``mag-disturbance``    the field the magnetometer reads is the Earth field turned by  to the end
                        ``mag_disturbance_rad`` about up (a steel structure nearby)
