@@ -175,23 +175,24 @@ def test_the_controller_follows_a_held_setpoint_and_waits_for_the_next(ros):
     controller waits for the next."""
     controller = ros.node('controller', ControllerNode)
     got, inputs, commander = controller_probe(ros)
+    # the mission's grid: a setpoint every 16 ms, the odometry every 8 ms, the IMU every 4 ms
     commander.publish(setpoint_msg(0, Setpoint(np.array([0.0, 0.0, 1.0]),
                                                np.array([1.0, 0.0, 0.0])),
-                                   hold_ns=10_000_000))
-    ros.spin_until(lambda: controller.covered_ns == 9_999_999, 10.0, 'the setpoint')
-    inputs.odom(odometry_msg(0, [0, 0, 1], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0]))
-    wait_for_odometry(ros, controller, 0)
-    for k in range(6):  # 0 .. 10 ms: the last is the next setpoint's time
-        inputs.imu(k * 2_000_000)
-    ros.spin_until(lambda: len(got) >= 5, 10.0, 'five commands')
+                                   hold_ns=16_000_000))
+    ros.spin_until(lambda: controller.covered_ns == 15_999_999, 10.0, 'the setpoint')
+    for t in (0, 8_000_000):  # 0 .. 8 ms pair with the odometry of 0, 12 and 16 ms with 8's
+        inputs.odom(odometry_msg(t, [0, 0, 1], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0]))
+    wait_for_odometry(ros, controller, 8_000_000)
+    for k in range(5):  # 0 .. 16 ms: the last is the next setpoint's time
+        inputs.imu(k * 4_000_000)
+    ros.spin_until(lambda: len(got) >= 4, 10.0, 'four commands')
     ros.spin_for(0.3)
-    assert [time_ns(m.header.stamp) for m in got] == [0, 2_000_000, 4_000_000, 6_000_000,
-                                                      8_000_000]
-    commander.publish(setpoint_msg(10_000_000, Setpoint(np.array([0.0, 0.0, 1.0])),
-                                   hold_ns=10_000_000))
-    ros.spin_until(lambda: len(got) >= 6, 10.0, 'the command of 10 ms')
-    assert time_ns(got[5].header.stamp) == 10_000_000
-    assert controller.covered_ns == 19_999_999 and controller.setpoint.v_W[0] == 0.0
+    assert [time_ns(m.header.stamp) for m in got] == [0, 4_000_000, 8_000_000, 12_000_000]
+    commander.publish(setpoint_msg(16_000_000, Setpoint(np.array([0.0, 0.0, 1.0])),
+                                   hold_ns=16_000_000))
+    ros.spin_until(lambda: len(got) >= 5, 10.0, 'the command of 16 ms')
+    assert time_ns(got[4].header.stamp) == 16_000_000
+    assert controller.covered_ns == 31_999_999 and controller.setpoint.v_W[0] == 0.0
 
 
 def test_the_controller_holds_a_setpoint_with_the_sim_in_lockstep_and_holds_on_nan(ros):
@@ -206,19 +207,20 @@ def test_the_controller_holds_a_setpoint_with_the_sim_in_lockstep_and_holds_on_n
     target = np.array([1.0, 0.5, 3.0])
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'the controller')
     pub.publish(setpoint_msg(0, Setpoint(target)))
-    ros.spin_until(lambda: len(rec.got['ground_truth/odom']) > 300, 120.0, '3 s of flight')
+    ros.spin_until(lambda: len(rec.got['ground_truth/odom']) > 375, 120.0,
+                   '3 s of flight')  # the ground truth at 125 Hz
     truth = rec.truth()
     final = truth[-1]
     assert np.linalg.norm(final['p_W'] - target) < 0.05, final['p_W']
     # one command per control period, every one for a time the sim asked for
     stamps = [time_ns(m.header.stamp) for m in rec.got['motor_commands']]
-    assert np.all(np.diff(stamps) == 2_000_000)
+    assert np.all(np.diff(stamps) == 4_000_000)
     # a NaN setpoint is refused and the last one held: the vehicle stays put
     nan_sp = setpoint_msg(0, Setpoint(target))
     nan_sp.points[0].transforms[0].translation.z = math.nan
     pub.publish(nan_sp)
     count = len(truth)
-    ros.spin_until(lambda: len(rec.got['ground_truth/odom']) > count + 100, 60.0, '1 s more')
+    ros.spin_until(lambda: len(rec.got['ground_truth/odom']) > count + 125, 60.0, '1 s more')
 
     late = rec.truth()[count:]
     assert max(np.linalg.norm(s['p_W'] - target) for s in late) < 0.05
@@ -238,15 +240,15 @@ def test_the_controller_does_not_use_nan_odometry_and_says_when_it_gets_stale(ro
     commander.publish(setpoint_msg(0, Setpoint(np.array([0.0, 0.0, 1.0])), hold_ns=10**9))
     ros.spin_until(lambda: controller.setpoint is not None, 10.0, 'the setpoint')
     inputs.odom(odometry_msg(0, [0, 0, 1], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0]))
-    inputs.odom(odometry_msg(10_000_000, [math.nan, 0, 0], [0, 0, 0, 1], [0, 0, 0],
+    inputs.odom(odometry_msg(8_000_000, [math.nan, 0, 0], [0, 0, 0, 1], [0, 0, 0],
                              [0, 0, 0]))
-    wait_for_odometry(ros, controller, 10_000_000)
-    for k in range(1, 21):  # 2 .. 40 ms on the odometry of 0
-        inputs.imu(k * 2_000_000)
+    wait_for_odometry(ros, controller, 8_000_000)
+    for k in range(1, 11):  # 4 .. 40 ms on the odometry of 0
+        inputs.imu(k * 4_000_000)
         ros.spin_until(lambda k=k: len(got) >= k, 10.0, f'command {k}')
-    assert [time_ns(m.header.stamp) for m in got] == [k * 2_000_000 for k in range(1, 21)]
+    assert [time_ns(m.header.stamp) for m in got] == [k * 4_000_000 for k in range(1, 11)]
     assert all(np.isfinite(motor_command_arrays(m)).all() for m in got)
-    assert controller.stale_commands == 5  # 32 .. 40 ms: older than 30 ms
+    assert controller.stale_commands == 3  # 32 .. 40 ms: older than 30 ms
     assert controller.worst_age_ms == pytest.approx(40.0)
     ros.spin_until(lambda: any(s.level == DiagnosticStatus.WARN for s in status), 10.0,
                    'the stale warning')
@@ -264,24 +266,25 @@ def test_the_controller_answers_no_estimate_at_once_with_idle_rotors(ros):
     got, inputs, commander = controller_probe(ros)
     inputs.odom(no_estimate_msg(0))
     wait_for_odometry(ros, controller, 0)
-    for k in range(1, 4):
-        inputs.imu(k * 2_000_000)
-    ros.spin_until(lambda: len(got) >= 3, 10.0, 'three commands')
-    assert [time_ns(m.header.stamp) for m in got] == [2_000_000, 4_000_000, 6_000_000]
+    for k in range(1, 3):  # 4 and 8 ms pair with the odometry of 0
+        inputs.imu(k * 4_000_000)
+    ros.spin_until(lambda: len(got) >= 2, 10.0, 'two commands')
+    assert [time_ns(m.header.stamp) for m in got] == [4_000_000, 8_000_000]
     idle = controller.vehicle.thrust_min_n
     for msg in got:
         np.testing.assert_allclose(motor_command_arrays(msg), [idle] * 4)
-    inputs.imu(12_000_000)  # pairs with the odometry of 10 ms: not there yet
+    inputs.imu(12_000_000)  # pairs with the odometry of 8 ms: not there yet
     ros.spin_for(0.3)
-    assert len(got) == 3
+    assert len(got) == 2
     # the first estimate waits for its setpoint (sync_setpoint), then flies
-    inputs.odom(odometry_msg(10_000_000, [0, 0, 1], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0]))
+    inputs.odom(odometry_msg(8_000_000, [0, 0, 1], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0]))
     ros.spin_for(0.3)
-    assert len(got) == 3
-    commander.publish(setpoint_msg(12_000_000, Setpoint(np.array([0.0, 0.0, 2.0]))))
-    ros.spin_until(lambda: len(got) >= 4, 10.0, 'the first real command')
-    assert time_ns(got[3].header.stamp) == 12_000_000
-    assert motor_command_arrays(got[3]).min() > idle + 0.1  # climbing toward 2 m
+    assert len(got) == 2
+    commander.publish(setpoint_msg(0, Setpoint(np.array([0.0, 0.0, 2.0])),
+                                   hold_ns=16_000_000))  # the mission's: 0 .. 16 ms
+    ros.spin_until(lambda: len(got) >= 3, 10.0, 'the first real command')
+    assert time_ns(got[2].header.stamp) == 12_000_000
+    assert motor_command_arrays(got[2]).min() > idle + 0.1  # climbing toward 2 m
 
 
 def mission_graph(ros, start, goal, altitude=3.0, empty_plan=False, delay_s=0.0,
@@ -337,7 +340,7 @@ def test_in_lockstep_a_slow_planner_costs_wall_time_not_simulated_time(ros):
     assert truth_at_answer == [goal_ns]
     stamps = [time_ns(m.header.stamp) for m in rec.got['setpoint']]
     assert stamps == sorted(set(stamps))  # one setpoint per step, the withheld one once
-    assert np.all(np.diff(stamps) == 20_000_000)  # the mission steps every 20 ms
+    assert np.all(np.diff(stamps) == 16_000_000)  # the mission steps every 16 ms
     holds = [setpoint_hold_ns(m) for m in rec.got['setpoint']]
     assert [s + h for s, h in zip(stamps, holds, strict=True)][:-1] == stamps[1:]  # to the next
     _, first = setpoint_from_msg(rec.got['setpoint'][stamps.index(goal_ns)])
@@ -399,9 +402,11 @@ def test_an_empty_plan_in_flight_holds_then_lands_where_it_held(ros):
 
 
 def test_a_lidar_blackout_holds_the_mission_until_the_scans_are_back(ros):
-    # the scan node in lockstep, blacked out from 4 s for 2 s: its last scan is of 3.9 s, the
-    # mission holds on its first step more than 0.5 s later (4.42 s) and resumes on the scan of
-    # 6 s; simulated time, so the same on every run
+    # the scan node in lockstep, blacked out from 4 s for 2 s: its last scan is of 3.896 s (the
+    # scan due at 3.9 s, cast from the ground truth at or before it, every 8 ms), the mission
+    # holds on its first step (every 16 ms) more than 0.5 s later: 4.400 s, 0.504 s after it
+    # (4.384 s is 0.488 s after), and resumes on the scan of 6 s; simulated time, so the same
+    # on every run
     start, goal = (0.0, 0.0, 0.0), (40.0, 0.0, 0.0)
     rec, mission, _ = mission_graph(ros, start, goal, sim_params={
         'lockstep_participants': ['scan']})
@@ -412,12 +417,12 @@ def test_a_lidar_blackout_holds_the_mission_until_the_scans_are_back(ros):
     assert mission.finished.result() == 0
     events = [m.data for m in rec.got['mission/events']]
     lidar = [e for e in events if 'lidar' in e]
-    assert lidar == ['failsafe: lidar lost (no scan for 0.52 s > 0.5 s): holding for up to 10 s '
+    assert lidar == ['failsafe: lidar lost (no scan for 0.50 s > 0.5 s): holding for up to 10 s '
                      'for it to come back, then landing', 'failsafe: lidar back: resuming']
-    truth = {round(s['t'], 2): s['p_W'] for s in rec.truth()}
+    truth = {round(s['t'] * 1000): s['p_W'] for s in rec.truth()}  # [ms]: every 8 ms
     # at 5 m/s when the scans stop; stopped, back at the hover point before they come back,
     # and never further from the last scan's position than docs/mission.md's 2.6 m + 4.2 m
-    assert truth[4.4][0] - truth[4.3][0] == pytest.approx(0.5, abs=0.05)
-    assert abs(truth[6.0][0] - truth[4.42][0]) < 0.2
-    farthest = max(truth[round(t, 2)][0] for t in np.arange(4.42, 6.0, 0.01))
-    assert 0.5 < farthest - truth[4.42][0] < 3.0 and farthest - truth[3.9][0] < 2.6 + 4.2
+    assert truth[4400][0] - truth[4200][0] == pytest.approx(1.0, abs=0.1)
+    assert abs(truth[6000][0] - truth[4400][0]) < 0.2
+    farthest = max(truth[t][0] for t in range(4400, 6001, 8))
+    assert 0.5 < farthest - truth[4400][0] < 3.0 and farthest - truth[3896][0] < 2.6 + 4.2

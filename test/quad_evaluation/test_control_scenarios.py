@@ -50,7 +50,8 @@ def _trace(values: list[float]) -> Trace:
 
 
 def test_grading_latches_like_fcnd_and_also_requires_the_bar_to_hold():
-    metric = MetricSpec('north_error', 'quad', 'north_error', 0.1, window_s=0.01, unit='m')
+    metric = MetricSpec('north_error', 'quad', 'north_error', 0.1,
+                        window_s=5 * CONTROL_PERIOD_S, unit='m')
     # 5 samples over, 10 under (a window is 5 samples), then 5 over again, 10 under
     values = [0.2] * 5 + [0.05] * 10 + [0.3] * 5 + [0.02] * 10
     result = grade(metric, _trace(values))
@@ -106,7 +107,7 @@ def test_quad_scenario_prints_json_and_records_a_namespaced_bag(tmp_path):
     assert set(topics) == {f'/quad{i}/{t}' for i in (1, 2, 3)
                            for t in ('ground_truth/odom', 'setpoint', 'motor_commands')} | {
         '/scenario/result'}
-    assert len(topics['/quad2/ground_truth/odom']) == 1500  # 3 s at 500 Hz
+    assert len(topics['/quad2/ground_truth/odom']) == 750  # 3 s at 250 Hz
     # the bag alone reproduces the graded error: quad2's last pose against its setpoint
     last = odometry_arrays(topics['/quad2/ground_truth/odom'][-1])['p_W']
     _, setpoint = setpoint_from_msg(topics['/quad2/setpoint'][-1])

@@ -78,7 +78,7 @@ ROBUST = {
 }
 #: Message rates [Hz] of the bag's topics (the simulator's sensor rates; one message per tick
 #: for the truth, the estimate and the clock), plus the sample at t = 0.
-RATES = {'/imu/data': 500, '/ground_truth/odom': 500, '/odom': 500, '/clock': 500,
+RATES = {'/imu/data': 250, '/ground_truth/odom': 250, '/odom': 250, '/clock': 250,
          '/gps/fix': 10, '/gps/vel': 10, '/magnetic_field': 100, '/air_pressure': 100}
 #: Each scenario with its seed: (name, seed, slow).
 RUNS = [('ekf-hover', 2, False), ('gps-glitch', 0, False), ('gps-outage', 0, False),
@@ -184,7 +184,8 @@ def test_the_bag_alone_reproduces_the_graded_glitch(recorded):
             - truth[t]['p_W'][0]
         jumped = JUMP_START_S <= t / 1e9 < JUMP_START_S + JUMP_S - 1e-9
         assert abs(east - (JUMP_M if jumped else 0.0)) < 4.0, t  # 0.7 m noise: 5 sigma
-    graded = [t for t in truth if t >= JUMP_START_S * 1e9 and (t // 2_000_000) % 10 == 0]
+    # the run's records: every fifth 4 ms tick (50 Hz)
+    graded = [t for t in truth if t >= JUMP_START_S * 1e9 and t % 20_000_000 == 0]
     peak = max(np.linalg.norm(estimate[t]['p_W'] - truth[t]['p_W']) for t in graded)
     assert peak == pytest.approx(metrics['glitch_peak_position_error']['value'], abs=1e-9)
     # the recorded covariance is the filter's: positive position variances
@@ -193,7 +194,7 @@ def test_the_bag_alone_reproduces_the_graded_glitch(recorded):
 
 def test_the_bag_alone_reproduces_the_graded_outage(recorded):
     """gps-outage's bag regraded from its messages (/odom against /ground_truth/odom at all
-    500 Hz stamps, the scenario's own outage_figures): the run's figures (graded at 50 Hz)
+    250 Hz stamps, the scenario's own outage_figures): the run's figures (graded at 50 Hz)
     within what the samples between its records add; the barometer holds the height."""
     _, report, bag = recorded('gps-outage', 0)
     figures = report['scenarios'][0]['runs'][0]['figures']
@@ -204,7 +205,7 @@ def test_the_bag_alone_reproduces_the_graded_outage(recorded):
     assert regraded['vertical_error_max_m'] < 1.0
     assert regraded['horizontal_error_over_3sigma_max'] < 1.0
     t, error, sigma = bag_position_errors(bag)
-    assert len(t) == round(EKF_SCENARIOS['gps-outage'].duration_s * 500) + 1
+    assert len(t) == round(EKF_SCENARIOS['gps-outage'].duration_s * 250) + 1
     assert (np.diff(t) > 0).all() and (sigma > 0).all() and error.shape == sigma.shape
     # scripts/regrade_outage.py says the same from the bag's folder, and grades the bars
     done = subprocess.run([PYTHON, str(REPOSITORY / 'scripts' / 'regrade_outage.py'),
@@ -281,7 +282,7 @@ def test_a_run_is_repeatable_and_the_seed_matters():
     assert not np.array_equal(a.pos_err, other.pos_err)
     assert np.ptp(flight(6.0, 'hover').p_W, axis=0).max() < 1e-9  # hover on truth stays put
     # a shorter flight is the beginning of a longer one (runs share the 30 s flight)
-    np.testing.assert_array_equal(flight(1.0).p_W, flight(2.0).p_W[:501])
+    np.testing.assert_array_equal(flight(1.0).p_W, flight(2.0).p_W[:251])  # 1 s at 250 Hz
 
 
 def test_noise_free_sensors_read_the_truth_and_drop_the_consistency_bars():
@@ -321,7 +322,8 @@ def test_quad_bench_ekf_prints_the_step_times():
     assert bench['target_predict_us'] == 100.0 and bench['config']['duration_s'] == 1.0
     counts = {k: bench[k]['count'] for k in ('predict', 'predict_with_drag', 'gps_update',
                                              'mag_update')}
-    assert counts == {'predict': 450, 'predict_with_drag': 50, 'gps_update': 10,
+    # 1 s at 250 Hz: every fifth IMU step also runs the drag update (50 Hz)
+    assert counts == {'predict': 200, 'predict_with_drag': 50, 'gps_update': 10,
                       'mag_update': 100}
     assert 0 < bench['predict']['median_us'] <= bench['predict']['p95_us']
     done = run_quad('bench', 'ekf', '--seconds', '-1')

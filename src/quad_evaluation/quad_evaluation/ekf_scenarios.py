@@ -94,6 +94,10 @@ if TYPE_CHECKING:
 #: The simulator's control period and IMU period [ns] (250 Hz).
 TICK_NS = SimConfig().period_ns
 NS_PER_S = 1_000_000_000
+#: A run's records (what it is graded on) are this far apart [ns]: 50 Hz.
+RECORD_PERIOD_NS = 20_000_000
+#: IMU ticks between two records (``run_seed``'s default ``record_every``): 5 at 250 Hz.
+RECORD_EVERY = max(1, RECORD_PERIOD_NS // TICK_NS)
 #: The map frame's origin: the default city's (``config/worlds/default_city.csv``), which the
 #: sim and ekf nodes use by default.
 FRAME = LocalFrame(DEFAULT_LAT0_DEG, DEFAULT_LON0_DEG)
@@ -312,7 +316,7 @@ INITS = ('perturbed', 'unknown_accel_bias', 'sensors')
 def run_seed(seed: int, duration_s: float = 20.0, *, path: str = 'lap',
              flight_s: float | None = None, sensors: SensorConfig | None = None,
              config: EkfConfig | None = None, gps_fault: GpsFault | None = None,
-             init: str = 'perturbed', record_every: int = 10,
+             init: str = 'perturbed', record_every: int = RECORD_EVERY,
              check: Callable[[Ekf], None] | None = None,
              keep_covariances: bool = False, keep_trace: bool = False,
              faults: Sequence[Fault] = ()) -> Run:
