@@ -149,7 +149,10 @@ def test_a_lidar_blackout_holds_short_of_a_hidden_building_and_finds_it_after(hi
     assert doc['success'] and run['code'] == 0 and doc['final_error_m'] < 0.5, doc['reason']
     events = [msg.data for _, _, msg in read_messages(bag, ['/mission/events'])]
     lidar = [e for e in events if 'lidar' in e]
-    assert lidar == ['failsafe: lidar lost (no scan for 0.52 s > 0.5 s): holding for up to 10 s '
+    # the last scan before 5 s is cast from the ground truth of 4.896 s (the one due at 4.9 s,
+    # on the 8 ms grid); the mission steps every 16 ms, the first more than 0.5 s after it at
+    # 5.408 s: 0.512 s without a scan
+    assert lidar == ['failsafe: lidar lost (no scan for 0.51 s > 0.5 s): holding for up to 10 s '
                      'for it to come back, then landing', 'failsafe: lidar back: resuming']
     assert [f['text'] for f in doc['failsafes']] == lidar
     scans = [time_ns(msg.header.stamp) / 1e9 for _, _, msg in read_messages(bag, ['/scan/points'])]
