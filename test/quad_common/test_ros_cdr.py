@@ -13,6 +13,7 @@ from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, Imu, JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_common.ros import cdr
 from quad_common.ros.conversions import (
@@ -113,6 +114,55 @@ def test_fluid_pressure_both_ways(stamp, frame, pressure, variance):
     assert same((back.fluid_pressure, back.variance), (pressure, variance))
 
 
+#: Durations a builtin_interfaces/Duration holds [ns], negative ones included.
+DURATIONS = st.integers(min_value=cdr.STAMP_MIN_NS, max_value=cdr.STAMP_MAX_NS)
+TRAJECTORY_POINTS = st.builds(
+    cdr.TrajectoryPointData,
+    st.lists(st.tuples(*[DOUBLES] * 7), max_size=2).map(tuple),
+    st.lists(st.tuples(*[DOUBLES] * 6), max_size=2).map(tuple),
+    st.lists(st.tuples(*[DOUBLES] * 6), max_size=2).map(tuple),
+    DURATIONS)
+
+
+def _points_of(msg: MultiDOFJointTrajectory) -> list[cdr.TrajectoryPointData]:
+    def twists(values):
+        return tuple(vec(t.linear, 'xyz') + vec(t.angular, 'xyz') for t in values)
+    return [cdr.TrajectoryPointData(
+        tuple(vec(t.translation, 'xyz') + vec(t.rotation, 'xyzw') for t in p.transforms),
+        twists(p.velocities), twists(p.accelerations),
+        p.time_from_start.sec * 10**9 + p.time_from_start.nanosec) for p in msg.points]
+
+
+def _same_points(a, b) -> bool:
+    return len(a) == len(b) and all(
+        x.time_from_start_ns == y.time_from_start_ns and all(
+            len(u) == len(v) and all(same(e, f) for e, f in zip(u, v, strict=True))
+            for u, v in zip(x[:3], y[:3], strict=True))
+        for x, y in zip(a, b, strict=True))
+
+
+@PROPERTY
+@given(STAMPS, TEXT, st.lists(TEXT, max_size=3), st.lists(TRAJECTORY_POINTS, max_size=3))
+def test_multi_dof_trajectory_both_ways(stamp, frame, names, points):
+    data = cdr.multi_dof_trajectory_cdr(stamp, names, points, frame)
+    msg = deserialize_message(data, MultiDOFJointTrajectory)
+    assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == stamp
+    assert msg.header.frame_id == frame and list(msg.joint_names) == names
+    assert _same_points(_points_of(msg), points)
+    back = cdr.decode_multi_dof_trajectory(serialize_message(msg))
+    assert (back.stamp_ns, back.frame_id, back.joint_names) == (stamp, frame, tuple(names))
+    assert _same_points(back.points, points)
+
+
+def test_a_trajectory_point_of_the_wrong_size_or_time_is_refused():
+    point = cdr.TrajectoryPointData(((1.0,) * 7,), ((1.0,) * 5,), (), 0)
+    with pytest.raises(ValueError, match='5 numbers where a Twist has 6'):
+        cdr.multi_dof_trajectory_cdr(0, ['base_link'], [point])
+    late = cdr.TrajectoryPointData((), (), (), cdr.STAMP_MAX_NS + 1)
+    with pytest.raises(ValueError, match='outside builtin_interfaces'):
+        cdr.multi_dof_trajectory_cdr(0, ['base_link'], [late])
+
+
 @PROPERTY
 @given(STAMPS)
 def test_clock_both_ways(stamp):
@@ -127,11 +177,15 @@ def test_clock_both_ways(stamp):
     (cdr.decode_joint_state, motor_command_bytes(5, [1, 2, 3, 4])),
     (cdr.decode_stamp, cdr.clock_cdr(5)),
     (cdr.decode_fluid_pressure, cdr.fluid_pressure_cdr(5, 101_325.0, 1.44)),
+    (cdr.decode_multi_dof_trajectory, cdr.multi_dof_trajectory_cdr(
+        5, ['base_link'], [cdr.TrajectoryPointData(((1.0,) * 7,), ((2.0,) * 6,),
+                                                   ((3.0,) * 6,), 16_000_000)] * 2, 'map')),
 ])
 def test_every_truncation_is_a_value_error_naming_the_type(decode, data):
     name = {cdr.decode_odometry: 'Odometry', cdr.decode_imu: 'Imu',
             cdr.decode_joint_state: 'JointState', cdr.decode_stamp: 'stamp',
-            cdr.decode_fluid_pressure: 'FluidPressure'}[decode]
+            cdr.decode_fluid_pressure: 'FluidPressure',
+            cdr.decode_multi_dof_trajectory: 'MultiDOFJointTrajectory'}[decode]
     decode(data)
     for n in range(len(data)):  # none of these ends in padding: every cut loses a field
         with pytest.raises(ValueError, match=name):
@@ -142,7 +196,8 @@ def test_every_truncation_is_a_value_error_naming_the_type(decode, data):
 @given(st.binary(max_size=300))
 def test_random_bytes_decode_or_raise_value_error(data):
     for decode in (cdr.decode_odometry, cdr.decode_imu, cdr.decode_joint_state,
-                   cdr.decode_stamp, cdr.decode_fluid_pressure):
+                   cdr.decode_stamp, cdr.decode_fluid_pressure,
+                   cdr.decode_multi_dof_trajectory):
         try:
             decode(data)
         except ValueError:

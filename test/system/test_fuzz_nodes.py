@@ -59,7 +59,7 @@ from quad_common.world import World
 from quad_common.world_io import save_colliders
 from quad_control.cascade import Setpoint
 from quad_control.controller_node import ControllerNode
-from quad_control.conversions import setpoint_msg
+from quad_control.conversions import setpoint_cdr
 from quad_estimation.ekf_node import EkfNode
 from quad_planning.planner_node import PlannerNode
 from quad_sim.conversions import fluid_pressure_bytes
@@ -127,8 +127,8 @@ def controller(ros):
     return Bench(node, 10_000 * MS, commands=recording(node.pub))
 
 
-def hover_setpoint(t_ns: int) -> MultiDOFJointTrajectory:
-    return setpoint_msg(t_ns, Setpoint(np.array([0.0, 0.0, 1.0])), hold_ns=20 * MS)
+def hover_setpoint(t_ns: int) -> bytes:
+    return setpoint_cdr(t_ns, Setpoint(np.array([0.0, 0.0, 1.0])), hold_ns=20 * MS)
 
 
 def imu_strategy(t_ns: int) -> st.SearchStrategy:
@@ -146,7 +146,8 @@ def imu_strategy(t_ns: int) -> st.SearchStrategy:
 @given(st.lists(st.one_of(
     st.tuples(st.just('imu/data'), imu_strategy(20_000 * MS)),
     st.tuples(st.just('odom'), odometry_strategy(20_000 * MS)),
-    st.tuples(st.just('setpoint'), hostile_messages(hover_setpoint(1_000 * MS)).map(wire))),
+    st.tuples(st.just('setpoint'), hostile_bytes(deserialize_message(
+        hover_setpoint(1_000 * MS), MultiDOFJointTrajectory)))),
     min_size=1, max_size=4))
 def test_the_controller_survives_hostile_imu_odometry_and_setpoints(controller, inputs):
     node, on, sent = controller.node, controller.on, controller.published['commands']
@@ -154,7 +155,7 @@ def test_the_controller_survives_hostile_imu_odometry_and_setpoints(controller, 
         on[topic](msg)
     t_ns = controller.advance(1_000 * MS)  # well after any valid stamp, on the 10 ms grid
     before = len(sent)
-    on['setpoint'](wire(hover_setpoint(t_ns)))
+    on['setpoint'](hover_setpoint(t_ns))
     on['odom'](odometry_bytes(t_ns, [0.0, 0.0, 1.0], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0],
                               np.eye(6), np.eye(6)))
     on['imu/data'](imu_bytes(t_ns + 2 * MS, np.array([0.0, 0.0, 9.8]), np.zeros(3)))
@@ -333,7 +334,7 @@ def test_nan_in_every_node_input_is_not_a_crash_named(ros, tmp_path):
     on = callbacks(controller)
     nan_odom = odometry_bytes(5 * MS, [math.nan] * 3, [0, 0, 0, 1], [0, 0, 0], [0, 0, 0])
     on['odom'](nan_odom)
-    on['setpoint'](wire(setpoint_msg(5 * MS, Setpoint(np.array([math.nan, 0.0, 1.0])))))
+    on['setpoint'](setpoint_cdr(5 * MS, Setpoint(np.array([math.nan, 0.0, 1.0]))))
     on = planner_node(ros, tmp_path, lockstep=False).on
     on['odom'](nan_odom)
     on['goal_pose'](wire(pose_stamped_msg(5 * MS, [math.nan, 0.0, 5.0])))

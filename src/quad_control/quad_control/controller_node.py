@@ -18,15 +18,15 @@ stamped later also releases it), so the result does not depend on which message 
 Without it (real time) the newest odometry and setpoint are used as they are.
 
 Setpoints (``setpoint``, trajectory_msgs/MultiDOFJointTrajectory, see
-``quad_control.conversions``): a setpoint that holds (the mission sends one every 20 ms) is
-followed moving on with its velocity and acceleration until its hold ends. An idle setpoint
-(no points) or none yet, no odometry yet, or odometry saying "no estimate" (an estimator still
-initializing, ``quad_common.ros.conversions.has_estimate``): every rotor at its idle thrust and
-the integrators reset. Bad input is logged (throttled) and held: a setpoint with NaN keeps the
-last valid setpoint; odometry with NaN or in another frame than ``map`` is not used (the one
-before goes on, getting older); a non-finite gyro sample or a failing cascade repeats the last
-command for that time. Time jumps of more than ``MAX_TIME_JUMP_S`` (a restarted clock, a bogus
-stamp) restart the timing instead of freezing it.
+``quad_control.conversions``, taken as CDR bytes): a setpoint that holds (the mission sends one
+every 16 ms) is followed moving on with its velocity and acceleration until its hold ends. An
+idle setpoint (no points) or none yet, no odometry yet, or odometry saying "no estimate" (an
+estimator still initializing, ``quad_common.ros.conversions.has_estimate``): every rotor at its
+idle thrust and the integrators reset. Bad input is logged (throttled) and held: a setpoint with
+NaN keeps the last valid setpoint; odometry with NaN or in another frame than ``map`` is not
+used (the one before goes on, getting older); a non-finite gyro sample or a failing cascade
+repeats the last command for that time. Time jumps of more than ``MAX_TIME_JUMP_S`` (a restarted
+clock, a bogus stamp) restart the timing instead of freezing it.
 
 Overload: the controller knows the age of the estimate each command acts on (command time
 minus odometry stamp; in lockstep at most ``odom_period_s`` plus one control period). An age
@@ -51,13 +51,12 @@ from sensor_msgs.msg import Imu, JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_common.rates import NAV_PERIOD_S, period_ns
-from quad_common.ros.cdr import decode_imu
+from quad_common.ros.cdr import decode_imu, decode_stamp
 from quad_common.ros.conversions import (
     decode_odometry,
     has_estimate,
     motor_command_bytes,
     time_msg,
-    time_ns,
 )
 from quad_common.ros.intra import StreamPublisher, stream_subscription
 from quad_common.ros.node_main import run_node
@@ -66,7 +65,7 @@ from quad_common.ros.qos import SENSOR_QOS
 from quad_common.rotations import rotate
 from quad_common.vehicle import VehicleParams
 from quad_control.cascade import Cascade, CascadeConfig, Setpoint
-from quad_control.conversions import setpoint_from_msg, setpoint_hold_ns
+from quad_control.conversions import decode_setpoint
 from quad_control.propagation import Estimate, EstimatePropagator, State
 
 WARN_PERIOD_S = 1.0
@@ -124,8 +123,8 @@ class ControllerNode(Node):
                                               SENSOR_QOS)
         stream_subscription(self, Imu, 'imu/data', self._on_imu, SENSOR_QOS)
         stream_subscription(self, Odometry, 'odom', self._on_odom, SENSOR_QOS)
-        self.create_subscription(MultiDOFJointTrajectory, 'setpoint', self._on_setpoint,
-                                 SENSOR_QOS)
+        stream_subscription(self, MultiDOFJointTrajectory, 'setpoint', self._on_setpoint,
+                            SENSOR_QOS)
         self.commands = 0
         self.get_logger().info(f'cascade at every IMU sample on the odometry of every '
                                f'{odom_period / 1e6:g} ms, '
@@ -135,11 +134,14 @@ class ControllerNode(Node):
         self.get_logger().warn(text, throttle_duration_sec=WARN_PERIOD_S)
 
     # -- inputs ---------------------------------------------------------------------------------
-    def _on_setpoint(self, msg: MultiDOFJointTrajectory) -> None:
-        stamp = time_ns(msg.header.stamp)
+    def _on_setpoint(self, data: bytes) -> None:
         try:
-            _, setpoint = setpoint_from_msg(msg)
-            hold = setpoint_hold_ns(msg)
+            stamp = decode_stamp(data)
+        except ValueError as exc:
+            self._warn(f'setpoint unreadable, ignored: {exc}')
+            return
+        try:
+            _, setpoint, hold = decode_setpoint(data)
         except ValueError as exc:  # the last one goes on (and covers this time)
             self._warn(f'setpoint rejected, holding the last one: {exc}')
             self.covered_ns = max(self.covered_ns, stamp)

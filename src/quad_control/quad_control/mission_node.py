@@ -76,7 +76,7 @@ from quad_common.ros.conversions import (
     pose_stamped_msg,
     time_ns,
 )
-from quad_common.ros.intra import current_bus, stream_subscription
+from quad_common.ros.intra import StreamPublisher, current_bus, stream_subscription
 from quad_common.ros.node_main import run_node
 from quad_common.ros.params import declare_dataclass
 from quad_common.ros.qos import (
@@ -86,7 +86,7 @@ from quad_common.ros.qos import (
     SENSOR_QOS,
 )
 from quad_common.rotations import euler_zyx_from_quat
-from quad_control.conversions import setpoint_msg
+from quad_control.conversions import setpoint_cdr
 from quad_control.mission import Geofence, Mission, MissionConfig, MissionState
 
 WARN_PERIOD_S = 1.0
@@ -143,9 +143,9 @@ class MissionNode(Node):
         self.plan_awaited = False  # the goal is out, no plan has answered yet
         self.held: tuple[int, dict] | None = None  # lockstep: the odometry withheld
         self.result: bool | None = None
-        self.pub_setpoint = self.create_publisher(MultiDOFJointTrajectory, 'setpoint',
-                                                  SENSOR_QOS)
-        self.last_setpoint: MultiDOFJointTrajectory | None = None
+        self.pub_setpoint = StreamPublisher(self, MultiDOFJointTrajectory, 'setpoint',
+                                            SENSOR_QOS)
+        self.last_setpoint: bytes | None = None
         self.pub_goal = self.create_publisher(PoseStamped, 'goal_pose', LATCHED_QOS)
         self.pub_state = self.create_publisher(String, 'mission/state', LATCHED_QOS)
         self.pub_events = self.create_publisher(String, 'mission/events', HISTORY_QOS)
@@ -325,7 +325,7 @@ class MissionNode(Node):
         if self.lockstep and self._waiting():
             self.held = (t_ns, state)  # published once the answer is in
         else:
-            self.last_setpoint = setpoint_msg(t_ns, out.setpoint, hold_ns=self._hold_ns(t_ns))
+            self.last_setpoint = setpoint_cdr(t_ns, out.setpoint, hold_ns=self._hold_ns(t_ns))
             self.pub_setpoint.publish(self.last_setpoint)
         if out.success is not None:
             self._finish(out.success)

@@ -6,8 +6,9 @@ for the streams the lockstep loop exchanges every control period (``/imu/data``,
 message objects cost more than the simulation, the filter and the controller together
 (``scripts/period_cost.py``). These functions write and read the same bytes with one
 ``struct`` call each: ``sensor_msgs/Imu``, ``nav_msgs/Odometry``, ``sensor_msgs/JointState``,
-``rosgraph_msgs/Clock`` (``builtin_interfaces/Time`` first) and the 100 Hz barometer's
-``sensor_msgs/FluidPressure``.
+``rosgraph_msgs/Clock`` (``builtin_interfaces/Time`` first), the 100 Hz barometer's
+``sensor_msgs/FluidPressure`` and the mission's setpoints, ``trajectory_msgs/
+MultiDOFJointTrajectory``.
 
 The format is what rmw_fastrtps sends: a 4-byte encapsulation header (``00 01 00 00``: CDR,
 little endian; ``00 00`` big endian is read too), then the fields in order, each aligned to
@@ -41,6 +42,9 @@ IMU_DOUBLES = 37
 ODOMETRY_DOUBLES = 85
 #: Doubles in a FluidPressure after its header: fluid_pressure, variance.
 FLUID_PRESSURE_DOUBLES = 2
+#: Doubles in a geometry_msgs/Transform (translation 3, rotation x, y, z, w) and a Twist
+#: (linear 3, angular 3).
+TRANSFORM_DOUBLES, TWIST_DOUBLES = 7, 6
 
 
 class ImuData(NamedTuple):
@@ -79,6 +83,25 @@ class FluidPressureData(NamedTuple):
     """Absolute pressure [Pa]."""
     variance: float
     """Its variance [Pa^2] (0: unknown)."""
+
+
+class TrajectoryPointData(NamedTuple):
+    """A trajectory_msgs/MultiDOFJointTrajectoryPoint: its transforms (7 numbers each), its
+    velocities and accelerations (Twists, 6 numbers each) and its time from start [ns]."""
+
+    transforms: tuple[tuple[float, ...], ...]
+    velocities: tuple[tuple[float, ...], ...]
+    accelerations: tuple[tuple[float, ...], ...]
+    time_from_start_ns: int
+
+
+class MultiDofTrajectoryData(NamedTuple):
+    """The fields of a trajectory_msgs/MultiDOFJointTrajectory."""
+
+    stamp_ns: int
+    frame_id: str
+    joint_names: tuple[str, ...]
+    points: tuple[TrajectoryPointData, ...]
 
 
 class JointStateData(NamedTuple):
@@ -222,19 +245,7 @@ def _joint_state_struct(frame_id: str, name: tuple[str, ...], positions: int, ve
     """A JointState's layout for its frame, names and sequence lengths (the same for every
     motor command: built once), and the values it starts with after the stamp: the frame's
     and the names' lengths and bytes."""
-    fmt, end, text = _header_format(frame_id)
-    parts = [fmt]
-    head: list = [len(text), text]
-    pad = _pad(end, 4)
-    parts.append(f'{pad}xI')
-    head.append(len(name))
-    end += pad + 4
-    for entry in name:
-        data = string_bytes(entry, 'joint name')
-        pad = _pad(end, 4)
-        parts.append(f'{pad}xI{len(data)}s')
-        head += [len(data), data]
-        end += pad + 4 + len(data)
+    parts, head, end = _header_and_names(frame_id, name)
     for count in (positions, velocities, efforts):
         pad = _pad(end, 4)
         parts.append(f'{pad}xI')
@@ -243,6 +254,77 @@ def _joint_state_struct(frame_id: str, name: tuple[str, ...], positions: int, ve
             pad = _pad(end, 8)
             parts.append(f'{pad}x{count}d')
             end += pad + 8 * count
+    return struct.Struct('<4s' + ''.join(parts)), tuple(head)
+
+
+def _header_and_names(frame_id: str,
+                      names: tuple[str, ...]) -> tuple[list[str], list, int]:
+    """A header followed by a sequence of joint names (JointState, the trajectories): the
+    struct formats, the values after the stamp (the frame's and each name's length and bytes)
+    and the offset after them."""
+    fmt, end, text = _header_format(frame_id)
+    parts = [fmt]
+    head: list = [len(text), text]
+    pad = _pad(end, 4)
+    parts.append(f'{pad}xI')
+    head.append(len(names))
+    end += pad + 4
+    for entry in names:
+        data = string_bytes(entry, 'joint name')
+        pad = _pad(end, 4)
+        parts.append(f'{pad}xI{len(data)}s')
+        head += [len(data), data]
+        end += pad + 4 + len(data)
+    return parts, head, end
+
+
+def multi_dof_trajectory_cdr(t_ns: int, joint_names: Sequence[str],
+                             points: Sequence[TrajectoryPointData],
+                             frame_id: str = '') -> bytes:
+    """A trajectory_msgs/MultiDOFJointTrajectory (a point's time from start: a Duration,
+    ValueError outside its int32 seconds as for a stamp)."""
+    shapes = tuple((len(p.transforms), len(p.velocities), len(p.accelerations))
+                   for p in points)
+    layout, fixed = _trajectory_struct(frame_id, tuple(joint_names), shapes)
+    values: list = [*_stamp(t_ns), *fixed, len(points)]
+    for point in points:
+        for elements, size in ((point.transforms, TRANSFORM_DOUBLES),
+                               (point.velocities, TWIST_DOUBLES),
+                               (point.accelerations, TWIST_DOUBLES)):
+            values.append(len(elements))
+            for element in elements:
+                if len(element) != size:
+                    raise ValueError(f'MultiDOFJointTrajectory: {len(element)} numbers where '
+                                     f'a {"Transform" if size == TRANSFORM_DOUBLES else "Twist"}'
+                                     f' has {size}')
+                values += element
+        values += _stamp(point.time_from_start_ns)
+    return _packed(layout, 'MultiDOFJointTrajectory', HEADER_LE, *values)
+
+
+@lru_cache(maxsize=64)
+def _trajectory_struct(frame_id: str, joint_names: tuple[str, ...],
+                       shapes: tuple[tuple[int, int, int], ...]) -> tuple[struct.Struct, tuple]:
+    """A MultiDOFJointTrajectory's layout for its frame, joint names and points (each point's
+    transforms, velocities and accelerations: the same for every setpoint, built once), and
+    the values it starts with after the stamp."""
+    parts, head, end = _header_and_names(frame_id, joint_names)
+    pad = _pad(end, 4)
+    parts.append(f'{pad}xI')
+    end += pad + 4
+    for shape in shapes:
+        for count, size in zip(shape, (TRANSFORM_DOUBLES, TWIST_DOUBLES, TWIST_DOUBLES),
+                               strict=True):
+            pad = _pad(end, 4)
+            parts.append(f'{pad}xI')
+            end += pad + 4
+            if count:
+                pad = _pad(end, 8)
+                parts.append(f'{pad}x{count * size}d')
+                end += pad + 8 * count * size
+        pad = _pad(end, 4)
+        parts.append(f'{pad}xiI')
+        end += pad + 8
     return struct.Struct('<4s' + ''.join(parts)), tuple(head)
 
 
@@ -305,6 +387,12 @@ class _Reader:
 
     def header(self) -> tuple[int, str]:
         return self.stamp(), self.string()
+
+    def elements(self, size: int) -> tuple[tuple[float, ...], ...]:
+        """A sequence of messages of ``size`` doubles each (Transforms, Twists)."""
+        n = self.count()
+        values = self.doubles(n * size)
+        return tuple(values[i:i + size] for i in range(0, n * size, size))
 
 
 def decode_stamp(data: bytes) -> int:
@@ -374,3 +462,18 @@ def decode_joint_state(data: bytes) -> JointStateData:
                        reader.offset)
     position, velocity, effort = (reader.doubles(reader.count()) for _ in range(3))
     return JointStateData(stamp, frame, names, position, velocity, effort)
+
+
+def decode_multi_dof_trajectory(data: bytes) -> MultiDofTrajectoryData:
+    """The fields of a serialized trajectory_msgs/MultiDOFJointTrajectory."""
+    reader = _Reader(data, 'MultiDOFJointTrajectory')
+    stamp, frame = reader.header()
+    names = tuple(reader.string() for _ in range(reader.count()))
+    points = []
+    for _ in range(reader.count()):
+        transforms = reader.elements(TRANSFORM_DOUBLES)
+        velocities = reader.elements(TWIST_DOUBLES)
+        accelerations = reader.elements(TWIST_DOUBLES)
+        points.append(TrajectoryPointData(transforms, velocities, accelerations,
+                                          reader.stamp()))
+    return MultiDofTrajectoryData(stamp, frame, names, tuple(points))
