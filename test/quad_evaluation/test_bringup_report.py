@@ -165,14 +165,27 @@ def test_nearest_box_prunes_without_changing_any_distance():
     centers = rng.uniform([-300, -300, 10], [300, 300, 40], size=(400, 3))
     world = World(centers, rng.uniform(2, 15, size=(400, 3)), ids=np.arange(400) + 1000)
     walk = np.cumsum(rng.normal(0.0, 0.4, size=(3000, 3)), axis=0) + [0, 0, 20]
-    dist, rows = nearest_box(walk, world, chunk=256)
     brute = box_signed_distance(walk, world.lower, world.upper)
-    np.testing.assert_array_equal(dist, brute.min(axis=1))
-    np.testing.assert_array_equal(rows, brute.argmin(axis=1))
+    for chunk in (256, 1):  # a chunk of one point: its bound is its distance, to rounding
+        dist, rows = nearest_box(walk, world, chunk=chunk)
+        np.testing.assert_array_equal(dist, brute.min(axis=1))
+        np.testing.assert_array_equal(rows, brute.argmin(axis=1))
     # the unsigned clearance outside, by the plain formula (the gap per axis)
     gap = np.maximum(world.lower - walk[:, None], 0) + np.maximum(walk[:, None] - world.upper, 0)
     plain = np.sqrt((gap ** 2).sum(axis=2)).min(axis=1)
     np.testing.assert_allclose(world.clearance(walk), plain, atol=1e-12)
+
+
+def test_nearest_box_of_a_point_whose_bound_rounds_above_its_distance():
+    """A point of the default mission's flight where the bound of its nearest box (from the
+    corners) rounded above the box's distance (from its centre and half size): the box was
+    pruned, and with no candidate left nearest_box raised ValueError."""
+    from quad_common.world_io import load_world
+    world = load_world('default_city')
+    point = np.array([[-5.481041743921149, -155.38374352159676, 5.167685545655475]])
+    dist, rows = nearest_box(point, world)
+    brute = box_signed_distance(point, world.lower, world.upper)[0]
+    assert dist[0] == brute.min() and rows[0] == brute.argmin()
 
 
 # -- the summary ----------------------------------------------------------------------------

@@ -177,6 +177,10 @@ def box_signed_distance(points_W: np.ndarray, lower: np.ndarray,
     return np.sqrt(outside2) + np.minimum(deepest, 0.0)
 
 
+#: nearest_box's slack between its lower bound and the distances it measures [m].
+BOUND_SLACK_M = 1e-9
+
+
 def nearest_box(points_W: np.ndarray, world: World,
                 chunk: int = 256) -> tuple[np.ndarray, np.ndarray]:
     """(signed distance (P,) [m], row of the nearest box (P,)) of each point to a world.
@@ -200,7 +204,9 @@ def nearest_box(points_W: np.ndarray, world: World,
         probe = int(np.argmin(bound))
         reach = max(float(box_signed_distance(p, lower[probe:probe + 1],
                                               upper[probe:probe + 1]).max()), 0.0)
-        candidates = np.flatnonzero(bound <= reach)
+        # the bound and the distance round differently (corners against centre and half
+        # size): a slack of a nanometre keeps every box within reach, the probe included
+        candidates = np.flatnonzero(bound <= reach + BOUND_SLACK_M)
         d = box_signed_distance(p, lower[candidates], upper[candidates])
         best = np.argmin(d, axis=1)
         dist[start:start + chunk] = d[np.arange(len(p)), best]
