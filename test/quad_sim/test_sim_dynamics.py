@@ -789,3 +789,39 @@ def test_the_simulator_flies_its_recorded_reference_flight():
                                            err_msg=f'{name} {key}')
             else:  # the outputs' kinds and times, the landed and clipped flags: exactly
                 np.testing.assert_array_equal(value, expected, err_msg=f'{name} {key}')
+
+
+def test_the_collision_check_finds_every_building_the_boxes_do():
+    """Simulator.collision skips the boxes inside its free sphere: along a seeded random walk
+    through the default city, started inside buildings, on their walls and far from them, and
+    with jumps, it answers as the plain search does at every step."""
+    from quad_common.world_io import load_world
+    from quad_sim.sensors import SensorConfig
+    from quad_sim.simulator import SimConfig, Simulator
+    world = load_world('default_city')
+    sim = Simulator(world, VehicleParams(), SensorConfig(), SimConfig(seed=3))
+    rng = np.random.default_rng(7)
+    answers = {'inside': 0, 'searched outside': 0, 'skipped': 0}
+    p = np.zeros(3)
+    for k in range(6000):
+        box = int(rng.integers(len(world)))
+        if k % 300 == 0:  # into a building
+            p = world.centers[box] + rng.uniform(-0.5, 0.5, 3) * world.half_sizes[box]
+        elif k % 300 == 100:  # onto a wall, or just off it
+            p = world.centers[box].copy()
+            p[0] = world.upper[box][0] + rng.uniform(-0.05, 0.05)
+        elif k % 300 == 200:  # far: 30-60 m above the roofs
+            p = p + [0.0, 0.0, 30.0 + 30.0 * rng.random()]
+        else:
+            p = p + rng.normal(0.0, 0.3, 3)
+        p[2] = abs(p[2])
+        sim.quad.set_state(p_W=p)
+        sim.t_ns += 4_000_000
+        free = sim._free
+        skipped = free is not None and float(np.sum((p - free[:3]) ** 2)) < free[3] ** 2
+        rows = world.boxes_containing(p)
+        expected = int(world.ids[rows[0]]) if len(rows) else -1
+        assert sim.collision() == expected, (k, p)
+        kind = 'inside' if expected >= 0 else 'skipped' if skipped else 'searched outside'
+        answers[kind] += 1
+    assert all(n > 100 for n in answers.values()), answers

@@ -30,6 +30,10 @@ from quad_sim.sensors import (
 from quad_sim.wind import WindConfig, WindModel
 
 NS_PER_S = 1_000_000_000
+#: The collision check: the least distance to a building [m] worth remembering as a free
+#: sphere, and how long [ns] it searches the boxes at every check when nearer than that.
+FREE_RADIUS_MIN_M = 1.0
+NEAR_RECHECK_NS = 200_000_000
 
 
 @dataclass(frozen=True)
@@ -120,6 +124,10 @@ class Simulator:
         self.command = np.zeros(4)
         self.rejected_commands = 0
         self.injector = FaultInjector(self.faults, self.fault_config, SIM_KINDS)
+        # the collision check's free sphere (centre E, N, U [m], radius [m]) and until when
+        # [ns] it searches the boxes at every check, near a building
+        self._free: tuple[float, float, float, float] | None = None
+        self._near_until_ns = 0
         self.fault_changes: list[FaultChange] = []
         """Faults that started or ended, in time order (the node drains it)."""
         self._apply_faults()
@@ -226,6 +234,27 @@ class Simulator:
                 'thrusts_n': thrusts_n, 'twelve': quad.twelve_state(), 'landed': quad.landed}
 
     def collision(self) -> int:
-        """Id of the true building the vehicle is inside, or -1."""
-        rows = self.world.boxes_containing(self.quad.p_W)
-        return int(self.world.ids[rows[0]]) if len(rows) else -1
+        """Id of the true building the vehicle is inside, or -1.
+
+        Exact, and cheap away from buildings: a check that finds the vehicle outside keeps
+        its distance to the nearest building, and until the vehicle has moved that far from
+        where it was checked it cannot be inside one, so the boxes are not searched. Within
+        ``FREE_RADIUS_MIN_M`` of a building every check searches them."""
+        p = self.quad.p_W
+        x, y, z = p.tolist()
+        free = self._free
+        if free is not None:
+            fx, fy, fz, radius = free
+            if (x - fx) ** 2 + (y - fy) ** 2 + (z - fz) ** 2 < radius * radius:
+                return -1
+            self._free = None
+        rows = self.world.boxes_containing(p)
+        if len(rows):
+            return int(self.world.ids[rows[0]])
+        if self.t_ns >= self._near_until_ns:
+            distance = float(self.world.nearest(p)[0][0])
+            if distance >= FREE_RADIUS_MIN_M:
+                self._free = (x, y, z, distance * (1.0 - 1e-9))
+            else:  # near a building: search the boxes at every check for a while
+                self._near_until_ns = self.t_ns + NEAR_RECHECK_NS
+        return -1
