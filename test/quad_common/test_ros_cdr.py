@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import FluidPressure, Imu, JointState
+from sensor_msgs.msg import FluidPressure, Imu, JointState, MagneticField
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_common.ros import cdr
@@ -114,6 +114,20 @@ def test_fluid_pressure_both_ways(stamp, frame, pressure, variance):
     assert same((back.fluid_pressure, back.variance), (pressure, variance))
 
 
+@PROPERTY
+@given(STAMPS, TEXT, st.lists(DOUBLES, min_size=12, max_size=12))
+def test_magnetic_field_both_ways(stamp, frame, v):
+    data = cdr.magnetic_field_cdr(stamp, v[0:3], v[3:12], frame)
+    msg = deserialize_message(data, MagneticField)
+    assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == stamp
+    assert msg.header.frame_id == frame
+    assert same(vec(msg.magnetic_field, 'xyz'), v[0:3])
+    assert same(msg.magnetic_field_covariance, v[3:12])
+    back = cdr.decode_magnetic_field(serialize_message(msg))
+    assert (back.stamp_ns, back.frame_id) == (stamp, frame)
+    assert same(back.magnetic_field + back.magnetic_field_covariance, v)
+
+
 #: Durations a builtin_interfaces/Duration holds [ns], negative ones included.
 DURATIONS = st.integers(min_value=cdr.STAMP_MIN_NS, max_value=cdr.STAMP_MAX_NS)
 TRAJECTORY_POINTS = st.builds(
@@ -177,6 +191,7 @@ def test_clock_both_ways(stamp):
     (cdr.decode_joint_state, motor_command_bytes(5, [1, 2, 3, 4])),
     (cdr.decode_stamp, cdr.clock_cdr(5)),
     (cdr.decode_fluid_pressure, cdr.fluid_pressure_cdr(5, 101_325.0, 1.44)),
+    (cdr.decode_magnetic_field, cdr.magnetic_field_cdr(5, [2e-5, 0.0, -4e-5], [1e-14] * 9)),
     (cdr.decode_multi_dof_trajectory, cdr.multi_dof_trajectory_cdr(
         5, ['base_link'], [cdr.TrajectoryPointData(((1.0,) * 7,), ((2.0,) * 6,),
                                                    ((3.0,) * 6,), 16_000_000)] * 2, 'map')),
@@ -185,6 +200,7 @@ def test_every_truncation_is_a_value_error_naming_the_type(decode, data):
     name = {cdr.decode_odometry: 'Odometry', cdr.decode_imu: 'Imu',
             cdr.decode_joint_state: 'JointState', cdr.decode_stamp: 'stamp',
             cdr.decode_fluid_pressure: 'FluidPressure',
+            cdr.decode_magnetic_field: 'MagneticField',
             cdr.decode_multi_dof_trajectory: 'MultiDOFJointTrajectory'}[decode]
     decode(data)
     for n in range(len(data)):  # none of these ends in padding: every cut loses a field
@@ -196,7 +212,7 @@ def test_every_truncation_is_a_value_error_naming_the_type(decode, data):
 @given(st.binary(max_size=300))
 def test_random_bytes_decode_or_raise_value_error(data):
     for decode in (cdr.decode_odometry, cdr.decode_imu, cdr.decode_joint_state,
-                   cdr.decode_stamp, cdr.decode_fluid_pressure,
+                   cdr.decode_stamp, cdr.decode_fluid_pressure, cdr.decode_magnetic_field,
                    cdr.decode_multi_dof_trajectory):
         try:
             decode(data)

@@ -52,7 +52,7 @@ from sensor_msgs.msg import FluidPressure, Imu, MagneticField, NavSatFix, NavSat
 
 from quad_common.geodesy import LocalFrame
 from quad_common.rates import NAV_PERIOD_S, on_period, period_ns
-from quad_common.ros.cdr import decode_fluid_pressure, decode_imu
+from quad_common.ros.cdr import decode_fluid_pressure, decode_imu, decode_magnetic_field
 from quad_common.ros.conversions import no_estimate_bytes, odometry_bytes, time_msg, time_ns
 from quad_common.ros.intra import StreamPublisher, stream_subscription
 from quad_common.ros.node_main import run_node
@@ -114,9 +114,9 @@ class EkfNode(Node):
         # (the slower sensors too: in a composed process every sensor in publish order)
         stream_subscription(self, Imu, 'imu/data', self._on_imu, SENSOR_QOS)
         stream_subscription(self, FluidPressure, 'air_pressure', self._on_baro, SENSOR_QOS)
+        stream_subscription(self, MagneticField, 'magnetic_field', self._on_mag, SENSOR_QOS)
         for topic, cls, kind in (('gps/fix', NavSatFix, 'gps'),
-                                 ('gps/vel', TwistWithCovarianceStamped, 'gps_vel'),
-                                 ('magnetic_field', MagneticField, 'mag')):
+                                 ('gps/vel', TwistWithCovarianceStamped, 'gps_vel')):
             stream_subscription(self, cls, topic,
                                 lambda data, k=kind, c=cls: self._on_serialized(k, c, data),
                                 SENSOR_QOS)
@@ -136,6 +136,9 @@ class EkfNode(Node):
 
     def _on_imu(self, data: bytes) -> None:
         self._on_bytes('imu', decode_imu, 'IMU sample', data)
+
+    def _on_mag(self, data: bytes) -> None:
+        self._on_bytes('mag', decode_magnetic_field, 'magnetometer reading', data)
 
     def _on_baro(self, data: bytes) -> None:
         if self.ekf.idx_baro < 0:  # baro_enabled false: taken (the sim waits for us), unused
@@ -223,8 +226,7 @@ class EkfNode(Node):
             if not result.accepted and not result.by_design and ekf.initialized:
                 self._warn(f'barometer at {t_ns / 1e9:.3f} s: {result.reason}')
         else:
-            f = msg.magnetic_field
-            result = ekf.update_mag(t_ns, [f.x, f.y, f.z],
+            result = ekf.update_mag(t_ns, msg.magnetic_field,
                                     _covariance(msg.magnetic_field_covariance))
             if not result.accepted and ekf.initialized:
                 self._warn(f'magnetometer at {t_ns / 1e9:.3f} s: {result.reason}')

@@ -1,7 +1,8 @@
 """Messages of the simulator and the scanner, built from the cores' numpy outputs (motor
 commands, shared with the controller, are in ``quad_common.ros.conversions``). The 100 Hz
-barometer's sensor_msgs/FluidPressure is built as serialized bytes (``quad_common.ros.cdr``,
-like the IMU's), ``fluid_pressure_msg`` gives the same message as an object.
+barometer's sensor_msgs/FluidPressure and magnetometer's sensor_msgs/MagneticField are built as
+serialized bytes (``quad_common.ros.cdr``, like the IMU's); ``fluid_pressure_msg`` and
+``magnetic_field_msg`` give the same messages as objects.
 
 As those of ``quad_common.ros.conversions``, every builder carries NaN and the infinities as
 they are and raises ValueError naming the argument for anything a message cannot carry: an
@@ -52,15 +53,19 @@ def gps_velocity_msg(t_ns: int, v_enu: np.ndarray, variance: np.ndarray,
     return msg
 
 
+def magnetic_field_bytes(t_ns: int, field_B: np.ndarray, variance: np.ndarray,
+                         frame_id: str = 'base_link') -> bytes:
+    """sensor_msgs/MagneticField, serialized: the field [T; FLU], per-axis noise variances
+    [T^2] on the diagonal."""
+    return cdr.magnetic_field_cdr(t_ns, checked_floats(field_B, 3, 'field_B'),
+                                  _diagonal(variance, 3, 'variance'), checked_frame(frame_id))
+
+
 def magnetic_field_msg(t_ns: int, field_B: np.ndarray, variance: np.ndarray,
                        frame_id: str = 'base_link') -> MagneticField:
-    """sensor_msgs/MagneticField [T; FLU], per-axis noise variances [T^2] on the diagonal."""
-    msg = MagneticField()
-    msg.header.stamp, msg.header.frame_id = time_msg(t_ns), checked_frame(frame_id)
-    f = msg.magnetic_field
-    f.x, f.y, f.z = checked_floats(field_B, 3, 'field_B')
-    msg.magnetic_field_covariance = _diagonal(variance, 3, 'variance')
-    return msg
+    """``magnetic_field_bytes`` as a sensor_msgs/MagneticField object."""
+    return deserialize_message(magnetic_field_bytes(t_ns, field_B, variance, frame_id),
+                               MagneticField)
 
 
 def fluid_pressure_bytes(t_ns: int, pressure_pa: float, variance_pa2: float,

@@ -79,7 +79,7 @@ from quad_sim.conversions import (
     fault_status_msgs,
     fluid_pressure_bytes,
     gps_velocity_msg,
-    magnetic_field_msg,
+    magnetic_field_bytes,
     navsatfix_msg,
     world_markers,
 )
@@ -381,8 +381,8 @@ class SimNode(Node):
                 self.pub_vel.publish(serialize_message(gps_velocity_msg(
                     out.t_ns, data.v_enu, data.velocity_covariance)))
             elif out.kind == 'magnetometer':
-                self.pub_mag.publish(serialize_message(magnetic_field_msg(
-                    out.t_ns, data.field_B, data.field_covariance)))
+                self.pub_mag.publish(magnetic_field_bytes(out.t_ns, data.field_B,
+                                                          data.field_covariance))
             elif out.kind == 'barometer':
                 self.pub_baro.publish(fluid_pressure_bytes(out.t_ns, data.pressure_pa,
                                                            data.variance_pa2))

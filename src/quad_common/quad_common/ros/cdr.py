@@ -7,7 +7,8 @@ message objects cost more than the simulation, the filter and the controller tog
 (``scripts/period_cost.py``). These functions write and read the same bytes with one
 ``struct`` call each: ``sensor_msgs/Imu``, ``nav_msgs/Odometry``, ``sensor_msgs/JointState``,
 ``rosgraph_msgs/Clock`` (``builtin_interfaces/Time`` first), the 100 Hz barometer's
-``sensor_msgs/FluidPressure`` and the mission's setpoints, ``trajectory_msgs/
+``sensor_msgs/FluidPressure`` and magnetometer's ``sensor_msgs/MagneticField`` and the
+mission's setpoints, ``trajectory_msgs/
 MultiDOFJointTrajectory``.
 
 The format is what rmw_fastrtps sends: a 4-byte encapsulation header (``00 01 00 00``: CDR,
@@ -42,6 +43,8 @@ IMU_DOUBLES = 37
 ODOMETRY_DOUBLES = 85
 #: Doubles in a FluidPressure after its header: fluid_pressure, variance.
 FLUID_PRESSURE_DOUBLES = 2
+#: Doubles in a MagneticField after its header: the field 3, its covariance 9.
+MAGNETIC_FIELD_DOUBLES = 12
 #: Doubles in a geometry_msgs/Transform (translation 3, rotation x, y, z, w) and a Twist
 #: (linear 3, angular 3).
 TRANSFORM_DOUBLES, TWIST_DOUBLES = 7, 6
@@ -83,6 +86,17 @@ class FluidPressureData(NamedTuple):
     """Absolute pressure [Pa]."""
     variance: float
     """Its variance [Pa^2] (0: unknown)."""
+
+
+class MagneticFieldData(NamedTuple):
+    """The fields of a sensor_msgs/MagneticField (covariance row-major)."""
+
+    stamp_ns: int
+    frame_id: str
+    magnetic_field: tuple[float, ...]
+    """[T]."""
+    magnetic_field_covariance: tuple[float, ...]
+    """[T^2], 9 numbers (0 first: unknown)."""
 
 
 class TrajectoryPointData(NamedTuple):
@@ -167,9 +181,10 @@ def _header_format(frame_id: str) -> tuple[str, int, bytes]:
 
 
 @lru_cache(maxsize=64)
-def _imu_struct(frame_id: str) -> tuple[struct.Struct, bytes]:
+def _header_doubles_struct(frame_id: str, doubles: int) -> tuple[struct.Struct, bytes]:
+    """A header, then ``doubles`` doubles (Imu, FluidPressure, MagneticField)."""
     fmt, end, text = _header_format(frame_id)
-    return struct.Struct(f'<4s{fmt}{_pad(end, 8)}x{IMU_DOUBLES}d'), text
+    return struct.Struct(f'<4s{fmt}{_pad(end, 8)}x{doubles}d'), text
 
 
 @lru_cache(maxsize=64)
@@ -180,12 +195,6 @@ def _odometry_struct(frame_id: str, child_frame_id: str) -> tuple[struct.Struct,
     end += pad + 4 + len(child)
     return (struct.Struct(f'<4s{fmt}{pad}xI{len(child)}s{_pad(end, 8)}x{ODOMETRY_DOUBLES}d'),
             text, child)
-
-
-@lru_cache(maxsize=64)
-def _fluid_pressure_struct(frame_id: str) -> tuple[struct.Struct, bytes]:
-    fmt, end, text = _header_format(frame_id)
-    return struct.Struct(f'<4s{fmt}{_pad(end, 8)}x{FLUID_PRESSURE_DOUBLES}d'), text
 
 
 def clock_cdr(t_ns: int) -> bytes:
@@ -200,7 +209,7 @@ def imu_cdr(t_ns: int, orientation: Sequence[float], orientation_covariance: Seq
             frame_id: str = 'base_link') -> bytes:
     """A sensor_msgs/Imu: quaternion (x, y, z, w) 4, the three vectors 3 each, the three
     covariances 9 each (row-major)."""
-    layout, text = _imu_struct(frame_id)
+    layout, text = _header_doubles_struct(frame_id, IMU_DOUBLES)
     return _packed(layout, 'Imu', HEADER_LE, *_stamp(t_ns), len(text), text, *orientation,
                    *orientation_covariance, *angular_velocity, *angular_velocity_covariance,
                    *linear_acceleration, *linear_acceleration_covariance)
@@ -221,9 +230,17 @@ def odometry_cdr(t_ns: int, position: Sequence[float], orientation: Sequence[flo
 def fluid_pressure_cdr(t_ns: int, fluid_pressure: float, variance: float,
                        frame_id: str = 'base_link') -> bytes:
     """A sensor_msgs/FluidPressure: the pressure [Pa] and its variance [Pa^2]."""
-    layout, text = _fluid_pressure_struct(frame_id)
+    layout, text = _header_doubles_struct(frame_id, FLUID_PRESSURE_DOUBLES)
     return _packed(layout, 'FluidPressure', HEADER_LE, *_stamp(t_ns), len(text), text,
                    fluid_pressure, variance)
+
+
+def magnetic_field_cdr(t_ns: int, magnetic_field: Sequence[float],
+                       magnetic_field_covariance: Sequence[float], frame_id: str = '') -> bytes:
+    """A sensor_msgs/MagneticField: the field [T] and its covariance [T^2], 9 numbers."""
+    layout, text = _header_doubles_struct(frame_id, MAGNETIC_FIELD_DOUBLES)
+    return _packed(layout, 'MagneticField', HEADER_LE, *_stamp(t_ns), len(text), text,
+                   *magnetic_field, *magnetic_field_covariance)
 
 
 def joint_state_cdr(t_ns: int, name: Sequence[str], position: Sequence[float] = (),
@@ -439,6 +456,12 @@ def decode_fluid_pressure(data: bytes) -> FluidPressureData:
     """The fields of a serialized sensor_msgs/FluidPressure."""
     stamp, (frame,), v = _fixed_tail(data, 'FluidPressure', 0, FLUID_PRESSURE_DOUBLES)
     return FluidPressureData(stamp, frame, v[0], v[1])
+
+
+def decode_magnetic_field(data: bytes) -> MagneticFieldData:
+    """The fields of a serialized sensor_msgs/MagneticField."""
+    stamp, (frame,), v = _fixed_tail(data, 'MagneticField', 0, MAGNETIC_FIELD_DOUBLES)
+    return MagneticFieldData(stamp, frame, v[0:3], v[3:12])
 
 
 #: The frame and names of the last JointState layout read, with the bytes they came from:
