@@ -18,7 +18,7 @@ from quad_common.ros.qos import SENSOR_QOS
 from quad_common.vehicle import VehicleParams
 from quad_common.world_io import load_world
 from quad_sim.scan_node import ScanNode
-from quad_sim.sim_node import SimNode
+from quad_sim.sim_node import MISSED_AFTER_S, SimNode, StepTiming
 
 HOVER_N = VehicleParams().mass_kg * VehicleParams().gravity_mps2 / 4
 
@@ -276,7 +276,29 @@ def test_real_time_mode_runs_without_commands(ros):
     values = {v.key: v.value for v in got['sim/diagnostics'][-1].status[0].values}
     assert values['lockstep'] == 'False'
     assert float(values['clock_rate']) == pytest.approx(4.0, rel=0.05)
-    assert int(values['missed_commands']) == int(values['periods']) > 400
+    # every period but those of the last MISSED_AFTER_S, whose command could still come
+    periods, missed = int(values['periods']), int(values['missed_commands'])
+    assert periods - round(MISSED_AFTER_S / 0.004) - 1 <= missed <= periods and missed > 400
+
+
+def test_a_late_command_is_late_and_a_skipped_or_lost_one_missed():
+    ms = 1_000_000
+    timing = StepTiming(lockstep=False)
+    timing.start(0.0, 0)
+    timing.command_came(0, 0.0)
+    timing.stepped(0, 0.0)  # its command was in: on time
+    timing.stepped(4 * ms, 0.004)
+    timing.command_came(4 * ms, 0.0055)  # 1.5 ms after its period was stepped: late
+    for k in range(2, 6):  # 8-20 ms stepped, none of their commands in yet
+        timing.stepped(4 * ms * k, 0.004 * k)
+    assert timing.missed_commands(20 * ms) == 0  # still on their way
+    timing.command_came(16 * ms, 0.0170)  # 8 and 12 ms were skipped: missed
+    assert (timing.late_periods, timing.late_commands) == (5, 2)
+    assert timing.missed_commands(20 * ms) == 2
+    assert timing.worst_lateness_s == pytest.approx(0.0015)
+    # 20 ms's command never comes: missed once MISSED_AFTER_S has passed
+    assert timing.missed_commands(20 * ms + round(MISSED_AFTER_S * 1e9) - 1) == 2
+    assert timing.missed_commands(20 * ms + round(MISSED_AFTER_S * 1e9)) == 3
 
 
 def test_the_arm_service_switches_the_rotors(ros):

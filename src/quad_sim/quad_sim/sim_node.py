@@ -12,7 +12,10 @@ it again, and its odometry gets a late or restarted controller going). Real time
 ``realtime_factor``: a wall timer steps every period that is due (several after a stall: the
 world does not wait) with the last valid command. A period stepped before its command (stamped
 with the period's start) arrived is late; a command that comes after its period was stepped is
-counted with its lateness (arrival minus step, wall time), one that never comes is missed.
+counted with its lateness (arrival minus step, wall time), one that never comes is missed: a
+command for a later period came first (the controller skipped it), or none for
+``MISSED_AFTER_S`` of simulated time since its period (a command still on its way is not yet
+missed).
 
 Timing health: ``sim/diagnostics`` (diagnostic_msgs/DiagnosticArray, status ``sim``) every
 ``DIAGNOSTICS_PERIOD_S`` of simulated time carries the running totals: ``lockstep``,
@@ -103,6 +106,8 @@ HEARTBEAT_PERIOD_S = 0.2
 DIAGNOSTICS_PERIOD_S = 1.0
 #: Late periods remembered for matching their commands when they come (20 s at 250 Hz).
 LATE_MEMORY = 5000
+#: A late period's command not come this long [s of simulated time] after it is missed.
+MISSED_AFTER_S = 0.1
 
 
 def load_world(name: str) -> Any:
@@ -413,9 +418,10 @@ class StepTiming:
         self.periods = 0
         self.late_periods = 0  # stepped before their command came
         self.late_commands = 0  # ... whose command came afterwards
+        self.missed = 0  # ... whose command a later period's came before, or fell from memory
         self.worst_lateness_s = 0.0
         self.last_command_ns = -1
-        self._late: dict[int, float] = {}  # period start -> wall time it was stepped
+        self._late: dict[int, float] = {}  # period start -> wall time it was stepped, in order
 
     def start(self, wall: float, t_ns: int) -> None:
         """Time starts at ``t_ns``, wall time ``wall`` [s, steady]."""
@@ -428,6 +434,10 @@ class StepTiming:
         if stepped is not None:
             self.late_commands += 1
             self.worst_lateness_s = max(self.worst_lateness_s, wall - stepped)
+        late = self._late
+        while late and next(iter(late)) < stamp_ns:  # commands come in order: skipped
+            del late[next(iter(late))]
+            self.missed += 1
 
     def stepped(self, t_ns: int, wall: float) -> None:
         """The period starting at ``t_ns`` is being stepped at ``wall``."""
@@ -438,6 +448,12 @@ class StepTiming:
         self._late[t_ns] = wall
         if len(self._late) > LATE_MEMORY:
             del self._late[next(iter(self._late))]
+            self.missed += 1
+
+    def missed_commands(self, t_ns: int) -> int:
+        """Periods whose command never came, as of simulated time ``t_ns``."""
+        due = t_ns - MISSED_AFTER_S * 1e9
+        return self.missed + sum(1 for start in self._late if start <= due)
 
     def diagnostics(self, t_ns: int, wall: float, name: str) -> DiagnosticArray:
         """The running totals as a DiagnosticArray stamped ``t_ns``."""
@@ -445,7 +461,7 @@ class StepTiming:
         sim_s = (t_ns - self.sim0_ns) / 1e9
         values = {'lockstep': self.lockstep, 'periods': self.periods,
                   'late_commands': self.late_commands,
-                  'missed_commands': self.late_periods - self.late_commands,
+                  'missed_commands': self.missed_commands(t_ns),
                   'worst_lateness_ms': round(self.worst_lateness_s * 1e3, 3),
                   'sim_time_s': round(sim_s, 6), 'wall_time_s': round(wall_s, 6),
                   'clock_rate': round(sim_s / wall_s, 6) if wall_s > 0 else 0.0}
