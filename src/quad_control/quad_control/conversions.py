@@ -33,8 +33,9 @@ from quad_control.cascade import Setpoint
 
 #: The one joint of a setpoint message.
 JOINT = 'base_link'
-#: A Twist's angular part: a setpoint has none.
-_NO_ANGULAR = (0.0, 0.0, 0.0)
+#: Three zeros: a Twist's angular part (a setpoint has none), and a velocity or an
+#: acceleration a message leaves out.
+_ZERO3 = (0.0, 0.0, 0.0)
 
 
 def setpoint_cdr(t_ns: int, setpoint: Setpoint | None, frame_id: str = 'map',
@@ -61,8 +62,8 @@ def _point(setpoint: Setpoint, t_ns: int = 0) -> cdr.TrajectoryPointData:
         raise ValueError(f'setpoint heading must be finite, got {setpoint.yaw_rad!r}')
     transform = (*checked_floats(setpoint.p_W, 3, 'p_W'),
                  *(float(v) for v in quat_from_euler_zyx(0.0, 0.0, yaw)))
-    velocity = (*checked_floats(setpoint.v_W, 3, 'v_W'), *_NO_ANGULAR)
-    acceleration = (*checked_floats(setpoint.a_W, 3, 'a_W'), *_NO_ANGULAR)
+    velocity = (*checked_floats(setpoint.v_W, 3, 'v_W'), *_ZERO3)
+    acceleration = (*checked_floats(setpoint.a_W, 3, 'a_W'), *_ZERO3)
     return cdr.TrajectoryPointData((transform,), (velocity,), (acceleration,), t_ns)
 
 
@@ -82,8 +83,8 @@ def decode_setpoint(data: bytes) -> tuple[int, Setpoint | None, int]:
     if len(point.transforms) != 1:
         raise ValueError(f'setpoint needs one transform, got {len(point.transforms)}')
     values = point.transforms[0]
-    v = point.velocities[0][:3] if point.velocities else _NO_ANGULAR
-    a = point.accelerations[0][:3] if point.accelerations else _NO_ANGULAR
+    v = point.velocities[0][:3] if point.velocities else _ZERO3
+    a = point.accelerations[0][:3] if point.accelerations else _ZERO3
     if not all(math.isfinite(x) for x in (*values, *v, *a)):
         raise ValueError('setpoint has non-finite values')
     q = np.array(values[3:7])

@@ -98,6 +98,8 @@ from quad_common.vehicle import VehicleParams
 from quad_estimation.config import EkfConfig
 
 NS_PER_S = 1_000_000_000
+#: The IMU interval assumed until one is seen [s]: the simulator's 250 Hz.
+NOMINAL_IMU_PERIOD_S = 0.004
 #: sensor_msgs/NavSatStatus.status: no fix.
 STATUS_NO_FIX = -1
 #: Smallest variance accepted from a sensor's covariance [its unit^2]: keeps S invertible.
@@ -261,7 +263,7 @@ class Ekf:
         self._F = np.eye(n)
         self._Q = np.zeros((n, n))
         self._h_cached = -1.0
-        self._h_nominal = 0.004  # the last regular IMU interval [s] (250 Hz until one is seen)
+        self._h_nominal = NOMINAL_IMU_PERIOD_S  # the last regular IMU interval [s]
         self._H_pos = np.zeros((3, n))
         self._H_pos[:, IDX_P:IDX_P + 3] = np.eye(3)
         self._H_vel = np.zeros((3, n))
@@ -421,7 +423,7 @@ class Ekf:
         R = unit_rotation_matrix(self._q)
         twist = np.zeros((6, 6))
         twist[:3, :3] = R.T @ P[IDX_V:IDX_V + 3, IDX_V:IDX_V + 3] @ R
-        dt = self._h_cached if self._h_cached > 0 else 0.004
+        dt = self._h_cached if self._h_cached > 0 else NOMINAL_IMU_PERIOD_S
         twist[3:, 3:] = (np.diag(self._gyro_var) / dt
                          + P[IDX_GYRO_BIAS:IDX_GYRO_BIAS + 3, IDX_GYRO_BIAS:IDX_GYRO_BIAS + 3])
         return pose, twist

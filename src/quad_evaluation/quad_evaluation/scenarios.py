@@ -51,10 +51,11 @@ from quad_common.vehicle import VehicleParams
 from quad_control.cascade import Cascade, CascadeConfig, Setpoint
 from quad_sim.dynamics import Quadrotor, QuadrotorConfig
 from quad_sim.faults import DYNAMICS_KINDS, Fault, injector_for
+from quad_sim.simulator import SimConfig
 
 #: Control period of every scenario [s]: the simulator's, 250 Hz (FCND: a 500 Hz controller;
 #: both 1 kHz physics).
-CONTROL_PERIOD_S = 0.004
+CONTROL_PERIOD_S = SimConfig().control_period_s
 #: FCND's trajectory files hold a point every 20 ms.
 FCND_TRAJECTORY_STEP_S = 0.02
 

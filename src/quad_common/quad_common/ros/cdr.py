@@ -7,9 +7,8 @@ message objects cost more than the simulation, the filter and the controller tog
 (``scripts/period_cost.py``). These functions write and read the same bytes with one
 ``struct`` call each: ``sensor_msgs/Imu``, ``nav_msgs/Odometry``, ``sensor_msgs/JointState``,
 ``rosgraph_msgs/Clock`` (``builtin_interfaces/Time`` first), the 100 Hz barometer's
-``sensor_msgs/FluidPressure`` and magnetometer's ``sensor_msgs/MagneticField`` and the
-mission's setpoints, ``trajectory_msgs/
-MultiDOFJointTrajectory``.
+``sensor_msgs/FluidPressure`` and magnetometer's ``sensor_msgs/MagneticField``, and the
+mission's setpoints, ``trajectory_msgs/MultiDOFJointTrajectory``.
 
 The format is what rmw_fastrtps sends: a 4-byte encapsulation header (``00 01 00 00``: CDR,
 little endian; ``00 00`` big endian is read too), then the fields in order, each aligned to
